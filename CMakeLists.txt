@@ -1,0 +1,123 @@
+cmake_minimum_required(VERSION 3.22)
+project(crossgait VERSION 0.1.0 LANGUAGES CXX)
+
+option(CROSSGAIT_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(CROSSGAIT_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
+option(CROSSGAIT_WERROR "Treat compiler warnings as errors (CI)" OFF)
+option(CROSSGAIT_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "" FORCE)
+endif()
+
+find_package(Torch REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(yaml-cpp REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(CLI11 REQUIRED)
+# Debian's python3-torch is installed for /usr/bin/python3; a pyenv python first on PATH lacks it.
+set(CROSSGAIT_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with PyTorch, for the parity tests")
+
+# Warnings apply to our code only; dependency headers come in as SYSTEM includes.
+set(CROSSGAIT_WARNINGS -Wall -Wextra -Wpedantic -Wno-unused-parameter)
+if(CROSSGAIT_WERROR)
+  list(APPEND CROSSGAIT_WARNINGS -Werror)
+endif()
+if(CROSSGAIT_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# Presets are YAML files in presets/, embedded so the tool works from any directory.
+set(CROSSGAIT_PRESETS paper small)
+set(PRESET_SOURCE "${CMAKE_BINARY_DIR}/generated/crossgait/config/presets_data.cpp")
+set(PRESET_BODY "")
+foreach(preset IN LISTS CROSSGAIT_PRESETS)
+  file(READ "${CMAKE_SOURCE_DIR}/presets/${preset}.yaml" text)
+  string(APPEND PRESET_BODY "    {\"${preset}\", R\"__yaml__(${text})__yaml__\"},\n")
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/presets/${preset}.yaml")
+endforeach()
+configure_file(cmake/presets_data.cpp.in "${PRESET_SOURCE}" @ONLY)
+configure_file(cmake/version.h.in "${CMAKE_BINARY_DIR}/generated/crossgait/version.h" @ONLY)
+
+add_library(crossgait
+  crossgait/config/config.cpp
+  "${PRESET_SOURCE}"
+  crossgait/gait/dynamic_window.cpp
+  crossgait/models/state_dict_io.cpp
+  crossgait/models/pickle_reader.cpp
+  crossgait/models/vit_mae.cpp
+  crossgait/models/causal_cnn.cpp
+  crossgait/models/triplet_loss.cpp
+  crossgait/models/cross_attention_fusion.cpp
+  crossgait/models/mlp_fusion.cpp
+  crossgait/models/projection_head.cpp
+  crossgait/models/regressor.cpp
+  crossgait/models/supcon_loss.cpp
+  crossgait/models/vicreg_loss.cpp
+  crossgait/models/model_summary.cpp
+  crossgait/data/image_preprocess.cpp
+  crossgait/util/npy.cpp
+  crossgait/util/system_info.cpp
+)
+add_library(crossgait::crossgait ALIAS crossgait)
+target_include_directories(crossgait PUBLIC
+  "$<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}>"
+  "$<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/generated>")
+target_link_libraries(crossgait PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} yaml-cpp spdlog::spdlog ${CMAKE_DL_LIBS})
+target_include_directories(crossgait SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_compile_options(crossgait PRIVATE ${CROSSGAIT_WARNINGS})
+# One precompiled header serves the library, the tool, the tests and the benchmarks.
+target_precompile_headers(crossgait PRIVATE <torch/torch.h> <vector> <string> <memory>)
+
+add_executable(crossgait_cli
+  crossgait/cli/main.cpp
+  crossgait/cli/info_command.cpp
+  crossgait/cli/model_command.cpp
+  crossgait/cli/mae_command.cpp
+)
+set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
+target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait CLI11::CLI11)
+target_compile_options(crossgait_cli PRIVATE ${CROSSGAIT_WARNINGS})
+target_precompile_headers(crossgait_cli REUSE_FROM crossgait)
+
+if(CROSSGAIT_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_executable(crossgait_tests
+    crossgait/config/config_test.cpp
+    crossgait/gait/dynamic_window_test.cpp
+    crossgait/models/test_support.cpp
+    crossgait/models/state_dict_io_test.cpp
+    crossgait/models/vit_mae_test.cpp
+    crossgait/models/causal_cnn_test.cpp
+    crossgait/models/fusion_test.cpp
+    crossgait/models/losses_test.cpp
+    crossgait/data/image_preprocess_test.cpp
+    crossgait/util/npy_test.cpp
+    crossgait/cli/cli_test.cpp
+  )
+  target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait GTest::gtest GTest::gtest_main)
+  target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})
+  target_compile_definitions(crossgait_tests PRIVATE
+    CROSSGAIT_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+    CROSSGAIT_PYTHON="${CROSSGAIT_PYTHON}"
+    CROSSGAIT_CLI="$<TARGET_FILE:crossgait_cli>")
+  target_precompile_headers(crossgait_tests REUSE_FROM crossgait)
+  add_dependencies(crossgait_tests crossgait_cli)
+  include(GoogleTest)
+  gtest_discover_tests(crossgait_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endif()
+
+if(CROSSGAIT_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_executable(crossgait_bench_modules bench/modules_bench.cpp)
+  target_link_libraries(crossgait_bench_modules PRIVATE crossgait::crossgait benchmark::benchmark)
+  target_compile_options(crossgait_bench_modules PRIVATE ${CROSSGAIT_WARNINGS})
+  target_precompile_headers(crossgait_bench_modules REUSE_FROM crossgait)
+  set_target_properties(crossgait_bench_modules PROPERTIES RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
+endif()

@@ -1,0 +1,119 @@
+#!/usr/bin/python3
+"""The modules of bench/modules_bench.cpp in PyTorch eager, same sizes, batch 1, fp32,
+inference: median of 5 repetitions of timed loops, in milliseconds.
+
+usage: modules_bench.py CROSSGAIT_BINARY   (reads the presets through `crossgait config show`)
+"""
+import math
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+import yaml
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "crossgait", "models"))
+import reference_modules as ref  # noqa: E402
+
+
+class Attention(nn.Module):  # batched heads, as an efficient eager implementation would
+    def __init__(self, dq, dkv, heads, hd):
+        super().__init__()
+        self.h, self.hd = heads, hd
+        self.q = nn.Linear(dq, heads * hd)
+        self.k = nn.Linear(dkv, heads * hd)
+        self.v = nn.Linear(dkv, heads * hd)
+        self.o = nn.Linear(heads * hd, dq)
+
+    def forward(self, x, kv):
+        b, n, m = x.shape[0], x.shape[1], kv.shape[1]
+        q = self.q(x).view(b, n, self.h, self.hd).transpose(1, 2)
+        k = self.k(kv).view(b, m, self.h, self.hd).transpose(1, 2)
+        v = self.v(kv).view(b, m, self.h, self.hd).transpose(1, 2)
+        a = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(self.hd), -1) @ v
+        return self.o(a.transpose(1, 2).reshape(b, n, self.h * self.hd))
+
+
+class FusionBlock(nn.Module):
+    def __init__(self, d, dkv, f):
+        super().__init__()
+        self.attn = Attention(d, dkv, f["num_heads"], f["head_dim"])
+        self.n1, self.n2 = nn.LayerNorm(d), nn.LayerNorm(d)
+        self.f1, self.f2 = nn.Linear(d, f["ffn_dim"]), nn.Linear(f["ffn_dim"], d)
+
+    def forward(self, x, kv):
+        x = self.n1(x + self.attn(x, kv))
+        return self.n2(x + self.f2(F.relu(self.f1(x))))
+
+
+class Fusion(nn.Module):
+    def __init__(self, d, de, f):
+        super().__init__()
+        self.cross = FusionBlock(d, de, f)
+        self.blocks = nn.ModuleList([FusionBlock(d, d, f) for _ in range(f["num_self_attention"])])
+
+    def forward(self, z_ts, z_img):
+        x = self.cross(z_ts.unsqueeze(1), z_img)
+        for b in self.blocks:
+            x = b(x, x)
+        return x.squeeze(1)
+
+
+def median_ms(fn, min_time=0.2, reps=5):
+    for _ in range(3):
+        fn()
+    results = []
+    for _ in range(reps):
+        n, start = 0, time.perf_counter()
+        while True:
+            fn()
+            n += 1
+            elapsed = time.perf_counter() - start
+            if elapsed >= min_time:
+                break
+        results.append(elapsed / n * 1e3)
+    return statistics.median(results)
+
+
+def main():
+    binary = sys.argv[1]
+    for preset in ["paper", "small"]:
+        c = yaml.safe_load(subprocess.check_output([binary, "config", "show", "--preset", preset]))
+        v, t, f, r = c["vision"], c["ts"], c["fusion"], c["regressor"]
+        torch.manual_seed(0)
+        mae = ref.MAE(v["image_size"], v["patch_size"], v["embed_dim"], v["depth"], v["num_heads"],
+                      v["decoder_embed_dim"], 1, v["decoder_num_heads"], v["mlp_ratio"]).eval()
+        cnn = ref.CausalCNNEncoder(t["input_channels"], t["channels"], t["depth"],
+                                   t["reduced_size"], t["out_dim"], t["kernel_size"],
+                                   t["dilation_base"], t["leaky_relu_slope"]).eval()
+        d, de = t["out_dim"], v["embed_dim"]
+        fusion = Fusion(d, de, f).eval()
+        mlp = ref.RefMlpFusion(d, de, f["mlp_hidden"]).eval()
+        reg = ref.RefRegressor(d, r["hidden"]).eval()
+        L = (v["image_size"] // v["patch_size"]) ** 2
+        tokens = 1 + int(L * (1 - v["mask_ratio"]))
+        img = torch.randn(1, 3, v["image_size"], v["image_size"])
+        noise = torch.rand(1, L)
+        x = torch.randn(1, t["input_channels"], t["window"])
+        z_ts, z_img = torch.randn(1, d), torch.randn(1, tokens, de)
+        cases = [
+            ("VisionEncoder/masked", lambda: mae.forward_encoder(img, v["mask_ratio"], noise)),
+            ("VisionEncoder/unmasked", lambda: mae.forward_encoder(img, 0.0, noise)),
+            ("TimeSeriesEncoder", lambda: cnn(x)),
+            ("CrossAttentionFusion", lambda: fusion(z_ts, z_img)),
+            ("MlpFusion", lambda: mlp(z_ts, z_img)),
+            ("Regressor", lambda: reg(z_ts)),
+        ]
+        for threads in [1, 2]:
+            torch.set_num_threads(threads)
+            with torch.no_grad():
+                for name, fn in cases:
+                    print(f"{name}\t{preset}\t{threads}\t{median_ms(fn):.4f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,138 @@
+// The command-line tool end to end: info, model summary, mae encode against PyTorch.
+#include <gtest/gtest.h>
+
+#include <cstring>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "crossgait/models/test_support.h"
+#include "crossgait/util/npy.h"
+
+namespace crossgait {
+namespace {
+
+using testing::run_command;
+
+std::string cli() { return testing::cli_path().string(); }
+
+TEST(Cli, InfoShowsTheBlasBackendThreadsAndCpu) {
+  auto r = run_command(cli() + " info");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  // The set-up script makes OpenBLAS (OpenMP build) the libblas.so.3 that LibTorch loads.
+  EXPECT_NE(r.output.find("BLAS: OpenBLAS (OpenMP)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("threads: intra-op"), std::string::npos);
+  EXPECT_NE(r.output.find("CPU:"), std::string::npos);
+  EXPECT_NE(r.output.find("LibTorch 1."), std::string::npos);
+}
+
+TEST(Cli, ModelSummaryCountsTheViTB16EncoderExactly) {
+  auto r = run_command(cli() + " model summary --preset paper");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  // Hand count: patch embedding 590,592 + cls 768 + position 151,296 + 12 blocks x 7,087,872
+  // + final norm 1,536 = 85,798,656 (the timm ViT-B/16 trunk).
+  EXPECT_NE(r.output.find("85798656"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("gait regressor"), std::string::npos);
+  // 160*128+128 + 128*64+64 + 64*2+2 = 28,930.
+  EXPECT_NE(r.output.find("28930"), std::string::npos) << r.output;
+  auto small = run_command(cli() + " model summary --preset small");
+  ASSERT_EQ(small.exit_code, 0) << small.output;
+  EXPECT_EQ(small.output.find("85798656"), std::string::npos);
+}
+
+// Writes the reference's RGB image as a PNG (OpenCV wants BGR).
+std::filesystem::path write_png(const std::filesystem::path& npy) {
+  auto image = util::read_npy(npy);
+  cv::Mat rgb(static_cast<int>(image.shape[0]), static_cast<int>(image.shape[1]), CV_8UC3);
+  std::memcpy(rgb.data, image.data.data(), image.data.size());
+  cv::Mat bgr;
+  cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);
+  auto png = npy;
+  png.replace_extension(".png");
+  cv::imwrite(png.string(), bgr);
+  return png;
+}
+
+torch::Tensor tensor_of(const util::NpyArray& a) {
+  auto t = torch::empty(a.shape, torch::kFloat);
+  std::memcpy(t.data_ptr(), a.data.data(), a.data.size());
+  return t;
+}
+
+struct EncodeCase {
+  double mask_ratio;
+  int seed;
+};
+
+class MaeEncode : public ::testing::TestWithParam<EncodeCase> {};
+
+TEST_P(MaeEncode, WritesTheTokensPyTorchComputes) {
+  auto [ratio, seed] = GetParam();
+  auto dir = testing::make_temp_dir("encode");
+  auto ckpt = dir / "mae_tiny.pth";
+  testing::run_python(testing::source_dir() / "crossgait/models/reference_modules.py",
+                      {"encode", ckpt.string(), "--mask-ratio", std::to_string(ratio),
+                       "--mask-seed", std::to_string(seed)});
+  auto png = write_png(ckpt.string() + ".image.npy");
+  std::ofstream(dir / "tiny.yaml") << "vision: {image_size: 32, crop: 32, patch_size: 8, "
+                                      "embed_dim: 32, depth: 2, num_heads: 4, "
+                                      "decoder_embed_dim: 16, decoder_depth: 1, "
+                                      "decoder_num_heads: 2}\n";
+  auto out = dir / "tokens.npy";
+  auto r = run_command(cli() + " mae encode --config " + (dir / "tiny.yaml").string() +
+                       " --checkpoint " + ckpt.string() + " --image " + png.string() +
+                       " --mask-ratio " + std::to_string(ratio) + " --seed " +
+                       std::to_string(seed) + " --output " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  auto expected = tensor_of(util::read_npy(ckpt.string() + ".tokens.npy"));
+  auto actual = tensor_of(util::read_npy(out));
+  EXPECT_EQ(actual.size(0), ratio > 0 ? 1 + 4 : 1 + 16);
+  EXPECT_TENSOR_NEAR(actual, expected, 1e-5);
+}
+
+INSTANTIATE_TEST_SUITE_P(MaskRatios, MaeEncode,
+                         ::testing::Values(EncodeCase{0.75, 0}, EncodeCase{0.75, 3},
+                                           EncodeCase{0.0, 0}));
+
+TEST(MaeEncodeErrors, WrongArchitectureNamesTheKeyAndShapes) {
+  auto dir = testing::make_temp_dir("encode_err");
+  auto ckpt = dir / "mae_tiny.pth";
+  testing::run_python(testing::source_dir() / "crossgait/models/reference_modules.py",
+                      {"encode", ckpt.string()});
+  auto png = write_png(ckpt.string() + ".image.npy");
+  // The small preset expects a 192-wide ViT on 112 px: the 32-wide checkpoint must be refused.
+  auto r = run_command(cli() + " mae encode --preset small --checkpoint " + ckpt.string() +
+                       " --image " + png.string() + " --output " + (dir / "t.npy").string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("mae_tiny.pth"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("shape"), std::string::npos) << r.output;
+  EXPECT_FALSE(std::filesystem::exists(dir / "t.npy"));
+  // A corrupt image names the image.
+  std::ofstream(dir / "bad.png") << "garbage";
+  r = run_command(cli() + " mae encode --preset small --checkpoint " + ckpt.string() +
+                  " --image " + (dir / "bad.png").string() + " --output " +
+                  (dir / "t.npy").string());
+  EXPECT_NE(r.exit_code, 0);
+}
+
+// The public mae_pretrain_vit_base.pth layout at full size: an encoder-only ViT-B/16 state dict
+// (timm names) under 'model', encoded with --preset paper.
+TEST(MaeEncodePaper, LoadsAViTB16EncoderOnlyCheckpoint) {
+  auto dir = testing::make_temp_dir("encode_paper");
+  auto ckpt = dir / "mae_pretrain_vit_base.pth";
+  testing::run_python(testing::source_dir() / "crossgait/models/reference_modules.py",
+                      {"encode", ckpt.string(), "--img", "224", "--patch", "16", "--dim", "768",
+                       "--depth", "12", "--heads", "12", "--mask-seed", "5"});
+  auto png = write_png(ckpt.string() + ".image.npy");
+  auto out = dir / "tokens.npy";
+  auto r = run_command(cli() + " mae encode --preset paper --checkpoint " + ckpt.string() +
+                       " --image " + png.string() + " --mask-ratio 0.75 --seed 5 --output " +
+                       out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  auto actual = tensor_of(util::read_npy(out));
+  EXPECT_EQ(actual.sizes(), torch::IntArrayRef({50, 768}));
+  EXPECT_TENSOR_NEAR(actual, tensor_of(util::read_npy(ckpt.string() + ".tokens.npy")), 1e-5);
+}
+
+}  // namespace
+}  // namespace crossgait

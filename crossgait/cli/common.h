@@ -1,0 +1,28 @@
+// Shared pieces of the subcommands: choosing a config (--preset / --config).
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+#include <string>
+
+#include "crossgait/config/config.h"
+
+namespace crossgait::cli {
+
+struct ConfigChoice {
+  std::string preset = "paper";
+  std::string config_file;
+};
+
+// Adds --preset and --config to a subcommand.
+void add_config_options(CLI::App& command, ConfigChoice& choice);
+
+// The config a command runs with: --config FILE if given, else the preset.
+Config resolve_config(const ConfigChoice& choice);
+
+void add_info_command(CLI::App& app);
+void add_model_command(CLI::App& app);
+void add_config_command(CLI::App& app);
+void add_mae_command(CLI::App& app);
+
+}  // namespace crossgait::cli

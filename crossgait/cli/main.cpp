@@ -1,0 +1,41 @@
+// crossgait: the command-line tool. Each subcommand is a thin layer over libcrossgait.
+#include <spdlog/spdlog.h>
+
+#include <exception>
+
+#include "crossgait/cli/common.h"
+#include "crossgait/version.h"
+
+namespace crossgait::cli {
+
+void add_config_options(CLI::App& command, ConfigChoice& choice) {
+  command.add_option("--preset", choice.preset, "Built-in config: paper or small")
+      ->check(CLI::IsMember(preset_names()));
+  command.add_option("--config", choice.config_file, "YAML config file (overrides --preset)")
+      ->check(CLI::ExistingFile);
+}
+
+Config resolve_config(const ConfigChoice& choice) {
+  return choice.config_file.empty() ? load_preset(choice.preset) : load_config(choice.config_file);
+}
+
+}  // namespace crossgait::cli
+
+int main(int argc, char** argv) {
+  CLI::App app{"crossgait: terrain-aware gait adaptation for quadruped robots (CROSS-GAiT)"};
+  app.set_version_flag("--version", std::string(CROSSGAIT_VERSION));
+  app.require_subcommand(1);
+  crossgait::cli::add_info_command(app);
+  crossgait::cli::add_config_command(app);
+  crossgait::cli::add_model_command(app);
+  crossgait::cli::add_mae_command(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    spdlog::error("{}", e.what());
+    return 1;
+  }
+  return 0;
+}

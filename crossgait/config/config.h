@@ -1,0 +1,260 @@
+// The configuration tree: plain structs with defaults (the paper's numbers) and units.
+//
+// Every struct lists its fields once, in `visit`, with a description and the valid range; YAML
+// loading, saving and validation are all driven by that list (crossgait/config/yaml_visitor.h).
+#pragma once
+
+#include <filesystem>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace crossgait {
+
+// Bad configuration input: the message names the file and the key.
+class ConfigError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// Valid range of a numeric field (inclusive).
+struct Range {
+  double min;
+  double max;
+};
+
+// Vision encoder: MAE with a ViT backbone (He et al. 2022).
+struct VisionConfig {
+  int image_size = 224;           // px, encoder input side
+  int crop = 224;                 // px, bottom-centre square of the camera frame, resized to image_size
+  int patch_size = 16;            // px
+  int embed_dim = 768;            // d_e
+  int depth = 12;                 // encoder blocks
+  int num_heads = 12;             // encoder heads
+  double mlp_ratio = 4.0;         // hidden width / embed_dim in each block
+  int decoder_embed_dim = 512;    // MAE decoder width
+  int decoder_depth = 8;          // MAE decoder blocks
+  int decoder_num_heads = 16;     // MAE decoder heads
+  double mask_ratio = 0.75;       // fraction of patches masked (training and "paper" inference)
+  std::string mask_at_inference = "paper";  // "paper": mask mask_ratio (seeded); "none": all patches
+  bool norm_pix_loss = true;      // normalise each target patch by its mean/std (MAE pre-training)
+  double layer_norm_eps = 1e-6;   // as in MAE (timm default is 1e-5)
+
+  template <class V>
+  void visit(V& v) {
+    v("image_size", image_size, "encoder input side, px", Range{16, 1024});
+    v("crop", crop, "bottom-centre crop of the camera frame, px", Range{16, 4096});
+    v("patch_size", patch_size, "ViT patch side, px", Range{1, 64});
+    v("embed_dim", embed_dim, "d_e, encoder width", Range{8, 4096});
+    v("depth", depth, "encoder blocks", Range{1, 64});
+    v("num_heads", num_heads, "encoder attention heads", Range{1, 64});
+    v("mlp_ratio", mlp_ratio, "block MLP width / embed_dim", Range{0.25, 16});
+    v("decoder_embed_dim", decoder_embed_dim, "MAE decoder width", Range{8, 4096});
+    v("decoder_depth", decoder_depth, "MAE decoder blocks", Range{1, 64});
+    v("decoder_num_heads", decoder_num_heads, "MAE decoder heads", Range{1, 64});
+    v("mask_ratio", mask_ratio, "fraction of patches masked", Range{0, 0.99});
+    v("mask_at_inference", mask_at_inference, "masking when encoding for fusion",
+      std::vector<std::string>{"paper", "none"});
+    v("norm_pix_loss", norm_pix_loss, "normalise target patches in the MAE loss");
+    v("layer_norm_eps", layer_norm_eps, "LayerNorm epsilon", Range{1e-12, 1e-2});
+  }
+  int num_patches() const { return (image_size / patch_size) * (image_size / patch_size); }
+};
+
+// Time-series encoder: dilated causal CNN (Franceschi et al. 2019).
+struct TimeSeriesConfig {
+  int input_channels = 18;      // 6 IMU + 12 joint efforts
+  int window = 100;             // samples per window (4 s at 25 Hz)
+  double sample_rate_hz = 25;   // Hz
+  int channels = 40;            // channels of the causal blocks
+  int depth = 10;               // dilated blocks before the last one
+  int kernel_size = 3;
+  int dilation_base = 2;        // dilation of block i is dilation_base^i
+  int reduced_size = 320;       // channels of the last block, max-pooled over time
+  int out_dim = 160;            // d_m, Z_ts width
+  double leaky_relu_slope = 0.01;
+  int triplet_negatives = 10;   // K negatives per anchor in the triplet loss
+
+  template <class V>
+  void visit(V& v) {
+    v("input_channels", input_channels, "channels per sample", Range{1, 1024});
+    v("window", window, "samples per window", Range{2, 100000});
+    v("sample_rate_hz", sample_rate_hz, "resampling rate, Hz", Range{0.1, 10000});
+    v("channels", channels, "causal block channels", Range{1, 4096});
+    v("depth", depth, "dilated blocks before the last", Range{1, 32});
+    v("kernel_size", kernel_size, "convolution kernel", Range{1, 31});
+    v("dilation_base", dilation_base, "dilation growth per block", Range{1, 8});
+    v("reduced_size", reduced_size, "last block channels", Range{1, 4096});
+    v("out_dim", out_dim, "d_m, output width", Range{1, 4096});
+    v("leaky_relu_slope", leaky_relu_slope, "LeakyReLU negative slope", Range{0, 1});
+    v("triplet_negatives", triplet_negatives, "K negatives per anchor", Range{1, 1000});
+  }
+};
+
+// Fusion of Z_ts (query) with Z_img (keys/values), and the SupCon projection head.
+struct FusionConfig {
+  std::string variant = "cross_attention";  // "cross_attention" or "mlp" (the w-MLP ablation)
+  int num_heads = 4;            // n_h
+  int head_dim = 160;           // d_k = d_v, per head
+  int ffn_dim = 640;            // feed-forward hidden width
+  int num_self_attention = 7;   // N_sa chained self-attention blocks
+  double dropout = 0.1;
+  double layer_norm_eps = 1e-5;
+  int mlp_hidden = 512;         // hidden width of the concat-MLP fusion
+  int projection_hidden = 160;  // SupCon projection head hidden width
+  int projection_dim = 128;     // SupCon projection output width
+  double temperature = 0.05;    // SupCon tau
+  double base_temperature = 0.07;  // SupCon loss scale tau / base_tau (Khosla et al.)
+
+  template <class V>
+  void visit(V& v) {
+    v("variant", variant, "fusion architecture", std::vector<std::string>{"cross_attention", "mlp"});
+    v("num_heads", num_heads, "n_h, attention heads", Range{1, 64});
+    v("head_dim", head_dim, "d_k = d_v per head", Range{1, 4096});
+    v("ffn_dim", ffn_dim, "feed-forward hidden width", Range{1, 16384});
+    v("num_self_attention", num_self_attention, "N_sa self-attention blocks", Range{0, 64});
+    v("dropout", dropout, "dropout probability", Range{0, 0.9});
+    v("layer_norm_eps", layer_norm_eps, "LayerNorm epsilon", Range{1e-12, 1e-2});
+    v("mlp_hidden", mlp_hidden, "concat-MLP hidden width", Range{1, 16384});
+    v("projection_hidden", projection_hidden, "projection head hidden width", Range{1, 16384});
+    v("projection_dim", projection_dim, "projection head output width", Range{1, 4096});
+    v("temperature", temperature, "SupCon temperature tau", Range{1e-4, 10});
+    v("base_temperature", base_temperature, "SupCon base temperature", Range{1e-4, 10});
+  }
+};
+
+// MLP regressor from Z_comb to (step height, hip splay).
+struct RegressorConfig {
+  std::vector<int> hidden = {128, 64};  // hidden widths, ReLU between
+
+  template <class V>
+  void visit(V& v) {
+    v("hidden", hidden, "hidden layer widths", Range{1, 16384});
+  }
+};
+
+// Dynamic window applied to the regressor's output (paper appendix), metres.
+struct WindowConfig {
+  double step_height_min = 0.03;   // m
+  double step_height_max = 0.30;   // m
+  double hip_splay_min = 0.05;     // m
+  double hip_splay_max = 0.20;     // m
+  double max_step_height_change = 0.01;  // m per iteration
+  double max_hip_splay_change = 0.01;    // m per iteration
+  double start_step_height = -1;   // m; < 0: start from the first prediction
+  double start_hip_splay = -1;     // m; < 0: start from the first prediction
+
+  template <class V>
+  void visit(V& v) {
+    v("step_height_min", step_height_min, "m", Range{0, 2});
+    v("step_height_max", step_height_max, "m", Range{0, 2});
+    v("hip_splay_min", hip_splay_min, "m", Range{0, 2});
+    v("hip_splay_max", hip_splay_max, "m", Range{0, 2});
+    v("max_step_height_change", max_step_height_change, "m per iteration", Range{1e-6, 2});
+    v("max_hip_splay_change", max_hip_splay_change, "m per iteration", Range{1e-6, 2});
+    v("start_step_height", start_step_height, "m, negative: first prediction", Range{-1, 2});
+    v("start_hip_splay", start_hip_splay, "m, negative: first prediction", Range{-1, 2});
+  }
+};
+
+// Gait cost, paper eq. (6): exp(alpha w + beta a_z + gamma J), each term normalised.
+struct CostConfig {
+  double alpha = 1.0;  // angular velocity weight
+  double beta = 1.0;   // vertical acceleration weight
+  double gamma = 1.0;  // joint effort weight
+
+  template <class V>
+  void visit(V& v) {
+    v("alpha", alpha, "angular-velocity weight", Range{0, 100});
+    v("beta", beta, "vertical-acceleration weight", Range{0, 100});
+    v("gamma", gamma, "joint-effort weight", Range{0, 100});
+  }
+};
+
+// One training stage's optimisation settings (paper appendix table).
+struct StageConfig {
+  std::string optimizer = "adamw";  // "adam" or "adamw"
+  double lr = 1e-4;
+  int batch_size = 256;
+  int epochs = 10;
+  double weight_decay = 0.0;
+  int warmup_epochs = 0;            // linear warm-up, then cosine decay (MAE); 0: constant lr
+
+  template <class V>
+  void visit(V& v) {
+    v("optimizer", optimizer, "optimiser", std::vector<std::string>{"adam", "adamw"});
+    v("lr", lr, "learning rate", Range{0, 10});
+    v("batch_size", batch_size, "samples per step", Range{1, 1 << 20});
+    v("epochs", epochs, "passes over the training split", Range{0, 100000});
+    v("weight_decay", weight_decay, "decoupled weight decay", Range{0, 10});
+    v("warmup_epochs", warmup_epochs, "linear warm-up epochs", Range{0, 100000});
+  }
+};
+
+struct TrainConfig {
+  StageConfig mae{"adamw", 2.5e-4, 128, 400, 0.05, 40};
+  StageConfig ts{"adam", 1e-4, 256, 10, 0.0, 0};
+  StageConfig fusion{"adamw", 5e-5, 1024, 100, 0.01, 0};
+  StageConfig regressor{"adamw", 1e-4, 1024, 5, 0.01, 0};
+  int seed = 0;
+  std::string device = "cpu";  // "cpu" or "cuda"
+  int threads = 2;             // intra-op threads
+
+  template <class V>
+  void visit(V& v) {
+    v("mae", mae);
+    v("ts", ts);
+    v("fusion", fusion);
+    v("regressor", regressor);
+    v("seed", seed, "random seed", Range{0, 2147483647});
+    v("device", device, "compute device", std::vector<std::string>{"cpu", "cuda"});
+    v("threads", threads, "intra-op threads", Range{1, 256});
+  }
+};
+
+struct Config {
+  VisionConfig vision;
+  TimeSeriesConfig ts;
+  FusionConfig fusion;
+  RegressorConfig regressor;
+  WindowConfig window;
+  CostConfig cost;
+  TrainConfig train;
+
+  template <class V>
+  void visit(V& v) {
+    v("vision", vision);
+    v("ts", ts);
+    v("fusion", fusion);
+    v("regressor", regressor);
+    v("window", window);
+    v("cost", cost);
+    v("train", train);
+  }
+};
+
+// Names of the presets shipped with the project ("paper", "small").
+std::vector<std::string> preset_names();
+
+// The preset's YAML text, or ConfigError listing the presets.
+const std::string& preset_yaml(const std::string& name);
+
+// A preset's config: the defaults overlaid with presets/<name>.yaml.
+Config load_preset(const std::string& name);
+
+// Defaults overlaid with a YAML file; unknown keys and out-of-range values are errors.
+Config load_config(const std::filesystem::path& file);
+
+// Defaults overlaid with YAML text; `source` names it in messages.
+Config parse_config(const std::string& yaml_text, const std::string& source);
+
+// The whole config as YAML (every field, with units as comments where known).
+std::string to_yaml(const Config& config);
+
+// Writes to_yaml(config) atomically (temporary file, then rename).
+void save_config(const Config& config, const std::filesystem::path& file);
+
+// Cross-field checks (patch divides image, heads divide width, min <= max); throws ConfigError.
+void validate(const Config& config, const std::string& source);
+
+}  // namespace crossgait

@@ -1,0 +1,90 @@
+#include "crossgait/models/test_support.h"
+
+#include <array>
+#include <atomic>
+#include <cstdio>
+#include <stdexcept>
+#include <unistd.h>
+
+namespace crossgait::testing {
+
+std::filesystem::path source_dir() { return CROSSGAIT_SOURCE_DIR; }
+
+std::filesystem::path cli_path() { return CROSSGAIT_CLI; }
+
+std::filesystem::path make_temp_dir(const std::string& name) {
+  static std::atomic<int> counter{0};
+  auto dir = std::filesystem::temp_directory_path() /
+             ("crossgait_test_" + name + "_" + std::to_string(::getpid()) + "_" +
+              std::to_string(counter++));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+static std::string shell_quote(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) {
+    if (c == '\'') {
+      out += "'\\''";
+    } else {
+      out += c;
+    }
+  }
+  return out + "'";
+}
+
+CommandResult run_command(const std::string& command) {
+  CommandResult result;
+  FILE* pipe = ::popen((command + " 2>&1").c_str(), "r");
+  if (pipe == nullptr) throw std::runtime_error("popen failed for: " + command);
+  std::array<char, 4096> buffer{};
+  size_t n = 0;
+  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) result.output.append(buffer.data(), n);
+  int status = ::pclose(pipe);
+  result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return result;
+}
+
+std::string run_python(const std::filesystem::path& script, const std::vector<std::string>& args) {
+  std::string command = shell_quote(CROSSGAIT_PYTHON) + " " + shell_quote(script.string());
+  for (const auto& a : args) command += " " + shell_quote(a);
+  auto result = run_command(command);
+  if (result.exit_code != 0) {
+    throw std::runtime_error("Python reference failed (" + command + "):\n" + result.output);
+  }
+  return result.output;
+}
+
+double relative_error(const torch::Tensor& actual, const torch::Tensor& expected) {
+  auto a = actual.detach().to(torch::kDouble);
+  auto e = expected.detach().to(torch::kDouble);
+  if (a.sizes() != e.sizes()) return std::numeric_limits<double>::infinity();
+  double denom = e.norm().item<double>();
+  double diff = (a - e).norm().item<double>();
+  return denom > 0 ? diff / denom : diff;
+}
+
+}  // namespace crossgait::testing
+
+namespace crossgait::testing {
+
+const torch::Tensor& Reference::at(const std::string& key) const {
+  auto it = io.find(key);
+  if (it == io.end()) throw std::runtime_error("reference " + file.string() + " has no '" + key + "'");
+  return it->second;
+}
+
+Reference make_reference(const std::string& what, const std::vector<std::string>& args) {
+  auto dir = make_temp_dir("ref_" + what);
+  Reference ref;
+  ref.file = dir / (what + ".pt");
+  std::vector<std::string> all = {what, ref.file.string()};
+  all.insert(all.end(), args.begin(), args.end());
+  run_python(source_dir() / "crossgait/models/reference_modules.py", all);
+  ref.model = models::read_state_dict(ref.file, "model");
+  for (auto& [name, tensor] : models::read_state_dict(ref.file, "io")) ref.io[name] = tensor;
+  return ref;
+}
+
+}  // namespace crossgait::testing

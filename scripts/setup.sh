@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Installs every dependency of crossgait by Debian package name, makes OpenBLAS (OpenMP build)
+# the BLAS that LibTorch uses, and builds into build/. Safe to run again: it only installs what
+# is missing and rebuilds what changed.
+#
+#   scripts/setup.sh            # Release-with-debug-info build in build/
+#   CROSSGAIT_WERROR=ON scripts/setup.sh   # warnings as errors (CI)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+PACKAGES=(
+  build-essential cmake ninja-build pkg-config git
+  libtorch-dev libopenblas0-openmp          # LibTorch on OpenBLAS, not the reference BLAS
+  python3-torch python3-numpy python3-yaml  # the PyTorch reference of the tests and benchmarks
+  libopencv-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libcli11-dev
+  libgtest-dev libgmock-dev libbenchmark-dev
+)
+
+as_root() { if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi; }
+
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "== installing: ${missing[*]}"
+  as_root apt-get update -q
+  as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends "${missing[@]}"
+fi
+
+# Debian may leave the reference BLAS selected (about 50x slower): select OpenBLAS's OpenMP build.
+arch=$(dpkg-architecture -qDEB_HOST_MULTIARCH 2>/dev/null || echo x86_64-linux-gnu)
+for lib in libblas.so.3 liblapack.so.3; do
+  target=/usr/lib/$arch/openblas-openmp/$lib
+  if [ -e "$target" ]; then as_root update-alternatives --set "$lib-$arch" "$target" >/dev/null; fi
+done
+
+echo "== configuring and building (build/)"
+cmake -S . -B build -G Ninja \
+  -DCMAKE_BUILD_TYPE="${CMAKE_BUILD_TYPE:-RelWithDebInfo}" \
+  -DCROSSGAIT_WERROR="${CROSSGAIT_WERROR:-OFF}" >/dev/null
+# Each LibTorch translation unit needs about 1 GB of memory to compile: two jobs fit anywhere.
+cmake --build build -j "${CROSSGAIT_JOBS:-2}"
+echo "== built: build/bin/crossgait"
