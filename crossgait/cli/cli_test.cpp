@@ -33,8 +33,8 @@ TEST(Cli, ModelSummaryCountsTheViTB16EncoderExactly) {
   // + final norm 1,536 = 85,798,656 (the timm ViT-B/16 trunk).
   EXPECT_NE(r.output.find("85798656"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("gait regressor"), std::string::npos);
-  // 160*128+128 + 128*64+64 + 64*2+2 = 28,930.
-  EXPECT_NE(r.output.find("28930"), std::string::npos) << r.output;
+  // 160*128+128 + 128*64+64 + 64*2+2 = 20,608 + 8,256 + 130 = 28,994.
+  EXPECT_NE(r.output.find("28994"), std::string::npos) << r.output;
   auto small = run_command(cli() + " model summary --preset small");
   ASSERT_EQ(small.exit_code, 0) << small.output;
   EXPECT_EQ(small.output.find("85798656"), std::string::npos);

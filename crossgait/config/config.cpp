@@ -6,6 +6,7 @@
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <unistd.h>
@@ -57,8 +58,9 @@ class YamlReader {
 
   template <class T>
   void operator()(const char* key, T& value, const char* what, Range range) {
-    auto child = find(key);
-    if (!child) return;
+    auto found = find(key);
+    if (!found) return;
+    const YAML::Node child = *found;
     T parsed{};
     try {
       parsed = child.template as<T>();
@@ -76,8 +78,9 @@ class YamlReader {
   }
 
   void operator()(const char* key, std::vector<int>& value, const char* what, Range range) {
-    auto child = find(key);
-    if (!child) return;
+    auto found = find(key);
+    if (!found) return;
+    const YAML::Node child = *found;
     if (!child.IsSequence()) {
       throw ConfigError(where(source_, child) + ": '" + full(key) + "' (" + what +
                         ") must be a list of integers");
@@ -101,8 +104,9 @@ class YamlReader {
   }
 
   void operator()(const char* key, bool& value, const char* what) {
-    auto child = find(key);
-    if (!child) return;
+    auto found = find(key);
+    if (!found) return;
+    const YAML::Node child = *found;
     try {
       value = child.as<bool>();
     } catch (const YAML::Exception&) {
@@ -113,8 +117,9 @@ class YamlReader {
 
   void operator()(const char* key, std::string& value, const char* what,
                   const std::vector<std::string>& choices) {
-    auto child = find(key);
-    if (!child) return;
+    auto found = find(key);
+    if (!found) return;
+    const YAML::Node child = *found;
     auto text = child.IsScalar() ? child.as<std::string>() : std::string("<not a string>");
     if (std::find(choices.begin(), choices.end(), text) == choices.end()) {
       std::string list;
@@ -127,8 +132,9 @@ class YamlReader {
 
   template <class Struct>
   void operator()(const char* key, Struct& value) {
-    auto child = find(key);
-    if (!child) return;
+    auto found = find(key);
+    if (!found) return;
+    const YAML::Node child = *found;
     YamlReader nested(child, source_, full(key));
     value.visit(nested);
     nested.reject_unknown();
@@ -156,11 +162,13 @@ class YamlReader {
   }
 
  private:
-  YAML::Node find(const char* key) {
+  // The value under `key`, or nothing when the key is absent or null (keep the default).
+  std::optional<YAML::Node> find(const char* key) {
     known_.insert(key);
-    if (!node_ || !node_.IsMap()) return YAML::Node();
-    auto child = node_[key];
-    if (!child || child.IsNull()) return YAML::Node();
+    if (!node_ || !node_.IsMap()) return std::nullopt;
+    const YAML::Node& map = node_;  // const: operator[] on a mutable node inserts the key
+    auto child = map[key];
+    if (!child || child.IsNull()) return std::nullopt;
     return child;
   }
   std::string full(const char* key) const { return path_.empty() ? key : path_ + "." + key; }

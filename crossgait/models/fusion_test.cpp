@@ -61,7 +61,15 @@ TEST(FusionParity, EveryModuleAndInputGradientMatchesPyTorch) {
   for (auto& [name, module] : parts) {
     for (const auto& item : module->named_parameters()) {
       SCOPED_TRACE(name + "." + item.key());
-      EXPECT_TENSOR_NEAR(item.value().grad(), ref.at("grad." + name + "." + item.key()), 1e-5);
+      const auto& expected = ref.at("grad." + name + "." + item.key());
+      if (item.key().find("k_proj.bias") != std::string::npos) {
+        // A key bias adds the same q.b to every logit, which softmax ignores: its gradient is
+        // exactly zero, so both sides hold rounding noise only.
+        EXPECT_LT(item.value().grad().norm().item<double>(), 1e-5);
+        EXPECT_LT(expected.norm().item<double>(), 1e-5);
+        continue;
+      }
+      EXPECT_TENSOR_NEAR(item.value().grad(), expected, 1e-5);
     }
   }
 }

@@ -59,7 +59,8 @@ torch::Tensor sincos_pos_embed_2d(int dim, int grid, bool cls_token) {
   auto omega = torch::arange(quarter, torch::kDouble) / quarter;
   omega = 1.0 / torch::pow(10000.0, omega);
   auto idx = torch::arange(grid * grid, torch::kLong);
-  auto col = (idx % grid).to(torch::kDouble), row = (idx / grid).to(torch::kDouble);
+  auto col = idx.remainder(grid).to(torch::kDouble);
+  auto row = torch::div(idx, grid, "floor").to(torch::kDouble);  // '/' on integers is true division
   auto col_out = torch::outer(col, omega), row_out = torch::outer(row, omega);
   auto embed = torch::cat({col_out.sin(), col_out.cos(), row_out.sin(), row_out.cos()}, 1);
   if (cls_token) embed = torch::cat({torch::zeros({1, dim}, torch::kDouble), embed}, 0);
