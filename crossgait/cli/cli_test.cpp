@@ -53,12 +53,6 @@ std::filesystem::path write_png(const std::filesystem::path& npy) {
   return png;
 }
 
-torch::Tensor tensor_of(const util::NpyArray& a) {
-  auto t = torch::empty(a.shape, torch::kFloat);
-  std::memcpy(t.data_ptr(), a.data.data(), a.data.size());
-  return t;
-}
-
 struct EncodeCase {
   double mask_ratio;
   int seed;
@@ -84,8 +78,8 @@ TEST_P(MaeEncode, WritesTheTokensPyTorchComputes) {
                        " --mask-ratio " + std::to_string(ratio) + " --seed " +
                        std::to_string(seed) + " --output " + out.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  auto expected = tensor_of(util::read_npy(ckpt.string() + ".tokens.npy"));
-  auto actual = tensor_of(util::read_npy(out));
+  auto expected = testing::read_npy_tensor(ckpt.string() + ".tokens.npy");
+  auto actual = testing::read_npy_tensor(out);
   EXPECT_EQ(actual.size(0), ratio > 0 ? 1 + 4 : 1 + 16);
   EXPECT_TENSOR_NEAR(actual, expected, 1e-5);
 }
@@ -129,9 +123,9 @@ TEST(MaeEncodePaper, LoadsAViTB16EncoderOnlyCheckpoint) {
                        " --image " + png.string() + " --mask-ratio 0.75 --seed 5 --output " +
                        out.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  auto actual = tensor_of(util::read_npy(out));
+  auto actual = testing::read_npy_tensor(out);
   EXPECT_EQ(actual.sizes(), torch::IntArrayRef({50, 768}));
-  EXPECT_TENSOR_NEAR(actual, tensor_of(util::read_npy(ckpt.string() + ".tokens.npy")), 1e-5);
+  EXPECT_TENSOR_NEAR(actual, testing::read_npy_tensor(ckpt.string() + ".tokens.npy"), 1e-5);
 }
 
 }  // namespace

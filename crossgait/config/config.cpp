@@ -262,6 +262,7 @@ Config load_config(const std::filesystem::path& file) {
 
 std::string to_yaml(const Config& config) {
   YAML::Emitter out;
+  out.SetDoublePrecision(12);  // 1e-06, not 9.9999999999999995e-07
   out << YAML::BeginMap;
   YamlWriter writer(out);
   const_cast<Config&>(config).visit(writer);  // the writer only reads

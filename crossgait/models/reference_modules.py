@@ -8,7 +8,7 @@ Written independently of the C++ code: attention goes through PyTorch's own
 F.multi_head_attention_forward or an explicit per-head loop, causal convolutions through
 symmetric padding and a chomp, as the reference code does.
 
-usage: reference_modules.py {vit,cnn,fusion,losses,encode} OUT.pt [options]
+usage: reference_modules.py {vit,cnn,fusion,losses,encode,check-ours} OUT.pt [options]
 """
 import argparse
 import collections
@@ -499,9 +499,26 @@ def make_encode(args):
     np.save(args.out + ".tokens.npy", tokens.numpy())
 
 
+def check_ours(args):
+    """Loads weights that crossgait wrote (strictly, into the reference MAE) and encodes the
+    images it wrote: proves our files have the public layout."""
+    m = MAE(args.img, args.patch, args.dim, args.depth, args.heads, args.ddim, args.ddepth,
+            args.dheads)
+    ckpt = torch.load(args.out)
+    assert isinstance(ckpt["model"], collections.OrderedDict), type(ckpt["model"])
+    m.load_state_dict(ckpt["model"], strict=True)
+    m.eval()
+    io = torch.load(args.out + ".io")["io"]
+    with torch.no_grad():
+        latent = m.forward_encoder(io["imgs"], 0.75, io["noise"])[0]
+        pred = m.forward_decoder(latent, m.forward_encoder(io["imgs"], 0.75, io["noise"])[2])
+    np.save(args.out + ".latent.npy", latent.numpy())
+    np.save(args.out + ".pred.npy", pred.numpy())
+
+
 if __name__ == "__main__":
     p = argparse.ArgumentParser()
-    p.add_argument("what", choices=["vit", "cnn", "fusion", "losses", "encode"])
+    p.add_argument("what", choices=["vit", "cnn", "fusion", "losses", "encode", "check-ours"])
     p.add_argument("out")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--img", type=int, default=32)
@@ -516,4 +533,4 @@ if __name__ == "__main__":
     p.add_argument("--mask-seed", type=int, default=0)
     a = p.parse_args()
     {"vit": make_vit, "cnn": make_cnn, "fusion": make_fusion, "losses": make_losses,
-     "encode": make_encode}[a.what](a)
+     "encode": make_encode, "check-ours": check_ours}[a.what](a)

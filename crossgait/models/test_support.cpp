@@ -1,6 +1,9 @@
 #include "crossgait/models/test_support.h"
 
+#include "crossgait/util/npy.h"
+
 #include <array>
+#include <cstring>
 #include <atomic>
 #include <cstdio>
 #include <stdexcept>
@@ -54,6 +57,14 @@ std::string run_python(const std::filesystem::path& script, const std::vector<st
     throw std::runtime_error("Python reference failed (" + command + "):\n" + result.output);
   }
   return result.output;
+}
+
+torch::Tensor read_npy_tensor(const std::filesystem::path& file) {
+  auto a = util::read_npy(file);
+  if (a.descr != "<f4") throw std::runtime_error(file.string() + ": expected float32");
+  auto t = torch::empty(a.shape, torch::kFloat);
+  std::memcpy(t.data_ptr(), a.data.data(), a.data.size());
+  return t;
 }
 
 double relative_error(const torch::Tensor& actual, const torch::Tensor& expected) {

@@ -30,6 +30,9 @@ struct CommandResult {
 };
 CommandResult run_command(const std::string& command);
 
+// A float32 .npy file as a tensor.
+torch::Tensor read_npy_tensor(const std::filesystem::path& file);
+
 // ||actual - expected|| / ||expected|| (Frobenius), computed in double.
 double relative_error(const torch::Tensor& actual, const torch::Tensor& expected);
 

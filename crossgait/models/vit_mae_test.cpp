@@ -6,6 +6,7 @@
 #include "crossgait/models/state_dict_io.h"
 #include "crossgait/models/test_support.h"
 
+
 namespace crossgait::models {
 namespace {
 
@@ -92,6 +93,25 @@ TEST_F(VitMaeParity, PatchifyAndPositionEmbeddingMatchMae) {
   EXPECT_TRUE(patchify(ref_->at("imgs"), 8).equal(ref_->at("patches")));
   EXPECT_TRUE(unpatchify(patchify(ref_->at("imgs"), 8), 8).equal(ref_->at("imgs")));
   EXPECT_TENSOR_NEAR(sincos_pos_embed_2d(64, 8, true), ref_->at("pos_embed_64_8"), 1e-6);
+}
+
+TEST(MaskedAutoencoder, WritesWeightsPythonLoadsStrictlyIntoTheReferenceMae) {
+  torch::manual_seed(4);
+  MaskedAutoencoderViT mae(tiny_vision());
+  mae->eval();
+  auto dir = testing::make_temp_dir("mae_out");
+  auto file = dir / "ours.pth";
+  write_state_dict(file, module_state_dict(*mae));
+  auto imgs = torch::randn({2, 3, 32, 32});
+  auto noise = torch::rand({2, 16});
+  write_state_dict(file.string() + ".io", {{"imgs", imgs}, {"noise", noise}}, "io");
+  testing::run_python(testing::source_dir() / "crossgait/models/reference_modules.py",
+                      {"check-ours", file.string()});
+  torch::NoGradGuard no_grad;
+  auto out = mae->encode(imgs, 0.75, noise);
+  EXPECT_TENSOR_NEAR(out.tokens, testing::read_npy_tensor(file.string() + ".latent.npy"), 1e-5);
+  EXPECT_TENSOR_NEAR(mae->decode(out.tokens, out.ids_restore),
+                     testing::read_npy_tensor(file.string() + ".pred.npy"), 1e-5);
 }
 
 TEST(RandomMasking, KeepsTheDefinedCountAndRestoresOrder) {
