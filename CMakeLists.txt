@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.22)
-project(crossgait VERSION 0.1.0 LANGUAGES CXX)
+project(crossgait VERSION 0.1.0 LANGUAGES C CXX)  # C: FindHDF5 probes with a C compiler
 
 option(CROSSGAIT_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(CROSSGAIT_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
@@ -19,6 +19,20 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(yaml-cpp REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C CXX)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
+pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
+# ROS 1 from Debian: `pkg-config rosbag` resolves to ROS 2's pluginlib there, so the rosbag
+# storage library and what its headers include are found by name.
+find_path(ROSBAG_INCLUDE_DIR rosbag/bag.h REQUIRED)
+set(ROS1_INCLUDE_DIRS ${ROSBAG_INCLUDE_DIR} /usr/include/pluginlib /usr/include/class_loader
+    /usr/include/rcpputils /usr/include/rcutils /usr/include/ament_index_cpp)
+foreach(lib rosbag_storage roslz4 roscpp_serialization rostime cpp_common console_bridge
+            boost_filesystem)
+  find_library(ROS1_LIB_${lib} ${lib} REQUIRED)
+  list(APPEND ROS1_LIBRARIES ${ROS1_LIB_${lib}})
+endforeach()
 # Debian's python3-torch is installed for /usr/bin/python3; a pyenv python first on PATH lacks it.
 set(CROSSGAIT_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with PyTorch, for the parity tests")
 
@@ -61,6 +75,16 @@ add_library(crossgait
   crossgait/models/vicreg_loss.cpp
   crossgait/models/model_summary.cpp
   crossgait/data/image_preprocess.cpp
+  crossgait/data/image_crop.cpp
+  crossgait/data/recording.cpp
+  crossgait/data/ros1_bag_reader.cpp
+  crossgait/data/ros1_bag_writer.cpp
+  crossgait/data/mcap_reader.cpp
+  crossgait/data/manifest.cpp
+  crossgait/data/synchroniser.cpp
+  crossgait/data/dataset.cpp
+  crossgait/data/importer.cpp
+  crossgait/gait/gait_cost.cpp
   crossgait/util/npy.cpp
   crossgait/util/system_info.cpp
 )
@@ -68,17 +92,28 @@ add_library(crossgait::crossgait ALIAS crossgait)
 target_include_directories(crossgait PUBLIC
   "$<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}>"
   "$<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/generated>")
-target_link_libraries(crossgait PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} yaml-cpp spdlog::spdlog ${CMAKE_DL_LIBS})
-target_include_directories(crossgait SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(crossgait PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} yaml-cpp spdlog::spdlog
+  ${HDF5_LIBRARIES} PkgConfig::ZSTD PkgConfig::LZ4 ${ROS1_LIBRARIES} ${CMAKE_DL_LIBS})
+target_include_directories(crossgait SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS}
+  ${ROS1_INCLUDE_DIRS})
 target_compile_options(crossgait PRIVATE ${CROSSGAIT_WARNINGS})
 # One precompiled header serves the library, the tool, the tests and the benchmarks.
 target_precompile_headers(crossgait PRIVATE <torch/torch.h> <vector> <string> <memory>)
+# Sources that do not use LibTorch compile faster without its header.
+set_source_files_properties(
+  crossgait/config/config.cpp crossgait/gait/dynamic_window.cpp crossgait/gait/gait_cost.cpp
+  crossgait/data/image_crop.cpp crossgait/data/recording.cpp crossgait/data/ros1_bag_reader.cpp
+  crossgait/data/ros1_bag_writer.cpp crossgait/data/mcap_reader.cpp crossgait/data/manifest.cpp
+  crossgait/data/synchroniser.cpp crossgait/data/dataset.cpp crossgait/data/importer.cpp
+  crossgait/util/npy.cpp
+  PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 add_executable(crossgait_cli
   crossgait/cli/main.cpp
   crossgait/cli/info_command.cpp
   crossgait/cli/model_command.cpp
   crossgait/cli/mae_command.cpp
+  crossgait/cli/data_command.cpp
 )
 set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
 target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait CLI11::CLI11)
@@ -98,6 +133,12 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/models/fusion_test.cpp
     crossgait/models/losses_test.cpp
     crossgait/data/image_preprocess_test.cpp
+    crossgait/data/manifest_test.cpp
+    crossgait/data/synchroniser_test.cpp
+    crossgait/data/mcap_reader_test.cpp
+    crossgait/data/ros1_bag_test.cpp
+    crossgait/data/importer_test.cpp
+    crossgait/gait/gait_cost_test.cpp
     crossgait/util/npy_test.cpp
     crossgait/cli/cli_test.cpp
   )

@@ -14,7 +14,12 @@ PACKAGES=(
   python3-torch python3-numpy python3-yaml  # the PyTorch reference of the tests and benchmarks
   libopencv-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  libhdf5-dev python3-h5py                  # datasets (h5py: the tests' independent reader/writer)
+  libzstd-dev liblz4-dev                    # MCAP chunk compression
+  librosbag-dev libroscpp-dev libsensor-msgs-dev libstd-msgs-dev libgeometry-msgs-dev
+  ros-core python3-rosbag python3-sensor-msgs  # ROS 1 bags (python3-rosbag: the tests' reader)
 )
+command -v node >/dev/null && command -v npm >/dev/null || PACKAGES+=(nodejs npm)  # MCAP test writer
 
 as_root() { if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi; }
 
@@ -34,6 +39,13 @@ for lib in libblas.so.3 liblapack.so.3; do
   target=/usr/lib/$arch/openblas-openmp/$lib
   if [ -e "$target" ]; then as_root update-alternatives --set "$lib-$arch" "$target" >/dev/null; fi
 done
+
+# The tests' independent MCAP writer (@mcap/core and friends from the npm registry, versions locked).
+if [ ! -d crossgait/data/testdata/mcap_writer/node_modules ] || \
+   [ crossgait/data/testdata/mcap_writer/package-lock.json -nt crossgait/data/testdata/mcap_writer/node_modules ]; then
+  echo "== installing the MCAP test writer (npm ci)"
+  npm ci --prefix crossgait/data/testdata/mcap_writer --no-audit --no-fund >/dev/null
+fi
 
 echo "== configuring and building (build/)"
 cmake -S . -B build -G Ninja \

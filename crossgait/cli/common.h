@@ -23,6 +23,7 @@ Config resolve_config(const ConfigChoice& choice);
 void add_info_command(CLI::App& app);
 void add_model_command(CLI::App& app);
 void add_config_command(CLI::App& app);
+void add_data_commands(CLI::App& app);
 void add_mae_command(CLI::App& app);
 
 }  // namespace crossgait::cli

@@ -5,24 +5,10 @@
 #include <opencv2/core.hpp>
 #include <torch/torch.h>
 
-#include <filesystem>
-#include <stdexcept>
-
 #include "crossgait/config/config.h"
+#include "crossgait/data/image_crop.h"
 
 namespace crossgait::data {
-
-class ImageError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-// Reads an image file as 8-bit RGB (grey images are expanded); ImageError naming the file if it
-// cannot be decoded.
-cv::Mat load_rgb_image(const std::filesystem::path& file);
-
-// The bottom-centre crop x crop square; ImageError if the image is smaller than that.
-cv::Mat bottom_centre_crop(const cv::Mat& rgb, int crop, const std::string& source);
 
 // An RGB uint8 square -> float [3, image_size, image_size], ImageNet-normalised.
 torch::Tensor to_encoder_input(const cv::Mat& rgb_square, int image_size);

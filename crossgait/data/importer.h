@@ -1,0 +1,54 @@
+// Robot recordings (manifest) in, training dataset out: resampling, windowing, image crops,
+// per-recording reports, normalisation statistics and the gait-cost labels.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "crossgait/config/config.h"
+#include "crossgait/data/dataset.h"
+#include "crossgait/data/manifest.h"
+#include "crossgait/data/synchroniser.h"
+
+namespace crossgait::data {
+
+struct ImportProgress {
+  size_t recording = 0, recordings = 0;  // current (0-based) and total
+  std::string file;
+  uint64_t frames = 0, windows = 0;      // so far, this recording
+  uint64_t total_windows = 0;            // so far, all recordings
+};
+
+struct RecordingReport {
+  std::string file, terrain;
+  Split split = Split::kTrain;
+  uint64_t frames = 0;                // camera frames in the time range
+  uint64_t windows = 0;               // frames with a full proprioceptive window
+  uint64_t frames_without_window = 0;  // too early (< 4 s of data) or across a gap
+  uint64_t frames_outside_range = 0;
+  SyncReport sync;
+  std::string summary() const;
+};
+
+struct ImportReport {
+  std::vector<RecordingReport> recordings;
+  uint64_t windows = 0;
+  uint64_t bytes_read = 0;
+  double seconds = 0;
+  gait::LabelTable labels;
+};
+
+struct ImportOptions {
+  Config config;  // vision.crop, ts.{sample_rate_hz, window, input_channels}, cost, train.seed
+  std::function<void(const ImportProgress&)> on_progress;  // called every few frames
+};
+
+// Imports every recording of the manifest into `out` (written atomically). A recording that
+// gives no window, a topic that is missing or a channel count that differs from
+// ts.input_channels is a RecordingError naming the recording.
+ImportReport import_dataset(const Manifest& manifest, const std::filesystem::path& out,
+                            const ImportOptions& options);
+
+}  // namespace crossgait::data

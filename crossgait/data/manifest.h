@@ -1,0 +1,54 @@
+// The recording manifest: which files hold which terrain walked with which gait.
+//
+//   defaults:                       # optional, applies to every recording
+//     topics: {camera: /camera/image_raw, imu: /imu, joints: /joint_states}
+//   recordings:
+//     - file: bags/grass_030_009.bag   # relative to the manifest's folder
+//       terrain: grass
+//       gait: {step_height: 0.03, hip_splay: 0.09}   # metres
+//       time_range: [5.0, 65.0]        # optional, s from the recording's first message
+//       split: test                    # optional: train | val | test (else assigned)
+//       topics: {camera: /front/image} # optional override of the defaults
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "crossgait/data/recording.h"
+#include "crossgait/gait/dynamic_window.h"
+
+namespace crossgait::data {
+
+enum class Split { kTrain = 0, kVal = 1, kTest = 2 };
+const char* split_name(Split split);
+
+struct RecordingEntry {
+  std::filesystem::path file;  // absolute (resolved against the manifest's folder)
+  std::string terrain;
+  gait::GaitParameters gait;   // m
+  std::optional<std::pair<double, double>> time_range;  // s from the first message
+  std::optional<Split> split;
+  TopicNames topics;
+};
+
+struct Manifest {
+  std::filesystem::path source;  // the manifest file
+  std::string text;              // its YAML, stored in the dataset for provenance
+  std::vector<RecordingEntry> recordings;
+  // Terrain names in order of first appearance: the class indices.
+  std::vector<std::string> terrains() const;
+};
+
+// Loads and checks a manifest: unknown keys, missing fields and files that do not exist are a
+// RecordingError naming the manifest, the recording (index and file) and the field.
+Manifest load_manifest(const std::filesystem::path& file);
+
+// Assigns train/val/test to recordings without an explicit split, per terrain, so that each
+// terrain with >= 3 recordings has at least one validation and one test recording
+// (fractions 0.7 / 0.15 / 0.15, deterministic for a seed). Splits are by recording, never by
+// window: windows of one recording overlap and would leak.
+std::vector<Split> assign_splits(const Manifest& manifest, unsigned seed = 0);
+
+}  // namespace crossgait::data

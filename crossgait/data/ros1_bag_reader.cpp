@@ -1,0 +1,524 @@
+#include "crossgait/data/ros1_bag_reader.h"
+
+#include <rosbag/bag.h>
+#include <rosbag/exceptions.h>
+#include <rosbag/view.h>
+
+#include <algorithm>
+#include <array>
+#include <cctype>
+#include <climits>
+#include <cstdint>
+#include <cstring>
+#include <fstream>
+#include <map>
+#include <new>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <optional>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <string_view>
+#include <utility>
+
+#include "crossgait/data/ros1_messages.h"
+
+namespace crossgait::data {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr std::string_view kVersionLine = "#ROSBAG V2.0\n";
+// Record opcodes of the V2.0 format.
+constexpr uint8_t kOpFileHeader = 0x03;
+constexpr uint8_t kOpIndexData = 0x04;
+constexpr uint8_t kOpChunk = 0x05;
+constexpr uint8_t kOpChunkInfo = 0x06;
+constexpr uint8_t kOpConnection = 0x07;
+// Record headers are a few hundred bytes; a larger length means corruption, and capping it
+// keeps a corrupt length from turning into a multi-gigabyte allocation.
+constexpr uint32_t kMaxRecordHeader = 1 << 20;
+constexpr uint32_t kMaxConnectionData = 16 << 20;  // message definitions, some kB
+
+constexpr std::string_view kImageType = "sensor_msgs/Image";
+constexpr std::string_view kCompressedImageType = "sensor_msgs/CompressedImage";
+constexpr std::string_view kImuType = "sensor_msgs/Imu";
+constexpr std::string_view kJointStateType = "sensor_msgs/JointState";
+constexpr std::string_view kSupportedEncodings = "rgb8, bgr8, rgba8, bgra8, mono8";
+
+[[noreturn]] void fail(const fs::path& file, const std::string& what) {
+  throw RecordingError(file.string() + ": " + what);
+}
+
+std::string reindex_hint(const fs::path& file) {
+  return "`rosbag reindex " + file.string() +
+         "` rebuilds the index from the complete chunks "
+         "(it keeps the original as *.orig.bag)";
+}
+
+// `in_data`: the cut is past the bag header, so whole chunks may be there to recover.
+std::string truncated(const fs::path& file, uint64_t size, const std::string& where,
+                      bool in_data = true) {
+  return "truncated: the file ends at byte " + std::to_string(size) + ", " + where +
+         " (an incomplete copy or download?). Copy it again" +
+         (in_data ? ", or " + reindex_hint(file) : std::string()) + ".";
+}
+
+// Checks everything rosbag reads when opening the file -- the header record; the index of
+// connection and chunk-info records from index_pos to the end; each chunk's header and the
+// index records after it -- so that a truncated or unindexed bag gets an error saying how to
+// recover it. rosbag's own exceptions say less, its open() leaks what it had read when it
+// throws, and it trusts field lengths (a damaged one makes it read past its buffers).
+class StructureCheck {
+ public:
+  explicit StructureCheck(const fs::path& file) : file_(file) {
+    std::error_code ec;
+    size_ = fs::file_size(file, ec);
+    if (ec) fail(file, "cannot open: " + ec.message());
+    in_.open(file, std::ios::binary);
+    if (!in_) fail(file, "cannot open for reading");
+  }
+
+  void run() {
+    std::string version(kVersionLine.size(), '\0');
+    const auto got = read_bytes(0, version.data(), version.size());
+    if (got < version.size() || version != kVersionLine) {
+      const std::string start = version.substr(0, got);
+      if (start.rfind("#ROSBAG V", 0) == 0 && start.find('\n') != std::string::npos) {
+        fail(file_, "ROS bag format " + start.substr(8, start.find('\n') - 8) +
+                        " is not supported (only V2.0); convert it with `rosbag filter " +
+                        file_.string() + " new.bag True`");
+      }
+      if (size_ == 0) fail(file_, "empty file, not a ROS 1 bag");
+      if (std::string(kVersionLine).rfind(start, 0) == 0) {
+        fail(file_, "truncated: the file is " + std::to_string(size_) +
+                        " bytes, shorter than a bag's version line. Copy it again.");
+      }
+      fail(file_, "not a ROS 1 bag (it does not start with \"#ROSBAG V2.0\")");
+    }
+
+    const Record header = read_record(kVersionLine.size(), "in the bag header record", false);
+    const auto index_pos = header.number<uint64_t>("index_pos");
+    const auto conn_count = header.number<uint32_t>("conn_count");
+    const auto chunk_count = header.number<uint32_t>("chunk_count");
+    if (header.op() != kOpFileHeader || !index_pos || !conn_count || !chunk_count) {
+      corrupt("the record after the version line is not a valid bag header record");
+    }
+    if (*index_pos == 0) {
+      fail(file_,
+           "the bag has no index: its recording was not closed cleanly (rosbag record "
+           "killed, or a *.bag.active file). " +
+               reindex_hint(file_) + ".");
+    }
+    if (*index_pos > size_) {
+      fail(file_,
+           truncated(file_, size_, "before its index at byte " + std::to_string(*index_pos)));
+    }
+    if (*index_pos < header.end) {
+      corrupt("the bag header puts the index at byte " + std::to_string(*index_pos) +
+              ", inside the header record");
+    }
+
+    // The index, read the way rosbag does: conn_count connection records, then chunk_count
+    // chunk-info records.
+    const uint64_t index_count = uint64_t{*conn_count} + *chunk_count;
+    std::vector<std::pair<uint64_t, uint32_t>> chunks;  // position, connections in it
+    uint64_t pos = *index_pos;
+    for (uint64_t i = 0; i < index_count; ++i) {
+      if (pos >= size_) {
+        fail(file_, truncated(file_, size_,
+                              "inside its index (" + std::to_string(i) + " of " +
+                                  std::to_string(index_count) + " records present)"));
+      }
+      const bool connection = i < *conn_count;
+      const Record r =
+          read_record(pos, "in the index record at byte " + std::to_string(pos), true, connection);
+      if (r.op() != (connection ? kOpConnection : kOpChunkInfo)) {
+        corrupt(std::string("expected a ") + (connection ? "connection" : "chunk-info") +
+                " record at byte " + std::to_string(pos));
+      }
+      if (!connection) {
+        const auto chunk_pos = r.number<uint64_t>("chunk_pos");
+        const auto count = r.number<uint32_t>("count");
+        if (!chunk_pos || !count || *chunk_pos < header.end || *chunk_pos >= *index_pos ||
+            r.data_len != uint64_t{*count} * 8) {
+          corrupt("malformed chunk-info record at byte " + std::to_string(pos));
+        }
+        chunks.emplace_back(*chunk_pos, *count);
+      }
+      pos = r.end;
+    }
+
+    // Each chunk's header, and the per-connection index records that follow its data.
+    for (const auto& [chunk_pos, count] : chunks) {
+      const auto where = "in the chunk at byte " + std::to_string(chunk_pos);
+      Record r = read_record(chunk_pos, where);
+      if (r.op() != kOpChunk || r.end > *index_pos) corrupt("no valid chunk " + where);
+      for (uint32_t i = 0; i < count; ++i) {
+        const uint64_t at = r.end;
+        r = read_record(at, where);
+        if (r.op() != kOpIndexData || r.end > *index_pos) {
+          corrupt("expected an index-data record at byte " + std::to_string(at));
+        }
+      }
+    }
+  }
+
+ private:
+  struct Record {
+    std::map<std::string, std::string, std::less<>> fields;
+    uint64_t data_len = 0;
+    uint64_t end = 0;  // first byte after the record's data
+
+    std::optional<uint8_t> op() const {
+      auto it = fields.find("op");
+      if (it == fields.end() || it->second.size() != 1) return std::nullopt;
+      return static_cast<uint8_t>(it->second[0]);
+    }
+    template <class T>
+    std::optional<T> number(std::string_view name) const {
+      auto it = fields.find(name);
+      if (it == fields.end() || it->second.size() != sizeof(T)) return std::nullopt;
+      T value = 0;  // little-endian on disk
+      for (size_t i = sizeof(T); i-- > 0;) {
+        value = static_cast<T>((value << 8) | static_cast<uint8_t>(it->second[i]));
+      }
+      return value;
+    }
+  };
+
+  [[noreturn]] void corrupt(const std::string& what) {
+    fail(file_, "corrupt: " + what + " (a damaged copy?). Copy it again, or try " +
+                    reindex_hint(file_) + ".");
+  }
+
+  size_t read_bytes(uint64_t pos, char* out, size_t n) {
+    if (pos >= size_) return 0;
+    n = static_cast<size_t>(std::min<uint64_t>(n, size_ - pos));
+    in_.clear();
+    in_.seekg(static_cast<std::streamoff>(pos));
+    in_.read(out, static_cast<std::streamsize>(n));
+    if (static_cast<size_t>(in_.gcount()) != n) {
+      fail(file_, "read error at byte " + std::to_string(pos));
+    }
+    return n;
+  }
+
+  uint32_t read_u32(uint64_t pos, const std::string& where, bool in_data) {
+    std::array<unsigned char, 4> b{};
+    if (read_bytes(pos, reinterpret_cast<char*>(b.data()), b.size()) < b.size()) {
+      fail(file_, truncated(file_, size_, where, in_data));
+    }
+    return uint32_t{b[0]} | uint32_t{b[1]} << 8 | uint32_t{b[2]} << 16 | uint32_t{b[3]} << 24;
+  }
+
+  // Fields of u32 length + "name=value", as in record headers and connection records' data.
+  std::map<std::string, std::string, std::less<>> parse_fields(std::string_view bytes,
+                                                               uint64_t pos) {
+    std::map<std::string, std::string, std::less<>> fields;
+    while (!bytes.empty()) {
+      const auto len = bytes.size() >= 4 ? read_le32(bytes.data()) : UINT32_MAX;
+      if (len > bytes.size() - 4)
+        corrupt("malformed fields in the record at byte " + std::to_string(pos));
+      const std::string_view field = bytes.substr(4, len);
+      const auto eq = field.find('=');
+      if (eq == std::string_view::npos) {
+        corrupt("malformed fields in the record at byte " + std::to_string(pos));
+      }
+      fields.emplace(std::string(field.substr(0, eq)), std::string(field.substr(eq + 1)));
+      bytes.remove_prefix(4 + len);
+    }
+    return fields;
+  }
+
+  static uint32_t read_le32(const char* p) {
+    const auto* b = reinterpret_cast<const unsigned char*>(p);
+    return uint32_t{b[0]} | uint32_t{b[1]} << 8 | uint32_t{b[2]} << 16 | uint32_t{b[3]} << 24;
+  }
+
+  // A record: [u32 header length][header fields][u32 data length][data]. The data is only
+  // bounds-checked, except where rosbag parses it as fields too (connection records).
+  Record read_record(uint64_t pos, const std::string& where, bool in_data = true,
+                     bool data_has_fields = false) {
+    Record r;
+    const uint32_t header_len = read_u32(pos, where, in_data);
+    if (header_len > kMaxRecordHeader) {
+      corrupt("the record at byte " + std::to_string(pos) + " claims a " +
+              std::to_string(header_len) + "-byte header");
+    }
+    if (pos + 4 + header_len > size_) fail(file_, truncated(file_, size_, where, in_data));
+    std::string bytes(header_len, '\0');
+    read_bytes(pos + 4, bytes.data(), bytes.size());
+    r.fields = parse_fields(bytes, pos);
+    const uint64_t data_pos = pos + 8 + header_len;
+    r.data_len = read_u32(data_pos - 4, where, in_data);
+    r.end = data_pos + r.data_len;
+    if (r.end > size_) fail(file_, truncated(file_, size_, where, in_data));
+    if (data_has_fields) {
+      if (r.data_len > kMaxConnectionData) {
+        corrupt("the connection record at byte " + std::to_string(pos) + " claims " +
+                std::to_string(r.data_len) + " bytes");
+      }
+      bytes.assign(r.data_len, '\0');
+      read_bytes(data_pos, bytes.data(), bytes.size());
+      parse_fields(bytes, pos);
+    }
+    return r;
+  }
+
+  fs::path file_;
+  uint64_t size_ = 0;
+  std::ifstream in_;
+};
+
+double to_seconds(const ros::Time& t) { return t.sec + t.nsec * 1e-9; }
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return s;
+}
+
+}  // namespace
+
+struct Ros1BagReader::Impl {
+  fs::path file;
+  rosbag::Bag bag;
+  std::optional<std::vector<TopicInfo>> topics;
+
+  // Runs a rosbag call, turning what it throws into a RecordingError naming the file and what
+  // was being read.
+  template <class F>
+  decltype(auto) guarded(const std::string& context, F&& f) {
+    try {
+      return f();
+    } catch (const rosbag::BagUnindexedException&) {
+      fail(file, context + ": the bag has no index. " + reindex_hint(file) + ".");
+    } catch (const ros::Exception& e) {  // BagException and serialisation overruns
+      fail(file, context + ": " + e.what() + " (a corrupt bag?)");
+    } catch (const std::bad_alloc&) {
+      fail(file, context + ": a length field is implausibly large (corrupt bag)");
+    } catch (const std::length_error&) {
+      fail(file, context + ": a length field is implausibly large (corrupt bag)");
+    }
+  }
+
+  const std::vector<TopicInfo>& topic_list() {
+    if (topics) return *topics;
+    std::map<std::string, TopicInfo> by_name;
+    std::map<std::string, std::set<std::string>> types;
+    guarded("reading the index", [&] {
+      rosbag::View all(bag);
+      for (const rosbag::ConnectionInfo* c : all.getConnections()) {
+        const uint32_t id = c->id;
+        rosbag::View one(bag, [id](const rosbag::ConnectionInfo* x) { return x->id == id; });
+        TopicInfo& info = by_name[c->topic];
+        info.name = c->topic;
+        info.message_count += one.size();
+        types[c->topic].insert(c->datatype);
+      }
+    });
+    std::vector<TopicInfo> list;
+    for (auto& [name, info] : by_name) {
+      for (const auto& type : types[name]) info.type += (info.type.empty() ? "" : " | ") + type;
+      list.push_back(std::move(info));
+    }
+    topics = std::move(list);
+    return *topics;
+  }
+
+  std::string describe_topics() {
+    const auto& list = topic_list();
+    if (list.empty()) return "the bag has no topics";
+    std::string out = "the bag has";
+    for (size_t i = 0; i < list.size(); ++i) {
+      out += (i ? ", " : " ") + list[i].name + " [" + list[i].type + ", " +
+             std::to_string(list[i].message_count) +
+             (list[i].message_count == 1 ? " message]" : " messages]");
+    }
+    return out;
+  }
+
+  // Fails unless `topic` is in the bag with only types from `accepted`.
+  void check_topic(const std::string& role, const std::string& topic,
+                   const std::vector<std::string_view>& accepted) {
+    const auto& list = topic_list();
+    auto it =
+        std::find_if(list.begin(), list.end(), [&](const TopicInfo& t) { return t.name == topic; });
+    std::string wanted;
+    for (auto a : accepted) wanted += (wanted.empty() ? "" : " or ") + std::string(a);
+    if (it == list.end()) {
+      fail(file, "topic '" + topic + "' (" + role + ", " + wanted + ") not found; " +
+                     describe_topics() + ". Set TopicNames::" + role +
+                     " to one of them, or to \"\" to skip it.");
+    }
+    std::string_view types = it->type;
+    for (size_t start = 0; start <= types.size();) {
+      auto end = types.find(" | ", start);
+      if (end == std::string_view::npos) end = types.size();
+      const auto type = types.substr(start, end - start);
+      if (std::find(accepted.begin(), accepted.end(), type) == accepted.end()) {
+        fail(file, "topic '" + topic + "' (" + role + ") is " + std::string(type) + ", expected " +
+                       wanted + "; " + describe_topics() + ".");
+      }
+      start = end + 3;
+    }
+  }
+
+  template <class Msg>
+  boost::shared_ptr<Msg> instantiate(const rosbag::MessageInstance& m) {
+    auto msg = guarded("topic '" + m.getTopic() + "'", [&] { return m.instantiate<Msg>(); });
+    if (!msg) {
+      fail(file, "topic '" + m.getTopic() + "': the " + m.getDataType() +
+                     " definition stored in the bag (MD5 " + m.getMD5Sum() +
+                     ") differs from this build's (" + ros::message_traits::md5sum<Msg>() +
+                     "); migrate the bag with `rosbag fix`");
+    }
+    return msg;
+  }
+
+  std::string where(const std::string& topic, const ros::Time& stamp) {
+    std::ostringstream s;
+    s.precision(17);
+    s << "topic '" << topic << "', message stamped " << to_seconds(stamp) << " s";
+    return s.str();
+  }
+
+  cv::Mat decode_image(const ros1::Image& im, const std::string& topic) {
+    const std::string encoding = ros1::from_ros(im.encoding);
+    // Channels in the message, and the OpenCV conversion to RGB (-1: none, already RGB).
+    static const std::map<std::string, std::pair<int, int>, std::less<>> kEncodings = {
+        {"rgb8", {3, -1}},
+        {"bgr8", {3, cv::COLOR_BGR2RGB}},
+        {"rgba8", {4, cv::COLOR_RGBA2RGB}},
+        {"bgra8", {4, cv::COLOR_BGRA2RGB}},
+        {"mono8", {1, cv::COLOR_GRAY2RGB}}};
+    const auto known = kEncodings.find(encoding);
+    if (known == kEncodings.end()) {
+      fail(file, where(topic, im.header.stamp) + ": unsupported image encoding '" + encoding +
+                     "' (supported: " + std::string(kSupportedEncodings) +
+                     "; sensor_msgs/CompressedImage with jpeg or png)");
+    }
+    const auto [channels, conversion] = known->second;
+    const uint64_t row = uint64_t{im.width} * channels;
+    if (im.width == 0 || im.height == 0 || im.width > INT_MAX / 4 || im.height > INT_MAX / 4 ||
+        im.step < row || im.data.size() < uint64_t{im.step} * (im.height - 1) + row) {
+      fail(file, where(topic, im.header.stamp) + ": inconsistent " + encoding + " image (" +
+                     std::to_string(im.width) + "x" + std::to_string(im.height) + ", step " +
+                     std::to_string(im.step) + ", " + std::to_string(im.data.size()) +
+                     " bytes of data)");
+    }
+    // A header over the message's bytes; `step` carries any row padding.
+    const cv::Mat view(static_cast<int>(im.height), static_cast<int>(im.width), CV_8UC(channels),
+                       const_cast<uint8_t*>(im.data.data()), im.step);
+    cv::Mat rgb;
+    if (conversion < 0) {
+      rgb = view.clone();
+    } else {
+      cv::cvtColor(view, rgb, conversion);
+    }
+    return rgb;
+  }
+
+  cv::Mat decode_compressed(const ros1::CompressedImage& im, const std::string& topic) {
+    const std::string format = lower(ros1::from_ros(im.format));
+    const bool known = format.find("jpeg") != std::string::npos ||
+                       format.find("jpg") != std::string::npos ||
+                       format.find("png") != std::string::npos;
+    if (!known || format.find("compresseddepth") != std::string::npos) {
+      fail(file, where(topic, im.header.stamp) + ": unsupported CompressedImage format '" +
+                     ros1::from_ros(im.format) + "' (supported: jpeg, png colour or mono images)");
+    }
+    cv::Mat bgr;
+    try {
+      const cv::Mat bytes(1, static_cast<int>(im.data.size()), CV_8UC1,
+                          const_cast<uint8_t*>(im.data.data()));
+      if (!im.data.empty()) bgr = cv::imdecode(bytes, cv::IMREAD_COLOR);
+    } catch (const cv::Exception&) {
+      bgr.release();
+    }
+    if (bgr.empty()) {
+      fail(file, where(topic, im.header.stamp) + ": cannot decode the " +
+                     ros1::from_ros(im.format) + " data (" + std::to_string(im.data.size()) +
+                     " bytes)");
+    }
+    cv::Mat rgb;
+    cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);  // imdecode gives BGR
+    return rgb;
+  }
+};
+
+Ros1BagReader::Ros1BagReader(const fs::path& file) {
+  StructureCheck(file).run();
+  // After the check: constructing a rosbag::Bag loads its encryption plugins (milliseconds).
+  impl_ = std::make_unique<Impl>();
+  impl_->file = file;
+  impl_->guarded("opening", [&] { impl_->bag.open(file.string(), rosbag::bagmode::Read); });
+}
+
+Ros1BagReader::~Ros1BagReader() = default;
+
+std::vector<TopicInfo> Ros1BagReader::topics() { return impl_->topic_list(); }
+
+void Ros1BagReader::read(const TopicNames& topics, const RecordingVisitor& visitor) {
+  Impl& d = *impl_;
+  const std::vector<std::string_view> camera_types{kImageType, kCompressedImageType};
+  if (!topics.camera.empty()) d.check_topic("camera", topics.camera, camera_types);
+  if (!topics.imu.empty()) d.check_topic("imu", topics.imu, {kImuType});
+  if (!topics.joints.empty()) d.check_topic("joints", topics.joints, {kJointStateType});
+
+  // Only topics with a callback are read; the others were checked above.
+  std::vector<std::string> names;
+  if (!topics.camera.empty() && visitor.on_camera) names.push_back(topics.camera);
+  if (!topics.imu.empty() && visitor.on_imu) names.push_back(topics.imu);
+  if (!topics.joints.empty() && visitor.on_joints) names.push_back(topics.joints);
+  if (names.empty()) return;
+
+  rosbag::View view(d.bag, rosbag::TopicQuery(names));
+  auto it = d.guarded("reading", [&] { return view.begin(); });
+  while (it != view.end()) {
+    const rosbag::MessageInstance& m = *it;
+    const std::string& topic = m.getTopic();
+    // Decoding stays inside the error translation; the callbacks run outside it, so their own
+    // exceptions reach the caller unchanged.
+    if (topic == topics.camera) {
+      CameraFrame frame;
+      if (m.getDataType() == kImageType) {
+        auto msg = d.instantiate<ros1::Image>(m);
+        frame.stamp = to_seconds(msg->header.stamp);
+        frame.rgb = d.decode_image(*msg, topic);
+      } else {
+        auto msg = d.instantiate<ros1::CompressedImage>(m);
+        frame.stamp = to_seconds(msg->header.stamp);
+        frame.rgb = d.decode_compressed(*msg, topic);
+      }
+      visitor.on_camera(std::move(frame));
+    } else if (topic == topics.imu) {
+      auto msg = d.instantiate<ros1::Imu>(m);
+      ImuSample s;
+      s.stamp = to_seconds(msg->header.stamp);
+      const auto& a = msg->linear_acceleration;
+      const auto& w = msg->angular_velocity;
+      s.linear_acceleration = {a.x, a.y, a.z};
+      s.angular_velocity = {w.x, w.y, w.z};
+      visitor.on_imu(s);
+    } else if (topic == topics.joints) {
+      auto msg = d.instantiate<ros1::JointState>(m);
+      if (!msg->effort.empty() && msg->effort.size() != msg->name.size()) {
+        fail(d.file, d.where(topic, msg->header.stamp) + ": " + std::to_string(msg->effort.size()) +
+                         " efforts for " + std::to_string(msg->name.size()) + " joint names");
+      }
+      JointStateSample s;
+      s.stamp = to_seconds(msg->header.stamp);
+      s.names.reserve(msg->name.size());
+      for (const auto& n : msg->name) s.names.push_back(ros1::from_ros(n));
+      s.effort.assign(msg->effort.begin(), msg->effort.end());
+      visitor.on_joints(s);
+    }
+    d.guarded("reading topic '" + topic + "'", [&] { ++it; });
+  }
+}
+
+}  // namespace crossgait::data

@@ -1,0 +1,214 @@
+#include "crossgait/data/ros1_bag_writer.h"
+
+#include <rosbag/bag.h>
+#include <rosbag/exceptions.h>
+#include <spdlog/spdlog.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <exception>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <stdexcept>
+#include <system_error>
+#include <utility>
+#include <vector>
+
+#include "crossgait/data/ros1_messages.h"
+
+namespace crossgait::data {
+namespace {
+
+namespace fs = std::filesystem;
+
+ros::Time to_ros_time(double stamp) {
+  if (!std::isfinite(stamp) || stamp < 0 || stamp >= 4294967296.0) {
+    throw std::invalid_argument("Ros1BagWriter: stamp " + std::to_string(stamp) +
+                                " s is outside ROS time's range [0, 2^32) s");
+  }
+  const double whole = std::floor(stamp);
+  auto sec = static_cast<uint64_t>(whole);
+  auto nsec = static_cast<uint64_t>(std::llround((stamp - whole) * 1e9));
+  if (nsec >= 1'000'000'000) {  // rounded up to the next second
+    ++sec;
+    nsec -= 1'000'000'000;
+  }
+  if (sec > UINT32_MAX) {
+    throw std::invalid_argument("Ros1BagWriter: stamp " + std::to_string(stamp) +
+                                " s rounds past ROS time's range");
+  }
+  return ros::Time(static_cast<uint32_t>(sec), static_cast<uint32_t>(nsec));
+}
+
+}  // namespace
+
+struct Ros1BagWriter::Impl {
+  fs::path path;
+  fs::path temporary;
+  rosbag::Bag bag;
+  bool open = false;
+  int uncaught_at_start = 0;
+
+  template <class Msg>
+  void write(const std::string& topic, const ros::Time& stamp, const Msg& msg) {
+    if (!open) throw std::logic_error("Ros1BagWriter: " + path.string() + " is already closed");
+    if (topic.empty()) throw std::invalid_argument("Ros1BagWriter: empty topic name");
+    // rosbag refuses log time 0, a legal header stamp.
+    const ros::Time log_time = stamp < ros::TIME_MIN ? ros::TIME_MIN : stamp;
+    try {
+      bag.write(topic, log_time, msg);
+    } catch (const ros::Exception& e) {
+      throw RecordingError(temporary.string() + ": writing topic '" + topic + "': " + e.what());
+    }
+  }
+
+  // Without the rename: the temporary file is deleted.
+  void discard() noexcept {
+    open = false;
+    try {
+      bag.close();
+    } catch (...) {  // the file goes anyway
+    }
+    std::error_code ec;
+    fs::remove(temporary, ec);
+  }
+};
+
+Ros1BagWriter::Ros1BagWriter(const fs::path& path, BagCompression compression)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->path = path;
+  impl_->temporary = path.string() + ".tmp-" + std::to_string(::getpid());
+  impl_->uncaught_at_start = std::uncaught_exceptions();
+  try {
+    impl_->bag.open(impl_->temporary.string(), rosbag::bagmode::Write);
+    switch (compression) {
+      case BagCompression::kNone:
+        impl_->bag.setCompression(rosbag::compression::Uncompressed);
+        break;
+      case BagCompression::kBz2:
+        impl_->bag.setCompression(rosbag::compression::BZ2);
+        break;
+      case BagCompression::kLz4:
+        impl_->bag.setCompression(rosbag::compression::LZ4);
+        break;
+    }
+  } catch (const ros::Exception& e) {
+    throw RecordingError(impl_->temporary.string() + ": cannot create the bag: " + e.what());
+  }
+  impl_->open = true;
+}
+
+Ros1BagWriter::~Ros1BagWriter() {
+  if (!impl_->open) return;
+  if (std::uncaught_exceptions() > impl_->uncaught_at_start) {
+    impl_->discard();
+    return;
+  }
+  try {
+    close();
+  } catch (const std::exception& e) {
+    spdlog::error("{}", e.what());
+  }
+}
+
+void Ros1BagWriter::write_camera(const std::string& topic, const CameraFrame& frame,
+                                 bool compressed_png) {
+  const cv::Mat& rgb = frame.rgb;
+  if (rgb.type() != CV_8UC3 || rgb.empty()) {
+    throw std::invalid_argument("Ros1BagWriter: topic '" + topic +
+                                "': camera frames must be non-empty 8-bit 3-channel RGB");
+  }
+  const ros::Time stamp = to_ros_time(frame.stamp);
+  if (compressed_png) {
+    ros1::CompressedImage msg;
+    msg.header.stamp = stamp;
+    msg.format = "rgb8; png compressed bgr8";
+    cv::Mat bgr;
+    cv::cvtColor(rgb, bgr, cv::COLOR_RGB2BGR);  // imencode expects BGR
+    std::vector<uint8_t> png;
+    if (!cv::imencode(".png", bgr, png)) {
+      throw RecordingError(impl_->temporary.string() + ": topic '" + topic +
+                           "': PNG encoding failed");
+    }
+    msg.data.assign(png.begin(), png.end());
+    impl_->write(topic, stamp, msg);
+    return;
+  }
+  ros1::Image msg;
+  msg.header.stamp = stamp;
+  msg.height = static_cast<uint32_t>(rgb.rows);
+  msg.width = static_cast<uint32_t>(rgb.cols);
+  msg.encoding = "rgb8";
+  msg.is_bigendian = 0;
+  msg.step = msg.width * 3;
+  msg.data.resize(size_t{msg.step} * msg.height);
+  // Row by row: the Mat may be a view with its own row stride.
+  for (int y = 0; y < rgb.rows; ++y) {
+    const uint8_t* row = rgb.ptr<uint8_t>(y);
+    std::copy(row, row + msg.step, msg.data.begin() + static_cast<ptrdiff_t>(y) * msg.step);
+  }
+  impl_->write(topic, stamp, msg);
+}
+
+void Ros1BagWriter::write_imu(const std::string& topic, const ImuSample& sample) {
+  ros1::Imu msg;
+  msg.header.stamp = to_ros_time(sample.stamp);
+  msg.orientation_covariance[0] = -1;  // "orientation not estimated", per sensor_msgs/Imu
+  const auto& a = sample.linear_acceleration;
+  const auto& w = sample.angular_velocity;
+  msg.linear_acceleration.x = a[0];
+  msg.linear_acceleration.y = a[1];
+  msg.linear_acceleration.z = a[2];
+  msg.angular_velocity.x = w[0];
+  msg.angular_velocity.y = w[1];
+  msg.angular_velocity.z = w[2];
+  impl_->write(topic, msg.header.stamp, msg);
+}
+
+void Ros1BagWriter::write_joints(const std::string& topic, const JointStateSample& sample) {
+  if (!sample.effort.empty() && sample.effort.size() != sample.names.size()) {
+    throw std::invalid_argument("Ros1BagWriter: topic '" + topic +
+                                "': " + std::to_string(sample.effort.size()) + " efforts for " +
+                                std::to_string(sample.names.size()) + " joint names");
+  }
+  ros1::JointState msg;
+  msg.header.stamp = to_ros_time(sample.stamp);
+  msg.name.reserve(sample.names.size());
+  for (const auto& n : sample.names) msg.name.push_back(ros1::to_ros(n));
+  msg.effort.assign(sample.effort.begin(), sample.effort.end());
+  impl_->write(topic, msg.header.stamp, msg);
+}
+
+void Ros1BagWriter::write_gait(const std::string& topic, double stamp, double step_height,
+                               double hip_splay) {
+  ros1::Vector3Stamped msg;
+  msg.header.stamp = to_ros_time(stamp);
+  msg.vector.x = step_height;
+  msg.vector.y = hip_splay;
+  msg.vector.z = 0;
+  impl_->write(topic, msg.header.stamp, msg);
+}
+
+void Ros1BagWriter::close() {
+  Impl& d = *impl_;
+  if (!d.open) return;
+  try {
+    d.bag.close();  // writes the index
+  } catch (const ros::Exception& e) {
+    d.discard();
+    throw RecordingError(d.temporary.string() + ": cannot finish the bag: " + e.what());
+  }
+  d.open = false;
+  std::error_code ec;
+  fs::rename(d.temporary, d.path, ec);
+  if (ec) {
+    throw RecordingError(d.path.string() + ": cannot rename the finished bag from " +
+                         d.temporary.string() + " (left there): " + ec.message());
+  }
+}
+
+const fs::path& Ros1BagWriter::path() const { return impl_->path; }
+
+const fs::path& Ros1BagWriter::temporary_path() const { return impl_->temporary; }
+
+}  // namespace crossgait::data

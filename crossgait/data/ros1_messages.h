@@ -1,0 +1,53 @@
+// ROS 1 message types that compile as C++20 (internal to the ROS 1 bag reader, writer and
+// tests; include it only from .cpp files, it pulls in the ROS headers).
+//
+// The generated ROS 1 message headers spell every member type as
+// `ContainerAllocator::template rebind<U>::other`, and std::allocator lost `rebind` in C++20, so
+// `sensor_msgs::Image` (= Image_<std::allocator<void>>) does not compile here. The message
+// templates are instantiated instead with an allocator that still has `rebind`. Only the
+// allocator differs: the serialised bytes, type names, MD5 sums and definitions stored in the
+// bag are the same as for the stock typedefs.
+#pragma once
+
+#include <geometry_msgs/Vector3Stamped.h>
+#include <sensor_msgs/CompressedImage.h>
+#include <sensor_msgs/Image.h>
+#include <sensor_msgs/Imu.h>
+#include <sensor_msgs/JointState.h>
+
+#include <memory>
+#include <string>
+#include <string_view>
+#include <type_traits>
+
+namespace crossgait::data::ros1 {
+
+template <class T>
+struct Allocator : std::allocator<T> {
+  using value_type = T;
+  using is_always_equal = std::true_type;
+  template <class U>
+  struct rebind {
+    using other = Allocator<U>;
+  };
+  Allocator() noexcept = default;
+  template <class U>
+  Allocator(const Allocator<U>& /*other*/) noexcept {}  // NOLINT: implicit, like std::allocator
+};
+
+template <class T, class U>
+bool operator==(const Allocator<T>& /*a*/, const Allocator<U>& /*b*/) noexcept {
+  return true;
+}
+
+using Image = sensor_msgs::Image_<Allocator<void>>;
+using CompressedImage = sensor_msgs::CompressedImage_<Allocator<void>>;
+using Imu = sensor_msgs::Imu_<Allocator<void>>;
+using JointState = sensor_msgs::JointState_<Allocator<void>>;
+using Vector3Stamped = geometry_msgs::Vector3Stamped_<Allocator<void>>;
+using String = std::basic_string<char, std::char_traits<char>, Allocator<char>>;
+
+inline String to_ros(std::string_view s) { return String(s.data(), s.size()); }
+inline std::string from_ros(const String& s) { return std::string(s.data(), s.size()); }
+
+}  // namespace crossgait::data::ros1
