@@ -63,6 +63,26 @@ class Fusion(nn.Module):
         return x.squeeze(1)
 
 
+class LeftPaddedCNN(nn.Module):
+    """The causal CNN as our C++ computes it: weight norm per call, left padding only (the
+    reference pads both sides and chomps, twice the work on the dilated blocks)."""
+
+    def __init__(self, ref_cnn):
+        super().__init__()
+        self.ref = ref_cnn
+
+    def forward(self, x):
+        for b in self.ref.blocks:
+            y = x
+            for conv in (b.conv1, b.conv2):
+                d, k = conv.dilation[0], conv.kernel_size[0]
+                w = torch._weight_norm(conv.weight_v, conv.weight_g, 0)
+                y = F.leaky_relu(F.conv1d(F.pad(y, ((k - 1) * d, 0)), w, conv.bias, dilation=d),
+                                 b.slope)
+            x = y + (x if b.residual is None else b.residual(x))
+        return self.ref.linear(torch.amax(x, 2))
+
+
 def median_ms(fn, min_time=0.2, reps=5):
     for _ in range(3):
         fn()
@@ -90,6 +110,10 @@ def main():
         cnn = ref.CausalCNNEncoder(t["input_channels"], t["channels"], t["depth"],
                                    t["reduced_size"], t["out_dim"], t["kernel_size"],
                                    t["dilation_base"], t["leaky_relu_slope"]).eval()
+        left_cnn = LeftPaddedCNN(cnn).eval()
+        with torch.no_grad():
+            xx = torch.randn(1, t["input_channels"], t["window"])
+            assert torch.allclose(left_cnn(xx), cnn(xx), atol=1e-5)
         d, de = t["out_dim"], v["embed_dim"]
         fusion = Fusion(d, de, f).eval()
         mlp = ref.RefMlpFusion(d, de, f["mlp_hidden"]).eval()
@@ -103,7 +127,8 @@ def main():
         cases = [
             ("VisionEncoder/masked", lambda: mae.forward_encoder(img, v["mask_ratio"], noise)),
             ("VisionEncoder/unmasked", lambda: mae.forward_encoder(img, 0.0, noise)),
-            ("TimeSeriesEncoder", lambda: cnn(x)),
+            ("TimeSeriesEncoder", lambda: left_cnn(x)),
+            ("TimeSeriesEncoder/franceschi_padding", lambda: cnn(x)),
             ("CrossAttentionFusion", lambda: fusion(z_ts, z_img)),
             ("MlpFusion", lambda: mlp(z_ts, z_img)),
             ("Regressor", lambda: reg(z_ts)),

@@ -26,7 +26,7 @@ for row in csv.DictReader(l for l in open(sys.argv[1]) if not l.startswith("Run"
 print(f"{'module':28s} {'preset':6s} {'thr':>3s} {'C++ ms':>9s} {'PyTorch ms':>11s} {'PyTorch/C++':>11s}")
 for line in open(sys.argv[2]):
     module, preset, threads, py = line.split()
-    c = cpp.get((module, preset, threads))
+    c = cpp.get((module.split("/franceschi")[0], preset, threads))
     if c is None:
         continue
     print(f"{module:28s} {preset:6s} {threads:>3s} {c:9.3f} {float(py):11.3f} {float(py) / c:11.2f}")
