@@ -272,51 +272,6 @@ JointStateSample decode_joint_state(Bytes data) {
   return sample;
 }
 
-struct PixelFormat {
-  std::string_view encoding;
-  int channels;
-  int conversion;  // cv::COLOR_* to RGB, or -1 when the pixels are RGB already
-};
-constexpr PixelFormat kPixelFormats[] = {
-    {"rgb8", 3, -1},
-    {"bgr8", 3, cv::COLOR_BGR2RGB},
-    {"mono8", 1, cv::COLOR_GRAY2RGB},
-    {"rgba8", 4, cv::COLOR_RGBA2RGB},
-    {"bgra8", 4, cv::COLOR_BGRA2RGB},
-};
-
-cv::Mat raw_image_to_rgb(uint32_t height, uint32_t width, const std::string& encoding,
-                         uint32_t step, Bytes pixels) {
-  const auto* format = std::find_if(std::begin(kPixelFormats), std::end(kPixelFormats),
-                                    [&](const PixelFormat& f) { return f.encoding == encoding; });
-  if (format == std::end(kPixelFormats)) {
-    throw Malformed(cat("image encoding '", encoding,
-                        "' is not supported (supported: rgb8, bgr8, mono8, rgba8, bgra8)"));
-  }
-  if (height == 0 || width == 0) throw Malformed(cat("empty image (", width, "x", height, ")"));
-  if (height > INT_MAX || width > INT_MAX) {
-    throw Malformed(cat("image size ", width, "x", height, " is too large"));
-  }
-  if (uint64_t{step} < uint64_t{width} * format->channels) {
-    throw Malformed(
-        cat("step ", step, " is less than width ", width, " x ", format->channels, " bytes"));
-  }
-  if (uint64_t{step} * height > pixels.size()) {
-    throw Malformed(cat("the image data has ", pixels.size(), " bytes, fewer than step ", step,
-                        " x height ", height));
-  }
-  // A view of the message buffer, copied out below: the buffer is reused for the next record.
-  const cv::Mat view(static_cast<int>(height), static_cast<int>(width), CV_8UC(format->channels),
-                     const_cast<uint8_t*>(pixels.data()), step);
-  cv::Mat rgb;
-  if (format->conversion < 0) {
-    rgb = view.clone();
-  } else {
-    cv::cvtColor(view, rgb, format->conversion);
-  }
-  return rgb;
-}
-
 CameraFrame decode_image(Bytes data) {
   CdrCursor cdr(data);
   CameraFrame frame;
@@ -326,7 +281,12 @@ CameraFrame decode_image(Bytes data) {
   const std::string encoding = cdr.string("encoding");
   cdr.read<uint8_t>("is_bigendian");  // only 8-bit encodings are read: byte order is moot
   const auto step = cdr.read<uint32_t>("step");
-  frame.rgb = raw_image_to_rgb(height, width, encoding, step, cdr.octet_sequence("data"));
+  const Bytes pixels = cdr.octet_sequence("data");
+  try {
+    frame.rgb = raw_image_to_rgb(encoding, width, height, step, pixels.data(), pixels.size());
+  } catch (const std::invalid_argument& e) {
+    throw Malformed(e.what());
+  }
   return frame;
 }
 
@@ -336,25 +296,11 @@ CameraFrame decode_compressed_image(Bytes data) {
   frame.stamp = read_header_stamp(cdr);
   const std::string format = cdr.string("format");
   const Bytes bytes = cdr.octet_sequence("data");
-  std::string lower = format;
-  std::transform(lower.begin(), lower.end(), lower.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  const auto has = [&](std::string_view word) { return lower.find(word) != std::string::npos; };
-  // An empty format means JPEG (see sensor_msgs/CompressedImage); depth images are not colour.
-  if (has("compresseddepth") || !(lower.empty() || has("jpeg") || has("jpg") || has("png"))) {
-    throw Malformed(
-        cat("compressed image format '", format, "' is not supported (supported: jpeg, png)"));
+  try {
+    frame.rgb = compressed_image_to_rgb(format, bytes.data(), bytes.size());
+  } catch (const std::invalid_argument& e) {
+    throw Malformed(e.what());
   }
-  if (bytes.empty() || bytes.size() > INT_MAX) {
-    throw Malformed(cat("compressed image data of ", bytes.size(), " bytes"));
-  }
-  const cv::Mat encoded(1, static_cast<int>(bytes.size()), CV_8UC1,
-                        const_cast<uint8_t*>(bytes.data()));
-  const cv::Mat bgr = cv::imdecode(encoded, cv::IMREAD_COLOR);
-  if (bgr.empty()) {
-    throw Malformed(cat("cannot decode the '", format, "' image data (", bytes.size(), " bytes)"));
-  }
-  cv::cvtColor(bgr, frame.rgb, cv::COLOR_BGR2RGB);  // compressed_image_transport encodes BGR
   return frame;
 }
 

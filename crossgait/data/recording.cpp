@@ -1,6 +1,13 @@
 #include "crossgait/data/recording.h"
 
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cctype>
+#include <climits>
 #include <fstream>
+#include <map>
 #include <string>
 #include <string_view>
 #include <system_error>
@@ -41,6 +48,72 @@ std::unique_ptr<RecordingReader> open_recording(const std::filesystem::path& fil
                        "starting \"#ROSBAG V2.0\") and MCAP files (ROS 2 bags, starting "
                        "\"\\x89MCAP0\\r\\n\")." +
                        hint);
+}
+
+}  // namespace crossgait::data
+
+namespace crossgait::data {
+
+cv::Mat raw_image_to_rgb(const std::string& encoding, uint32_t width, uint32_t height,
+                         uint32_t step, const uint8_t* data, size_t size) {
+  // Channels in the message, and the OpenCV conversion to RGB (-1: none, already RGB).
+  static const std::map<std::string, std::pair<int, int>, std::less<>> kEncodings = {
+      {"rgb8", {3, -1}},
+      {"bgr8", {3, cv::COLOR_BGR2RGB}},
+      {"rgba8", {4, cv::COLOR_RGBA2RGB}},
+      {"bgra8", {4, cv::COLOR_BGRA2RGB}},
+      {"mono8", {1, cv::COLOR_GRAY2RGB}}};
+  const auto known = kEncodings.find(encoding);
+  if (known == kEncodings.end()) {
+    throw std::invalid_argument("unsupported image encoding '" + encoding +
+                                "' (supported: rgb8, bgr8, rgba8, bgra8, mono8; or "
+                                "sensor_msgs/CompressedImage with jpeg or png)");
+  }
+  const auto [channels, conversion] = known->second;
+  const uint64_t row = uint64_t{width} * static_cast<uint64_t>(channels);
+  if (width == 0 || height == 0 || width > INT_MAX / 4 || height > INT_MAX / 4 || step < row ||
+      size < uint64_t{step} * (height - 1) + row) {
+    throw std::invalid_argument("inconsistent " + encoding + " image (" + std::to_string(width) +
+                                "x" + std::to_string(height) + ", step " + std::to_string(step) +
+                                ", " + std::to_string(size) + " bytes of data)");
+  }
+  // A header over the message's bytes (`step` carries any row padding), copied out.
+  const cv::Mat view(static_cast<int>(height), static_cast<int>(width), CV_8UC(channels),
+                     const_cast<uint8_t*>(data), step);
+  cv::Mat rgb;
+  if (conversion < 0) {
+    rgb = view.clone();
+  } else {
+    cv::cvtColor(view, rgb, conversion);
+  }
+  return rgb;
+}
+
+cv::Mat compressed_image_to_rgb(const std::string& format, const uint8_t* data, size_t size) {
+  std::string lower = format;
+  std::transform(lower.begin(), lower.end(), lower.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  const auto has = [&](std::string_view word) { return lower.find(word) != std::string::npos; };
+  if (has("compresseddepth") || !(lower.empty() || has("jpeg") || has("jpg") || has("png"))) {
+    throw std::invalid_argument("unsupported CompressedImage format '" + format +
+                                "' (supported: jpeg, png colour or mono images)");
+  }
+  cv::Mat bgr;
+  if (size > 0 && size <= INT_MAX) {
+    try {
+      const cv::Mat bytes(1, static_cast<int>(size), CV_8UC1, const_cast<uint8_t*>(data));
+      bgr = cv::imdecode(bytes, cv::IMREAD_COLOR);
+    } catch (const cv::Exception&) {
+      bgr.release();
+    }
+  }
+  if (bgr.empty()) {
+    throw std::invalid_argument("cannot decode the '" + format + "' image data (" +
+                                std::to_string(size) + " bytes)");
+  }
+  cv::Mat rgb;
+  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);  // imdecode gives BGR
+  return rgb;
 }
 
 }  // namespace crossgait::data

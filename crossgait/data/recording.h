@@ -71,6 +71,15 @@ class RecordingReader {
   virtual void read(const TopicNames& topics, const RecordingVisitor& visitor) = 0;
 };
 
+// Raw sensor_msgs/Image pixels (rgb8, bgr8, rgba8, bgra8, mono8; rows `step` bytes apart) as an
+// RGB copy. std::invalid_argument saying what is wrong; each reader adds the file and topic.
+cv::Mat raw_image_to_rgb(const std::string& encoding, uint32_t width, uint32_t height,
+                         uint32_t step, const uint8_t* data, size_t size);
+
+// sensor_msgs/CompressedImage data (format naming jpeg/jpg/png; empty means JPEG, as the
+// message documents) as RGB; std::invalid_argument for depth or undecodable data.
+cv::Mat compressed_image_to_rgb(const std::string& format, const uint8_t* data, size_t size);
+
 // Opens a recording by content: ROS 1 bag ("#ROSBAG V2.0") or MCAP (magic "\x89MCAP0\r\n").
 std::unique_ptr<RecordingReader> open_recording(const std::filesystem::path& file);
 

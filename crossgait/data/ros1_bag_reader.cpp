@@ -46,7 +46,6 @@ constexpr std::string_view kImageType = "sensor_msgs/Image";
 constexpr std::string_view kCompressedImageType = "sensor_msgs/CompressedImage";
 constexpr std::string_view kImuType = "sensor_msgs/Imu";
 constexpr std::string_view kJointStateType = "sensor_msgs/JointState";
-constexpr std::string_view kSupportedEncodings = "rgb8, bgr8, rgba8, bgra8, mono8";
 
 [[noreturn]] void fail(const fs::path& file, const std::string& what) {
   throw RecordingError(file.string() + ": " + what);
@@ -275,12 +274,6 @@ class StructureCheck {
 
 double to_seconds(const ros::Time& t) { return t.sec + t.nsec * 1e-9; }
 
-std::string lower(std::string s) {
-  std::transform(s.begin(), s.end(), s.begin(),
-                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
-  return s;
-}
-
 }  // namespace
 
 struct Ros1BagReader::Impl {
@@ -387,66 +380,20 @@ struct Ros1BagReader::Impl {
   }
 
   cv::Mat decode_image(const ros1::Image& im, const std::string& topic) {
-    const std::string encoding = ros1::from_ros(im.encoding);
-    // Channels in the message, and the OpenCV conversion to RGB (-1: none, already RGB).
-    static const std::map<std::string, std::pair<int, int>, std::less<>> kEncodings = {
-        {"rgb8", {3, -1}},
-        {"bgr8", {3, cv::COLOR_BGR2RGB}},
-        {"rgba8", {4, cv::COLOR_RGBA2RGB}},
-        {"bgra8", {4, cv::COLOR_BGRA2RGB}},
-        {"mono8", {1, cv::COLOR_GRAY2RGB}}};
-    const auto known = kEncodings.find(encoding);
-    if (known == kEncodings.end()) {
-      fail(file, where(topic, im.header.stamp) + ": unsupported image encoding '" + encoding +
-                     "' (supported: " + std::string(kSupportedEncodings) +
-                     "; sensor_msgs/CompressedImage with jpeg or png)");
+    try {
+      return raw_image_to_rgb(ros1::from_ros(im.encoding), im.width, im.height, im.step,
+                              im.data.data(), im.data.size());
+    } catch (const std::invalid_argument& e) {
+      fail(file, where(topic, im.header.stamp) + ": " + e.what());
     }
-    const auto [channels, conversion] = known->second;
-    const uint64_t row = uint64_t{im.width} * channels;
-    if (im.width == 0 || im.height == 0 || im.width > INT_MAX / 4 || im.height > INT_MAX / 4 ||
-        im.step < row || im.data.size() < uint64_t{im.step} * (im.height - 1) + row) {
-      fail(file, where(topic, im.header.stamp) + ": inconsistent " + encoding + " image (" +
-                     std::to_string(im.width) + "x" + std::to_string(im.height) + ", step " +
-                     std::to_string(im.step) + ", " + std::to_string(im.data.size()) +
-                     " bytes of data)");
-    }
-    // A header over the message's bytes; `step` carries any row padding.
-    const cv::Mat view(static_cast<int>(im.height), static_cast<int>(im.width), CV_8UC(channels),
-                       const_cast<uint8_t*>(im.data.data()), im.step);
-    cv::Mat rgb;
-    if (conversion < 0) {
-      rgb = view.clone();
-    } else {
-      cv::cvtColor(view, rgb, conversion);
-    }
-    return rgb;
   }
 
   cv::Mat decode_compressed(const ros1::CompressedImage& im, const std::string& topic) {
-    const std::string format = lower(ros1::from_ros(im.format));
-    const bool known = format.find("jpeg") != std::string::npos ||
-                       format.find("jpg") != std::string::npos ||
-                       format.find("png") != std::string::npos;
-    if (!known || format.find("compresseddepth") != std::string::npos) {
-      fail(file, where(topic, im.header.stamp) + ": unsupported CompressedImage format '" +
-                     ros1::from_ros(im.format) + "' (supported: jpeg, png colour or mono images)");
-    }
-    cv::Mat bgr;
     try {
-      const cv::Mat bytes(1, static_cast<int>(im.data.size()), CV_8UC1,
-                          const_cast<uint8_t*>(im.data.data()));
-      if (!im.data.empty()) bgr = cv::imdecode(bytes, cv::IMREAD_COLOR);
-    } catch (const cv::Exception&) {
-      bgr.release();
+      return compressed_image_to_rgb(ros1::from_ros(im.format), im.data.data(), im.data.size());
+    } catch (const std::invalid_argument& e) {
+      fail(file, where(topic, im.header.stamp) + ": " + e.what());
     }
-    if (bgr.empty()) {
-      fail(file, where(topic, im.header.stamp) + ": cannot decode the " +
-                     ros1::from_ros(im.format) + " data (" + std::to_string(im.data.size()) +
-                     " bytes)");
-    }
-    cv::Mat rgb;
-    cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);  // imdecode gives BGR
-    return rgb;
   }
 };
 
