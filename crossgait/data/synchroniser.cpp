@@ -37,15 +37,7 @@ void ProprioceptionTrack::add_imu(const ImuSample& s) {
   std::vector<double> v = {s.linear_acceleration[0], s.linear_acceleration[1],
                            s.linear_acceleration[2], s.angular_velocity[0],
                            s.angular_velocity[1],    s.angular_velocity[2]};
-  if (!std::isfinite(s.stamp) ||
-      !std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); })) {
-    ++report_.imu_non_finite;
-    return;
-  }
-  if (s.stamp < imu_.last_added) ++report_.imu_out_of_order;
-  imu_.last_added = s.stamp;
-  imu_.t.push_back(s.stamp);
-  imu_.values.push_back(std::move(v));
+  accept(imu_, s.stamp, std::move(v), report_.imu_non_finite, report_.imu_out_of_order);
 }
 
 void ProprioceptionTrack::add_joints(const JointStateSample& s) {
@@ -65,15 +57,20 @@ void ProprioceptionTrack::add_joints(const JointStateSample& s) {
     ++report_.joint_missing_effort;
     return;
   }
-  if (!std::isfinite(s.stamp) ||
-      !std::all_of(v.begin(), v.end(), [](double x) { return std::isfinite(x); })) {
-    ++report_.joint_non_finite;
+  accept(joints_, s.stamp, std::move(v), report_.joint_non_finite, report_.joint_out_of_order);
+}
+
+void ProprioceptionTrack::accept(Stream& stream, double stamp, std::vector<double>&& values,
+                                 uint64_t& non_finite, uint64_t& out_of_order) {
+  if (!std::isfinite(stamp) ||
+      !std::all_of(values.begin(), values.end(), [](double x) { return std::isfinite(x); })) {
+    ++non_finite;
     return;
   }
-  if (s.stamp < joints_.last_added) ++report_.joint_out_of_order;
-  joints_.last_added = s.stamp;
-  joints_.t.push_back(s.stamp);
-  joints_.values.push_back(std::move(v));
+  if (stamp < stream.last_added) ++out_of_order;
+  stream.last_added = stamp;
+  stream.t.push_back(stamp);
+  stream.values.push_back(std::move(values));
 }
 
 void ProprioceptionTrack::sort_and_dedupe(Stream& s, uint64_t& duplicates) {

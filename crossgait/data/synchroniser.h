@@ -62,6 +62,9 @@ class ProprioceptionTrack {
   // Interpolates stream s at time t into out[0..n); false if t is outside or in a gap.
   bool sample(const Stream& s, double t, double* out) const;
   void sort_and_dedupe(Stream& s, uint64_t& duplicates);
+  // Appends a sample, or counts it as non-finite and drops it; counts stamps going backwards.
+  void accept(Stream& stream, double stamp, std::vector<double>&& values, uint64_t& non_finite,
+              uint64_t& out_of_order);
 
   SyncOptions options_;
   std::vector<std::string> joint_names_;
