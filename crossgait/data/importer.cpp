@@ -4,6 +4,8 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <optional>
 #include <sstream>
 
 #include "crossgait/data/image_crop.h"
@@ -39,7 +41,53 @@ TopicNames only(const TopicNames& t, bool camera) {
   out.camera = camera ? t.camera : "";
   out.imu = camera ? "" : t.imu;
   out.joints = camera ? "" : t.joints;
+  out.gait = camera ? "" : t.gait;
   return out;
+}
+
+// The gait a recording was walked with, from its gait topic: constant within [from, to] (one
+// recording is one trial of the cost table), else a RecordingError saying how it varies.
+gait::GaitParameters gait_from_samples(const std::vector<GaitSample>& samples, double from,
+                                       double to, const std::string& topic,
+                                       const std::string& where) {
+  constexpr double kTolerance = 1e-4;  // m: a controller republishing its setpoint, not a change
+  std::optional<GaitSample> lo, hi;
+  size_t used = 0;
+  for (const auto& s : samples) {
+    if (s.stamp < from || s.stamp > to) continue;
+    if (!std::isfinite(s.step_height) || !std::isfinite(s.hip_splay)) {
+      throw RecordingError(where + ": gait topic '" + topic + "' has a non-finite value at " +
+                           std::to_string(s.stamp) + " s");
+    }
+    if (!lo) lo = hi = s;
+    lo->step_height = std::min(lo->step_height, s.step_height);
+    lo->hip_splay = std::min(lo->hip_splay, s.hip_splay);
+    hi->step_height = std::max(hi->step_height, s.step_height);
+    hi->hip_splay = std::max(hi->hip_splay, s.hip_splay);
+    ++used;
+  }
+  if (used == 0) {
+    throw RecordingError(where + ": no message on gait topic '" + topic + "' inside the time range (" +
+                         std::to_string(samples.size()) +
+                         " in the file); give the gait as 'gait: {step_height, hip_splay}' instead");
+  }
+  if (hi->step_height - lo->step_height > kTolerance || hi->hip_splay - lo->hip_splay > kTolerance) {
+    char text[256];
+    std::snprintf(text, sizeof text,
+                  ": the gait on '%s' changes within the recording (step height %.4f..%.4f m, hip "
+                  "splay %.4f..%.4f m); a recording is one gait trial: split it with 'time_range' "
+                  "into constant-gait entries",
+                  topic.c_str(), lo->step_height, hi->step_height, lo->hip_splay, hi->hip_splay);
+    throw RecordingError(where + text);
+  }
+  const gait::GaitParameters gait{(lo->step_height + hi->step_height) / 2,
+                                  (lo->hip_splay + hi->hip_splay) / 2};
+  if (gait.step_height < 0 || gait.step_height > 1 || gait.hip_splay < 0 || gait.hip_splay > 1) {
+    throw RecordingError(where + ": gait topic '" + topic +
+                         "' carries values outside [0, 1] m: x must be the step height and y the "
+                         "hip splay, in metres");
+  }
+  return gait;
 }
 
 }  // namespace
@@ -80,9 +128,11 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
     auto track_options = sync_options;
     track_options.joint_order = joint_names;  // every recording in the first one's joint order
     ProprioceptionTrack track(track_options);
+    std::vector<GaitSample> gait_samples;
     reader->read(only(entry.topics, false),
                  {nullptr, [&](const ImuSample& s) { track.add_imu(s); },
-                  [&](const JointStateSample& s) { track.add_joints(s); }});
+                  [&](const JointStateSample& s) { track.add_joints(s); },
+                  [&](const GaitSample& s) { gait_samples.push_back(s); }});
     track.finish();
     rec.sync = track.report();
     if (track.report().imu_messages == 0 || track.report().joint_messages == 0) {
@@ -110,7 +160,10 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
     if (series.empty() || series[0].size() < 2) {
       throw RecordingError(where + ": no proprioception inside the time range (" + rec.sync.summary() + ")");
     }
-    auto terms = gait::trial_terms(entry.terrain, entry.gait, series);
+    const gait::GaitParameters gait =
+        entry.gait_from_topic() ? gait_from_samples(gait_samples, from, to, entry.topics.gait, where)
+                                : entry.gait;
+    auto terms = gait::trial_terms(entry.terrain, gait, series);
 
     // Pass 2: camera frames, each paired with the window that ends at its stamp.
     const int class_index = static_cast<int>(
@@ -127,7 +180,7 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
                             return;
                           }
                           auto crop = dataset_crop(frame.rgb, c.vision.crop, name);
-                          writer->append(class_index, ts.data(), crop.data, entry.gait, frame.stamp,
+                          writer->append(class_index, ts.data(), crop.data, gait, frame.stamp,
                                          static_cast<int>(i));
                           ++rec.windows;
                           ++report.windows;
@@ -153,7 +206,7 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
                            std::to_string(rec.frames_without_window) +
                            " without 4 s of proprioception before them (" + rec.sync.summary() + ")");
     }
-    rows.push_back({name, entry.terrain, rec.split, entry.gait, static_cast<int64_t>(rec.windows), terms});
+    rows.push_back({name, entry.terrain, rec.split, gait, static_cast<int64_t>(rec.windows), terms});
     report.recordings.push_back(rec);
     if (options.on_progress) {
       options.on_progress({i + 1, manifest.recordings.size(), name, rec.frames, rec.windows, report.windows});

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <functional>
 #include <limits>
 
 #include "crossgait/data/dataset.h"
@@ -31,9 +32,17 @@ cv::Mat pattern(int f) {
 
 // A recording: IMU at 200 Hz (acc x a ramp, acc z gravity + a sine of `amplitude`), 12 joint
 // efforts at 100 Hz (ramps), camera at 20 Hz.
+// `gait_at(t)`, when given, is published on /gait_parameters at 10 Hz (t from the start).
 void write_bag(const std::filesystem::path& file, double seconds, double amplitude = 1.0,
-               int nan_imu = 0) {
+               int nan_imu = 0,
+               const std::function<std::pair<double, double>(double)>& gait_at = nullptr) {
   Ros1BagWriter bag(file, BagCompression::kLz4);
+  if (gait_at) {
+    for (int k = 0; k <= seconds * 10; ++k) {
+      const auto [height, splay] = gait_at(k / 10.0);
+      bag.write_gait("/gait_parameters", kStart + k / 10.0, height, splay);
+    }
+  }
   for (int k = 0; k <= seconds * 200; ++k) {
     const double t = kStart + k / 200.0;
     ImuSample s{t, {t - kStart, 0.0, 9.81 + amplitude * std::sin(2 * M_PI * (t - kStart))},
@@ -230,6 +239,47 @@ TEST(Import, NaNImuSamplesAreDroppedAndCounted) {
       dir / "out.h5", {load_preset("paper"), nullptr});
   EXPECT_EQ(report.recordings[0].sync.imu_non_finite, 30u);
   EXPECT_GT(report.windows, 0u);
+}
+
+TEST(Import, GaitFromATopicWhenTheManifestGivesNoValues) {
+  auto dir = testing::make_temp_dir("gait_topic");
+  write_bag(dir / "steady.bag", 5.0, 1.0, 0, [](double) { return std::pair{0.21, 0.13}; });
+  // The controller switched gait after 2 s: the whole file is not one trial, but [2.5, 5] is.
+  write_bag(dir / "switch.bag", 6.5, 1.0, 0,
+            [](double t) { return t < 2.0 ? std::pair{0.03, 0.05} : std::pair{0.30, 0.20}; });
+  auto manifest = write_manifest(dir,
+                                 "  - {file: steady.bag, terrain: grass, topics: {gait: /gait_parameters}}\n"
+                                 "  - {file: switch.bag, terrain: sand, topics: {gait: /gait_parameters},"
+                                 " time_range: [2.5, 6.5]}\n");
+  auto report = import_dataset(load_manifest(manifest), dir / "out.h5", {load_preset("paper"), nullptr});
+  EXPECT_GT(report.windows, 0u);
+  DatasetReader reader(dir / "out.h5");
+  ASSERT_EQ(reader.info().recordings.size(), 2u);
+  // Stored as float32.
+  EXPECT_NEAR(reader.info().recordings[0].gait.step_height, 0.21, 1e-6);
+  EXPECT_NEAR(reader.info().recordings[0].gait.hip_splay, 0.13, 1e-6);
+  EXPECT_NEAR(reader.info().recordings[1].gait.step_height, 0.30, 1e-6);
+  EXPECT_NEAR(reader.info().recordings[1].gait.hip_splay, 0.20, 1e-6);
+
+  auto e = import_error(dir, "  - {file: switch.bag, terrain: sand, topics: {gait: /gait_parameters}}\n");
+  EXPECT_NE(e.find("switch.bag): the gait on '/gait_parameters' changes within the recording "
+                   "(step height 0.0300..0.3000 m"),
+            std::string::npos)
+      << e;
+  EXPECT_NE(e.find("time_range"), std::string::npos) << e;
+  // A topic the bag does not hold is named, with the topics it does hold.
+  e = import_error(dir, "  - {file: steady.bag, terrain: sand, topics: {gait: /gait}}\n");
+  EXPECT_NE(e.find("'/gait'"), std::string::npos) << e;
+  EXPECT_NE(e.find("/gait_parameters"), std::string::npos) << e;
+  // Fixed values win over a default gait topic, so bags without one still import.
+  write_bag(dir / "plain.bag", 5.0);
+  std::ofstream(dir / "defaults.yaml")
+      << "defaults: {topics: {gait: /gait_parameters}}\n"
+         "recordings:\n"
+         "  - {file: steady.bag, terrain: grass}\n"
+         "  - {file: plain.bag, terrain: sand, gait: {step_height: 0.12, hip_splay: 0.09}}\n";
+  report = import_dataset(load_manifest(dir / "defaults.yaml"), dir / "out2.h5", {load_preset("paper"), nullptr});
+  EXPECT_EQ(report.recordings.size(), 2u);
 }
 
 TEST(Import, CommandLineImportInfoAndLabel) {

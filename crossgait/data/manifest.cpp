@@ -65,10 +65,11 @@ class ManifestParser {
 
   TopicNames topics(const YAML::Node& node, TopicNames base) const {
     if (!node) return base;
-    only_keys(node, {"camera", "imu", "joints"});
+    only_keys(node, {"camera", "imu", "joints", "gait"});
     if (node["camera"]) base.camera = node["camera"].as<std::string>();
     if (node["imu"]) base.imu = node["imu"].as<std::string>();
     if (node["joints"]) base.joints = node["joints"].as<std::string>();
+    if (node["gait"]) base.gait = node["gait"].as<std::string>();
     return base;
   }
 
@@ -112,14 +113,20 @@ class ManifestParser {
       if (!node["terrain"]) fail(node, "missing 'terrain'");
       r.terrain = node["terrain"].as<std::string>();
       if (r.terrain.empty()) fail(node["terrain"], "'terrain' is empty");
-      const auto g = node["gait"];
-      if (!g) fail(node, "missing 'gait' (step_height and hip_splay in metres)");
-      only_keys(g, {"step_height", "hip_splay"});
-      if (!g["step_height"] || !g["hip_splay"]) fail(g, "'gait' needs step_height and hip_splay");
-      r.gait = {number(g["step_height"], "gait.step_height"), number(g["hip_splay"], "gait.hip_splay")};
-      if (r.gait.step_height < 0 || r.gait.step_height > 1 || r.gait.hip_splay < 0 ||
-          r.gait.hip_splay > 1) {
-        fail(g, "gait values are metres in [0, 1]");
+      r.topics = topics(node["topics"], default_topics);
+      if (const auto g = node["gait"]) {
+        only_keys(g, {"step_height", "hip_splay"});
+        if (!g["step_height"] || !g["hip_splay"]) fail(g, "'gait' needs step_height and hip_splay");
+        r.gait = {number(g["step_height"], "gait.step_height"), number(g["hip_splay"], "gait.hip_splay")};
+        if (r.gait.step_height < 0 || r.gait.step_height > 1 || r.gait.hip_splay < 0 ||
+            r.gait.hip_splay > 1) {
+          fail(g, "gait values are metres in [0, 1]");
+        }
+        r.topics.gait.clear();  // fixed values win over a gait topic from the defaults
+      } else if (r.topics.gait.empty()) {
+        fail(node,
+             "missing 'gait' ({step_height, hip_splay} in metres), and no gait topic "
+             "(topics: {gait: /topic}, geometry_msgs/Vector3Stamped) to read it from");
       }
       if (const auto t = node["time_range"]) {
         if (!t.IsSequence() || t.size() != 2) fail(t, "'time_range' must be [start, end] in s");
@@ -133,7 +140,6 @@ class ManifestParser {
         else if (name == "test") r.split = Split::kTest;
         else fail(s, "'split' must be train, val or test");
       }
-      r.topics = topics(node["topics"], default_topics);
       m.recordings.push_back(std::move(r));
     }
     return m;

@@ -9,6 +9,13 @@
 //       time_range: [5.0, 65.0]        # optional, s from the recording's first message
 //       split: test                    # optional: train | val | test (else assigned)
 //       topics: {camera: /front/image} # optional override of the defaults
+//     - file: bags/sand_run.bag
+//       terrain: sand
+//       topics: {gait: /gait_parameters}  # no 'gait': read it from this topic instead
+//
+// A gait topic (geometry_msgs/Vector3Stamped, x = step height, y = hip splay, m) may also be set
+// under defaults.topics; a recording with fixed 'gait' values ignores it. The gait must be
+// constant within a recording (one recording = one trial of the gait-cost table).
 #pragma once
 
 #include <filesystem>
@@ -27,7 +34,8 @@ const char* split_name(Split split);
 struct RecordingEntry {
   std::filesystem::path file;  // absolute (resolved against the manifest's folder)
   std::string terrain;
-  gait::GaitParameters gait;   // m
+  gait::GaitParameters gait;   // m; read from topics.gait at import when that is set
+  bool gait_from_topic() const { return !topics.gait.empty(); }
   std::optional<std::pair<double, double>> time_range;  // s from the first message
   std::optional<Split> split;
   TopicNames topics;

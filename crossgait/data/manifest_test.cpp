@@ -40,6 +40,23 @@ TEST(Manifest, ParsesRecordingsRelativeToItsFolder) {
   EXPECT_DOUBLE_EQ(m.recordings[1].time_range->second, 30);
   EXPECT_EQ(*m.recordings[1].split, Split::kTest);
   EXPECT_EQ(m.terrains(), (std::vector<std::string>{"sand", "grass"}));
+  EXPECT_FALSE(m.recordings[0].gait_from_topic());
+}
+
+TEST(Manifest, GaitFromATopicInTheDefaultsOrPerRecording) {
+  auto dir = testing::make_temp_dir("manifest");
+  std::ofstream(dir / "a.bag") << "x";
+  std::ofstream(dir / "m.yaml") << "defaults: {topics: {gait: /gait_parameters}}\n"
+                                   "recordings:\n"
+                                   "  - {file: a.bag, terrain: sand}\n"
+                                   "  - {file: a.bag, terrain: sand, topics: {gait: /ctrl/gait}}\n"
+                                   "  - {file: a.bag, terrain: sand, gait: {step_height: 0.1, hip_splay: 0.1}}\n";
+  auto m = load_manifest(dir / "m.yaml");
+  ASSERT_EQ(m.recordings.size(), 3u);
+  EXPECT_EQ(m.recordings[0].topics.gait, "/gait_parameters");
+  EXPECT_EQ(m.recordings[1].topics.gait, "/ctrl/gait");
+  EXPECT_TRUE(m.recordings[1].gait_from_topic());
+  EXPECT_FALSE(m.recordings[2].gait_from_topic());  // fixed values win
 }
 
 TEST(Manifest, ErrorsNameTheRecordingAndTheField) {
@@ -56,6 +73,10 @@ TEST(Manifest, ErrorsNameTheRecordingAndTheField) {
   EXPECT_NE(e.find("typo.yaml:2"), std::string::npos) << e;
   std::ofstream(dir / "gait.yaml") << "recordings:\n  - {file: a.bag, terrain: sand, gait: {step_height: 0.1}}\n";
   EXPECT_NE(error_of(dir / "gait.yaml").find("needs step_height and hip_splay"), std::string::npos);
+  std::ofstream(dir / "nogait.yaml") << "recordings:\n  - {file: a.bag, terrain: sand}\n";
+  e = error_of(dir / "nogait.yaml");
+  EXPECT_NE(e.find("recording 0 (a.bag): missing 'gait'"), std::string::npos) << e;
+  EXPECT_NE(e.find("topics: {gait: /topic}"), std::string::npos) << e;
   std::ofstream(dir / "empty.yaml") << "recordings: []\n";
   EXPECT_NE(error_of(dir / "empty.yaml").find("non-empty list"), std::string::npos);
 }

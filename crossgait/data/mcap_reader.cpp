@@ -272,6 +272,18 @@ JointStateSample decode_joint_state(Bytes data) {
   return sample;
 }
 
+// geometry_msgs/msg/Vector3Stamped: x = step height, y = hip splay (m).
+GaitSample decode_gait(Bytes data) {
+  CdrCursor cdr(data);
+  GaitSample sample;
+  sample.stamp = read_header_stamp(cdr);
+  std::array<double, 3> v{};
+  cdr.doubles(v.data(), 3, "vector");
+  sample.step_height = v[0];
+  sample.hip_splay = v[1];
+  return sample;
+}
+
 CameraFrame decode_image(Bytes data) {
   CdrCursor cdr(data);
   CameraFrame frame;
@@ -752,7 +764,7 @@ Bytes DataSectionReader::unlz4(Bytes compressed, uint64_t expected) {
 
 // --- topics -----------------------------------------------------------------------------------
 
-enum class Role : uint8_t { kNone, kImage, kCompressedImage, kImu, kJoints };
+enum class Role : uint8_t { kNone, kImage, kCompressedImage, kImu, kJoints, kGait };
 
 // "sensor_msgs/msg/Imu" and the ROS 1 spelling "sensor_msgs/Imu" name the same type.
 std::string canonical_type(std::string type) {
@@ -797,6 +809,10 @@ Role classify(const McapFile& file, const Catalogue& catalogue, const ChannelInf
   if (!topics.joints.empty() && channel.topic == topics.joints) {
     return check("joint states", "sensor_msgs/msg/JointState",
                  type == "sensor_msgs/JointState" ? Role::kJoints : Role::kNone);
+  }
+  if (!topics.gait.empty() && channel.topic == topics.gait) {
+    return check("gait parameters", "geometry_msgs/msg/Vector3Stamped",
+                 type == "geometry_msgs/Vector3Stamped" ? Role::kGait : Role::kNone);
   }
   return Role::kNone;
 }
@@ -884,6 +900,7 @@ void McapRecordingReader::read(const TopicNames& topics, const RecordingVisitor&
       {&topics.camera, "camera", "sensor_msgs/msg/Image or sensor_msgs/msg/CompressedImage"},
       {&topics.imu, "IMU", "sensor_msgs/msg/Imu"},
       {&topics.joints, "joint states", "sensor_msgs/msg/JointState"},
+      {&topics.gait, "gait parameters", "geometry_msgs/msg/Vector3Stamped"},
   };
   for (const WantedTopic& want : wanted) {
     if (want.name->empty()) continue;
@@ -943,6 +960,9 @@ void McapRecordingReader::read(const TopicNames& topics, const RecordingVisitor&
         break;
       case Role::kJoints:
         if (visitor.on_joints) visitor.on_joints(decode(decode_joint_state));
+        break;
+      case Role::kGait:
+        if (visitor.on_gait) visitor.on_gait(decode(decode_gait));
         break;
       case Role::kNone:
         break;

@@ -126,10 +126,11 @@ fs::path write_bytes(const std::string& name, const std::string& bytes) {
 // --- what the writer wrote --------------------------------------------------------------------
 
 struct Expected {
-  std::string kind;  // imu, joints, image, png
+  std::string kind;  // imu, joints, image, png, gait
   int64_t sec = 0;
   uint32_t nanosec = 0;
-  std::vector<double> values;  // imu: angular velocity then linear acceleration; joints: effort
+  std::vector<double> values;  // imu: angular velocity then linear acceleration; joints: effort;
+                               // gait: step height, hip splay
   std::vector<std::string> names;
   int frame = 0;
   std::string encoding;
@@ -162,6 +163,8 @@ std::vector<Expected> expected_messages(const fs::path& recording_path) {
       tokens >> e.frame >> e.encoding >> e.width >> e.height;
     } else if (e.kind == "png") {
       tokens >> e.frame >> e.width >> e.height;
+    } else if (e.kind == "gait") {
+      for (int i = 0; i < 2; ++i) e.values.push_back(number());
     }
     out.push_back(std::move(e));
   }
@@ -204,6 +207,7 @@ struct Received {
   std::vector<CameraFrame> frames;
   std::vector<ImuSample> imu;
   std::vector<JointStateSample> joints;
+  std::vector<GaitSample> gait;
 };
 
 Received read_all(const fs::path& path, const TopicNames& topics) {
@@ -220,6 +224,10 @@ Received read_all(const fs::path& path, const TopicNames& topics) {
   visitor.on_joints = [&](const JointStateSample& s) {
     got.order.push_back("joints");
     got.joints.push_back(s);
+  };
+  visitor.on_gait = [&](const GaitSample& s) {
+    got.order.push_back("gait");
+    got.gait.push_back(s);
   };
   McapRecordingReader(path).read(topics, visitor);
   return got;
@@ -313,13 +321,16 @@ TEST_P(McapVariantTest, ReadsBackEveryValueExactly) {
             Entry("sensor_msgs/msg/CompressedImage", of_kind(expected, "png").size()));
   EXPECT_EQ(topics["/camera/depth/image_raw"], Entry("sensor_msgs/msg/Image", 2));
   EXPECT_EQ(topics["/chatter"], Entry("std_msgs/msg/String", 2));
-  EXPECT_EQ(topics.size(), 6u);
+  EXPECT_EQ(topics["/gait_parameters"],
+            Entry("geometry_msgs/msg/Vector3Stamped", of_kind(expected, "gait").size()));
+  EXPECT_EQ(topics.size(), 7u);
 
   const Received got = read_all(path, TopicNames{});
   // File order, across topics.
   std::vector<std::string> order;
   for (const auto& e : expected) {
-    if (e.kind != "png") order.push_back(e.kind == "image" ? "camera" : e.kind);
+    // The default topics read no compressed camera and no gait.
+    if (e.kind != "png" && e.kind != "gait") order.push_back(e.kind == "image" ? "camera" : e.kind);
   }
   EXPECT_EQ(got.order, order);
 
@@ -366,6 +377,21 @@ TEST_P(McapVariantTest, ReadsBackEveryValueExactly) {
   EXPECT_TRUE(png.joints.empty());
   ASSERT_EQ(png.frames.size(), pngs.size());
   for (size_t k = 0; k < pngs.size(); ++k) expect_image(png.frames[k], *pngs[k]);
+
+  // The gait topic (geometry_msgs/msg/Vector3Stamped), alone.
+  TopicNames gait_only;
+  gait_only.camera = gait_only.imu = gait_only.joints = "";
+  gait_only.gait = "/gait_parameters";
+  const Received gait = read_all(path, gait_only);
+  const auto gaits = of_kind(expected, "gait");
+  ASSERT_FALSE(gaits.empty());
+  ASSERT_EQ(gait.gait.size(), gaits.size());
+  EXPECT_TRUE(gait.imu.empty());
+  for (size_t g = 0; g < gaits.size(); ++g) {
+    EXPECT_EQ(gait.gait[g].stamp, stamp_of(*gaits[g])) << g;
+    EXPECT_EQ(gait.gait[g].step_height, gaits[g]->values[0]) << g;
+    EXPECT_EQ(gait.gait[g].hip_splay, gaits[g]->values[1]) << g;
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(
@@ -406,6 +432,10 @@ TEST(McapReader, WrongTypeForATopicIsAnError) {
   EXPECT_TRUE(contains(error, "'/joint_states'")) << error;
   EXPECT_TRUE(contains(error, "sensor_msgs/msg/JointState")) << error;
   EXPECT_TRUE(contains(error, "sensor_msgs/msg/Imu")) << error;
+  TopicNames gait;
+  gait.gait = "/chatter";
+  const std::string gait_error = error_of([&] { read_all(recording("--compression none"), gait); });
+  EXPECT_TRUE(contains(gait_error, "geometry_msgs/msg/Vector3Stamped")) << gait_error;
 }
 
 TEST(McapReader, UnwantedTopicsAndMissingCallbacksAreSkipped) {

@@ -35,6 +35,13 @@ struct ImuSample {
   std::array<double, 3> angular_velocity{};         // rad/s
 };
 
+// The gait parameters the robot's controller was running, as logged on a gait topic.
+struct GaitSample {
+  double stamp = 0;       // s
+  double step_height = 0;  // m
+  double hip_splay = 0;    // m
+};
+
 struct JointStateSample {
   double stamp = 0;                // s
   std::vector<std::string> names;  // joint names, as published
@@ -46,12 +53,16 @@ struct TopicNames {
   std::string camera = "/camera/image_raw";  // sensor_msgs/Image or sensor_msgs/CompressedImage
   std::string imu = "/imu";                  // sensor_msgs/Imu
   std::string joints = "/joint_states";      // sensor_msgs/JointState
+  // geometry_msgs/Vector3Stamped, x = step height, y = hip splay (m); empty: not read. Only
+  // for recordings whose manifest entry names a gait topic instead of fixed values.
+  std::string gait;
 };
 
 struct RecordingVisitor {
   std::function<void(CameraFrame&&)> on_camera;
   std::function<void(const ImuSample&)> on_imu;
   std::function<void(const JointStateSample&)> on_joints;
+  std::function<void(const GaitSample&)> on_gait = nullptr;
 };
 
 struct TopicInfo {
@@ -65,7 +76,7 @@ class RecordingReader {
   virtual ~RecordingReader() = default;
   // The topics the file holds.
   virtual std::vector<TopicInfo> topics() = 0;
-  // Streams every message of the three topics to the visitor, in file (log-time) order.
+  // Streams every message of the wanted topics (the non-empty names) to the visitor, in file (log-time) order.
   // A topic absent from the file, or of an unsupported type, is a RecordingError naming the
   // topic and listing the topics that exist.
   virtual void read(const TopicNames& topics, const RecordingVisitor& visitor) = 0;

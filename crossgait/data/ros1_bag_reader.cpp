@@ -46,6 +46,7 @@ constexpr std::string_view kImageType = "sensor_msgs/Image";
 constexpr std::string_view kCompressedImageType = "sensor_msgs/CompressedImage";
 constexpr std::string_view kImuType = "sensor_msgs/Imu";
 constexpr std::string_view kJointStateType = "sensor_msgs/JointState";
+constexpr std::string_view kGaitType = "geometry_msgs/Vector3Stamped";
 
 [[noreturn]] void fail(const fs::path& file, const std::string& what) {
   throw RecordingError(file.string() + ": " + what);
@@ -415,12 +416,14 @@ void Ros1BagReader::read(const TopicNames& topics, const RecordingVisitor& visit
   if (!topics.camera.empty()) d.check_topic("camera", topics.camera, camera_types);
   if (!topics.imu.empty()) d.check_topic("imu", topics.imu, {kImuType});
   if (!topics.joints.empty()) d.check_topic("joints", topics.joints, {kJointStateType});
+  if (!topics.gait.empty()) d.check_topic("gait", topics.gait, {kGaitType});
 
   // Only topics with a callback are read; the others were checked above.
   std::vector<std::string> names;
   if (!topics.camera.empty() && visitor.on_camera) names.push_back(topics.camera);
   if (!topics.imu.empty() && visitor.on_imu) names.push_back(topics.imu);
   if (!topics.joints.empty() && visitor.on_joints) names.push_back(topics.joints);
+  if (!topics.gait.empty() && visitor.on_gait) names.push_back(topics.gait);
   if (names.empty()) return;
 
   rosbag::View view(d.bag, rosbag::TopicQuery(names));
@@ -463,6 +466,9 @@ void Ros1BagReader::read(const TopicNames& topics, const RecordingVisitor& visit
       for (const auto& n : msg->name) s.names.push_back(ros1::from_ros(n));
       s.effort.assign(msg->effort.begin(), msg->effort.end());
       visitor.on_joints(s);
+    } else if (topic == topics.gait) {
+      auto msg = d.instantiate<ros1::Vector3Stamped>(m);
+      visitor.on_gait({to_seconds(msg->header.stamp), msg->vector.x, msg->vector.y});
     }
     d.guarded("reading topic '" + topic + "'", [&] { ++it; });
   }

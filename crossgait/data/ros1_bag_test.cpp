@@ -141,6 +141,7 @@ struct Collected {
   std::vector<CameraFrame> frames;
   std::vector<ImuSample> imu;
   std::vector<JointStateSample> joints;
+  std::vector<GaitSample> gait;
   std::vector<double> stamps;  // all, in delivery order
 };
 
@@ -158,6 +159,10 @@ Collected read_all(RecordingReader& reader, const TopicNames& names = {}) {
   v.on_joints = [&](const JointStateSample& s) {
     c.stamps.push_back(s.stamp);
     c.joints.push_back(s);
+  };
+  v.on_gait = [&](const GaitSample& s) {
+    c.stamps.push_back(s.stamp);
+    c.gait.push_back(s);
   };
   reader.read(names, v);
   return c;
@@ -241,12 +246,23 @@ TEST_P(Ros1BagCompression, ReadsBackWhatTheWriterWrote) {
   }
 
   // The PNG topic, read on its own.
-  const Collected png = read_all(reader, {"/camera/compressed", "", ""});
+  const Collected png = read_all(reader, {"/camera/compressed", "", "", ""});
   ASSERT_EQ(png.frames.size(), size_t{kPngCount});
   EXPECT_TRUE(png.imu.empty());
   for (int k = 0; k < kPngCount; ++k) {
     EXPECT_NEAR(png.frames[k].stamp, imu_stamp(100 * k) + 1e-3, 1e-9) << k;
     EXPECT_TRUE(same_pixels(png.frames[k].rgb, coloured_rgb(50 + k))) << k;
+  }
+
+  // The gait topic (not read by default), on its own.
+  EXPECT_TRUE(c.gait.empty());
+  const Collected gait = read_all(reader, {"", "", "", "/gait"});
+  ASSERT_EQ(gait.gait.size(), size_t{kGaitCount});
+  for (int g = 0; g < kGaitCount; ++g) {
+    const int i = 40 * g;
+    EXPECT_NEAR(gait.gait[g].stamp, imu_stamp(i), 1e-9) << g;
+    EXPECT_EQ(gait.gait[g].step_height, 0.08 + 0.001 * i) << g;
+    EXPECT_EQ(gait.gait[g].hip_splay, 0.1 - 0.0001 * i) << g;
   }
 }
 
@@ -365,7 +381,7 @@ TEST(Ros1Bag, DecodesRawEncodingsWithRowPaddingAndJpeg) {
       {"/rgb8", rgb},  {"/rgb8_padded", rgb}, {"/bgr8", rgb},     {"/rgba8", rgb},
       {"/bgra8", rgb}, {"/mono8", grey_rgb},  {"/jpeg", jpeg_rgb}};
   for (const auto& [topic, want] : cases) {
-    const Collected c = read_all(reader, {topic, "", ""});
+    const Collected c = read_all(reader, {topic, "", "", ""});
     ASSERT_EQ(c.frames.size(), 1u) << topic;
     EXPECT_EQ(stamp_ns(c.frames[0].stamp), 50'123'456'789u) << topic;
     EXPECT_TRUE(same_pixels(c.frames[0].rgb, want)) << topic;
@@ -392,18 +408,18 @@ TEST(Ros1Bag, UnsupportedEncodingsNameThemselvesAndTheSupportedOnes) {
     bag.write("/broken", broken.header.stamp, broken);
   }
   Ros1BagReader reader(file);
-  auto error = error_of([&] { read_all(reader, {"/depth", "", ""}); });
+  auto error = error_of([&] { read_all(reader, {"/depth", "", "", ""}); });
   EXPECT_TRUE(contains(error, file.string())) << error;
   EXPECT_TRUE(contains(error, "topic '/depth'")) << error;
   EXPECT_TRUE(contains(error, "unsupported image encoding '16UC1'")) << error;
   EXPECT_TRUE(contains(error, "rgb8, bgr8, rgba8, bgra8, mono8")) << error;
 
-  error = error_of([&] { read_all(reader, {"/depth/compressedDepth", "", ""}); });
+  error = error_of([&] { read_all(reader, {"/depth/compressedDepth", "", "", ""}); });
   EXPECT_TRUE(contains(error, "unsupported CompressedImage format '16UC1; compressedDepth png'"))
       << error;
   EXPECT_TRUE(contains(error, "jpeg, png")) << error;
 
-  error = error_of([&] { read_all(reader, {"/broken", "", ""}); });
+  error = error_of([&] { read_all(reader, {"/broken", "", "", ""}); });
   EXPECT_TRUE(contains(error, "inconsistent rgb8 image (4x2, step 8, 16 bytes")) << error;
 }
 
@@ -412,7 +428,7 @@ TEST(Ros1Bag, MissingTopicListsTheTopicsPresent) {
   const auto file = dir / "run.bag";
   write_standard_bag(file, BagCompression::kNone);
   Ros1BagReader reader(file);
-  const auto error = error_of([&] { read_all(reader, {"/camera/image_raw", "/imu_typo", ""}); });
+  const auto error = error_of([&] { read_all(reader, {"/camera/image_raw", "/imu_typo", "", ""}); });
   EXPECT_TRUE(contains(error, file.string() + ": topic '/imu_typo' (imu, sensor_msgs/Imu) not "
                                               "found"))
       << error;
@@ -428,15 +444,19 @@ TEST(Ros1Bag, WrongTopicTypeIsAnError) {
   const auto file = dir / "run.bag";
   write_standard_bag(file, BagCompression::kNone);
   Ros1BagReader reader(file);
-  auto error = error_of([&] { read_all(reader, {"/imu", "", ""}); });
+  auto error = error_of([&] { read_all(reader, {"/imu", "", "", ""}); });
   EXPECT_TRUE(contains(error,
                        "topic '/imu' (camera) is sensor_msgs/Imu, expected "
                        "sensor_msgs/Image or sensor_msgs/CompressedImage"))
       << error;
-  error = error_of([&] { read_all(reader, {"", "", "/gait"}); });
+  error = error_of([&] { read_all(reader, {"", "", "/gait", ""}); });
   EXPECT_TRUE(contains(error,
                        "topic '/gait' (joints) is geometry_msgs/Vector3Stamped, "
                        "expected sensor_msgs/JointState"))
+      << error;
+  error = error_of([&] { read_all(reader, {"", "", "", "/imu"}); });
+  EXPECT_TRUE(contains(error, "topic '/imu' (gait) is sensor_msgs/Imu, expected "
+                              "geometry_msgs/Vector3Stamped"))
       << error;
 }
 
@@ -449,7 +469,7 @@ TEST(Ros1Bag, EmptyTopicNamesAndCallbacksSkipTopics) {
   }
   Ros1BagReader reader(file);
   // No camera or joint topic in the bag: fine when they are not wanted.
-  const Collected c = read_all(reader, {"", "/imu", ""});
+  const Collected c = read_all(reader, {"", "/imu", "", ""});
   EXPECT_EQ(c.imu.size(), 5u);
   // A named topic is checked even without a callback.
   RecordingVisitor imu_only;
@@ -457,7 +477,7 @@ TEST(Ros1Bag, EmptyTopicNamesAndCallbacksSkipTopics) {
   imu_only.on_imu = [&](const ImuSample&) { ++count; };
   EXPECT_TRUE(contains(error_of([&] { reader.read({}, imu_only); }), "'/camera/image_raw'"));
   // Named, present, without a callback: checked, not decoded.
-  reader.read({"", "/imu", ""}, RecordingVisitor{});
+  reader.read({"", "/imu", "", ""}, RecordingVisitor{});
   EXPECT_EQ(count, 0);
 }
 
@@ -540,7 +560,7 @@ TEST(Ros1Bag, WriterIsAtomic) {
     w.close();  // again: nothing
   }
   Ros1BagReader reader(file);
-  EXPECT_EQ(read_all(reader, {"", "/imu", ""}).imu.size(), 10u);
+  EXPECT_EQ(read_all(reader, {"", "/imu", "", ""}).imu.size(), 10u);
 
   // The destructor closes too.
   const auto second = dir / "second.bag";
@@ -589,7 +609,7 @@ TEST(Ros1Bag, WriterRejectsBadInput) {
   w.write_joints("/joint_states", j);
   w.close();
   Ros1BagReader reader(dir / "bad.bag");
-  const Collected c = read_all(reader, {"", "/imu", "/joint_states"});
+  const Collected c = read_all(reader, {"", "/imu", "/joint_states", ""});
   ASSERT_EQ(c.imu.size(), 1u);
   EXPECT_EQ(c.imu[0].stamp, 0.0);
   ASSERT_EQ(c.joints.size(), 1u);

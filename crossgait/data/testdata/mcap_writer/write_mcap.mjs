@@ -5,7 +5,7 @@
 //   node write_mcap.mjs OUT.mcap [--compression none|zstd|lz4] [--unchunked] [--no-summary]
 //       [--no-statistics] [--big-endian] [--unknown-record] [--chunk-size BYTES] [--small]
 //
-// Beside OUT.mcap it writes OUT.mcap.expected.txt: one line per message of the four read topics,
+// Beside OUT.mcap it writes OUT.mcap.expected.txt: one line per message of the five read topics,
 // in file order, holding every value as JavaScript prints it (shortest round-trip decimal), so
 // the C++ test compares against what was written, not against its own re-computation.
 // Pixels follow pixel() below, which the C++ test reproduces.
@@ -53,6 +53,14 @@ float64 w 1
 float64 x
 float64 y
 float64 z
+`,
+  "geometry_msgs/Vector3Stamped": `# This represents a Vector3 with reference coordinate frame and timestamp
+
+# Note that this follows vector semantics with it always anchored at the origin,
+# so the rotational elements of a transform are the only parts applied when transforming.
+
+std_msgs/Header header
+Vector3 vector
 `,
   "sensor_msgs/Imu": `# This is a message to hold data from an IMU (Inertial Measurement Unit)
 #
@@ -311,6 +319,15 @@ function pngMessage(kind, k, sec, nanosec) {
   return { data: w.data, expected: ["png", sec, nanosec, k, png.width, png.height] };
 }
 
+// The gait the controller runs: x = step height, y = hip splay (m), as crossgait reads it.
+function gaitMessage(kind, g, sec, nanosec) {
+  const w = new CdrWriter({ kind });
+  header(w, sec, nanosec, "base_link");
+  const v = [0.03 + 0.09 * (g % 4), 0.05 + 0.04 * (g % 3), 0];
+  v.forEach((x) => w.float64(x));
+  return { data: w.data, expected: ["gait", sec, nanosec, v[0], v[1]] };
+}
+
 function stringMessage(kind, text) {
   const w = new CdrWriter({ kind });
   w.string(text);
@@ -399,6 +416,8 @@ async function main() {
     joints: await schema("sensor_msgs/msg/JointState", "sensor_msgs/JointState", header),
     image: await schema("sensor_msgs/msg/Image", "sensor_msgs/Image", header),
     png: await schema("sensor_msgs/msg/CompressedImage", "sensor_msgs/CompressedImage", header),
+    gait: await schema("geometry_msgs/msg/Vector3Stamped", "geometry_msgs/Vector3Stamped",
+      [...header, "geometry_msgs/Vector3"]),
     string: await writer.registerSchema({
       name: "std_msgs/msg/String",
       encoding: "ros2msg",
@@ -416,6 +435,7 @@ async function main() {
     png: await channel("/camera/image_raw/compressed", schemas.png),
     depth: await channel("/camera/depth/image_raw", schemas.image),
     chatter: await channel("/chatter", schemas.string),
+    gait: await channel("/gait_parameters", schemas.gait),
   };
 
   // @mcap/core 2.2.2 records a wrong metadata/attachment index offset when these follow
@@ -450,6 +470,10 @@ async function main() {
       const tc = t + 2_000_000n;
       add(tc, channels.png, pngMessage(kind, k / 2, ...split(tc)));
     }
+  }
+  for (let g = 0; g < nImu / 40; ++g) {  // 5 Hz
+    const t = base + BigInt(g) * 200_000_000n + 321n;
+    add(t, channels.gait, gaitMessage(kind, g, ...split(t)));
   }
   for (let k = 0; k < 2; ++k) {
     const t = base + BigInt(k) * 300_000_000n + 789n;
