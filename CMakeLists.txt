@@ -87,6 +87,13 @@ add_library(crossgait
   crossgait/gait/gait_cost.cpp
   crossgait/util/npy.cpp
   crossgait/util/system_info.cpp
+  crossgait/train/training_data.cpp
+  crossgait/train/model_bundle.cpp
+  crossgait/train/mae_figure.cpp
+  crossgait/train/trainer.cpp
+  crossgait/train/metrics_log.cpp
+  crossgait/train/training_plot.cpp
+  crossgait/util/line_plot.cpp
 )
 add_library(crossgait::crossgait ALIAS crossgait)
 target_include_directories(crossgait PUBLIC
@@ -105,7 +112,8 @@ set_source_files_properties(
   crossgait/data/image_crop.cpp crossgait/data/recording.cpp crossgait/data/ros1_bag_reader.cpp
   crossgait/data/ros1_bag_writer.cpp crossgait/data/mcap_reader.cpp crossgait/data/manifest.cpp
   crossgait/data/synchroniser.cpp crossgait/data/dataset.cpp crossgait/data/importer.cpp
-  crossgait/util/npy.cpp
+  crossgait/util/npy.cpp crossgait/train/metrics_log.cpp
+  crossgait/train/training_plot.cpp crossgait/util/line_plot.cpp
   PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 add_executable(crossgait_cli
@@ -114,6 +122,8 @@ add_executable(crossgait_cli
   crossgait/cli/model_command.cpp
   crossgait/cli/mae_command.cpp
   crossgait/cli/data_command.cpp
+  crossgait/cli/train_command.cpp
+  crossgait/cli/plot_command.cpp
 )
 set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
 target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait CLI11::CLI11)
@@ -141,6 +151,10 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/gait/gait_cost_test.cpp
     crossgait/util/npy_test.cpp
     crossgait/cli/cli_test.cpp
+    crossgait/util/line_plot_test.cpp
+    crossgait/train/metrics_log_test.cpp
+    crossgait/train/training_plot_test.cpp
+    crossgait/train/trainer_test.cpp
   )
   target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})

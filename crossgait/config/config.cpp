@@ -130,6 +130,17 @@ class YamlReader {
     value = text;
   }
 
+  // A free-form string (a path).
+  void operator()(const char* key, std::string& value, const char* what) {
+    auto found = find(key);
+    if (!found) return;
+    const YAML::Node child = *found;
+    if (!child.IsScalar()) {
+      throw ConfigError(where(source_, child) + ": '" + full(key) + "' (" + what + ") must be a string");
+    }
+    value = child.as<std::string>();
+  }
+
   template <class Struct>
   void operator()(const char* key, Struct& value) {
     auto found = find(key);
@@ -198,6 +209,9 @@ class YamlWriter {
   void operator()(const char* key, const std::string& value, const char* what,
                   const std::vector<std::string>&) {
     out_ << YAML::Key << key << YAML::Value << value << YAML::Comment(what);
+  }
+  void operator()(const char* key, const std::string& value, const char* what) {
+    out_ << YAML::Key << key << YAML::Value << YAML::DoubleQuoted << value << YAML::Comment(what);
   }
   template <class Struct>
   void operator()(const char* key, Struct& value) {

@@ -93,7 +93,9 @@ struct TimeSeriesConfig {
 
 // Fusion of Z_ts (query) with Z_img (keys/values), and the SupCon projection head.
 struct FusionConfig {
-  std::string variant = "cross_attention";  // "cross_attention" or "mlp" (the w-MLP ablation)
+  // "cross_attention" (CROSS-GAiT), or a Table I ablation/baseline: "mlp" (concat-MLP fusion),
+  // "ts_only" (w/o vision), "image_only" (w/o proprioception), "sterling" (VICReg, STERLING).
+  std::string variant = "cross_attention";
   int num_heads = 4;            // n_h
   int head_dim = 160;           // d_k = d_v, per head
   int ffn_dim = 640;            // feed-forward hidden width
@@ -108,7 +110,8 @@ struct FusionConfig {
 
   template <class V>
   void visit(V& v) {
-    v("variant", variant, "fusion architecture", std::vector<std::string>{"cross_attention", "mlp"});
+    v("variant", variant, "fusion architecture",
+      std::vector<std::string>{"cross_attention", "mlp", "ts_only", "image_only", "sterling"});
     v("num_heads", num_heads, "n_h, attention heads", Range{1, 64});
     v("head_dim", head_dim, "d_k = d_v per head", Range{1, 4096});
     v("ffn_dim", ffn_dim, "feed-forward hidden width", Range{1, 16384});
@@ -191,6 +194,16 @@ struct StageConfig {
   }
 };
 
+// Where training starts from.
+struct InitConfig {
+  std::string mae_checkpoint;  // a public MAE checkpoint (e.g. mae_pretrain_vit_base.pth); "": scratch
+
+  template <class V>
+  void visit(V& v) {
+    v("mae_checkpoint", mae_checkpoint, "MAE weights to fine-tune from (path, empty: from scratch)");
+  }
+};
+
 struct TrainConfig {
   StageConfig mae{"adamw", 2.5e-4, 128, 400, 0.05, 40};
   StageConfig ts{"adam", 1e-4, 256, 10, 0.0, 0};
@@ -220,6 +233,7 @@ struct Config {
   WindowConfig window;
   CostConfig cost;
   TrainConfig train;
+  InitConfig init;
 
   template <class V>
   void visit(V& v) {
@@ -230,6 +244,7 @@ struct Config {
     v("window", window);
     v("cost", cost);
     v("train", train);
+    v("init", init);
   }
 };
 

@@ -73,7 +73,7 @@ TEST(Config, OutOfRangeAndWrongTypeAreErrors) {
   EXPECT_NE(message.find("'vision.mask_ratio' = 1.5 is out of range [0, 0.99]"), std::string::npos)
       << message;
   EXPECT_NE(error_of("ts:\n  depth: ten\n").find("'ts.depth'"), std::string::npos);
-  EXPECT_NE(error_of("fusion:\n  variant: transformer\n").find("is not one of: cross_attention, mlp"),
+  EXPECT_NE(error_of("fusion:\n  variant: transformer\n").find("is not one of: cross_attention, mlp, ts_only, image_only, sterling"),
             std::string::npos);
   EXPECT_NE(error_of("regressor:\n  hidden: 5\n").find("must be a list"), std::string::npos);
   EXPECT_NE(error_of("train: 3\n").find("must be a map"), std::string::npos);

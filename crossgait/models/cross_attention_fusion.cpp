@@ -51,7 +51,8 @@ torch::Tensor AttentionBlockImpl::forward(const torch::Tensor& x, const KeyValue
 }
 
 CrossAttentionFusionImpl::CrossAttentionFusionImpl(int dim, int image_dim,
-                                                   const FusionConfig& config) {
+                                                   const FusionConfig& config)
+    : dim_(dim) {
   cross_ = register_module("cross", AttentionBlock(dim, image_dim, config));
   self_blocks_ = register_module("self_blocks", nn::ModuleList());
   for (int i = 0; i < config.num_self_attention; ++i) {
@@ -82,10 +83,16 @@ torch::Tensor CrossAttentionFusionImpl::forward(const torch::Tensor& z_ts,
 }
 
 std::shared_ptr<FusionModule> make_fusion(const Config& config) {
-  if (config.fusion.variant == "mlp") {
-    return std::make_shared<MlpFusionImpl>(config.ts.out_dim, config.vision.embed_dim,
-                                           config.fusion);
+  const auto& variant = config.fusion.variant;
+  const int dim = config.ts.out_dim, image_dim = config.vision.embed_dim;
+  if (variant == "mlp") return std::make_shared<MlpFusionImpl>(dim, image_dim, config.fusion);
+  if (variant == "ts_only") {
+    return std::make_shared<MlpFusionImpl>(dim, image_dim, config.fusion, FusionInputs::kTimeSeriesOnly);
   }
+  if (variant == "image_only") {
+    return std::make_shared<MlpFusionImpl>(dim, image_dim, config.fusion, FusionInputs::kImageOnly);
+  }
+  if (variant == "sterling") return std::make_shared<SterlingFusionImpl>(dim, image_dim, config.fusion);
   return std::make_shared<CrossAttentionFusionImpl>(config.ts.out_dim, config.vision.embed_dim,
                                                     config.fusion);
 }

@@ -50,11 +50,13 @@ class CrossAttentionFusionImpl : public FusionModule {
   // dim: d_m (the time-series latent width); image_dim: d_e.
   CrossAttentionFusionImpl(int dim, int image_dim, const FusionConfig& config);
   torch::Tensor forward(const torch::Tensor& z_ts, const torch::Tensor& z_img) override;
+  int output_dim() const override { return dim_; }
   // The image tokens' keys/values for the cross-attention (cacheable per frame).
   KeyValue image_kv(const torch::Tensor& z_img);
   torch::Tensor forward_cached(const torch::Tensor& z_ts, const KeyValue& image_kv);
 
  private:
+  int dim_;
   AttentionBlock cross_{nullptr};
   torch::nn::ModuleList self_blocks_;
 };

@@ -1,5 +1,8 @@
 #include "crossgait/models/test_support.h"
 
+#include <fstream>
+#include <iterator>
+
 #include "crossgait/util/npy.h"
 
 #include <array>
@@ -47,6 +50,12 @@ CommandResult run_command(const std::string& command) {
   int status = ::pclose(pipe);
   result.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return result;
+}
+
+std::string read_text(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) throw std::runtime_error(file.string() + ": cannot read");
+  return std::string(std::istreambuf_iterator<char>(in), {});
 }
 
 std::string run_python(const std::filesystem::path& script, const std::vector<std::string>& args) {

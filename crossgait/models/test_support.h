@@ -20,6 +20,9 @@ std::filesystem::path make_temp_dir(const std::string& name);
 // returns stdout+stderr and throws std::runtime_error with that output if it fails.
 std::string run_python(const std::filesystem::path& script, const std::vector<std::string>& args);
 
+// A whole file's bytes.
+std::string read_text(const std::filesystem::path& file);
+
 // The command-line tool built with the tests.
 std::filesystem::path cli_path();
 

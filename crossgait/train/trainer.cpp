@@ -1,0 +1,914 @@
+#include "crossgait/train/trainer.h"
+
+#include <ATen/CPUGeneratorImpl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdlib>
+#include <limits>
+#include <numeric>
+#include <random>
+#include <sstream>
+
+#include "crossgait/models/projection_head.h"
+#include "crossgait/models/supcon_loss.h"
+#include "crossgait/models/triplet_loss.h"
+#include "crossgait/models/vicreg_loss.h"
+#include "crossgait/models/mlp_fusion.h"
+#include "crossgait/train/mae_figure.h"
+#include "crossgait/train/metrics_log.h"
+
+namespace crossgait::train {
+
+namespace fs = std::filesystem;
+namespace nn = torch::nn;
+
+const char* stage_name(Stage stage) {
+  switch (stage) {
+    case Stage::kMae: return "mae";
+    case Stage::kTimeSeries: return "ts";
+    case Stage::kFusion: return "fusion";
+    case Stage::kRegressor: return "regressor";
+  }
+  return "?";
+}
+
+std::optional<Stage> parse_stage(const std::string& name) {
+  for (Stage s : {Stage::kMae, Stage::kTimeSeries, Stage::kFusion, Stage::kRegressor}) {
+    if (name == stage_name(s)) return s;
+  }
+  return std::nullopt;
+}
+
+const std::vector<Variant>& variants() {
+  static const std::vector<Variant> all = {{"cross_gait", "cross_attention"},
+                                           {"no_vision", "ts_only"},
+                                           {"no_proprio", "image_only"},
+                                           {"mlp", "mlp"},
+                                           {"sterling", "sterling"}};
+  return all;
+}
+
+const Variant& find_variant(const std::string& name) {
+  std::string list;
+  for (const auto& v : variants()) {
+    if (v.name == name) return v;
+    list += (list.empty() ? "" : ", ") + v.name;
+  }
+  throw TrainingError("unknown variant '" + name + "' (known: " + list + ")");
+}
+
+fs::path stage_dir(const fs::path& run, Stage stage, const std::string& variant) {
+  if (stage == Stage::kMae || stage == Stage::kTimeSeries || variant == "cross_gait") {
+    return run / stage_name(stage);
+  }
+  return run / "variants" / variant / stage_name(stage);
+}
+
+fs::path model_dir(const fs::path& run, const std::string& variant) {
+  return variant == "cross_gait" ? run / "model" : run / "variants" / variant / "model";
+}
+
+namespace {
+
+constexpr int kCheckpointFormatVersion = 1;
+constexpr int kEncodeBatch = 32;
+constexpr size_t kMaxValidationSamples = 512;
+
+uint64_t mix(uint64_t a, uint64_t b) {  // splitmix64 of a combination: independent streams
+  uint64_t z = a * 0x9E3779B97F4A7C15ull + b + 0x632BE59BD9B4E019ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+// What must stay equal between the runs that share a folder: everything that shapes weights or
+// embeddings (training hyper-parameters may change, e.g. more epochs).
+std::string architecture_yaml(Config c) {
+  c.train = TrainConfig{};
+  c.init = InitConfig{};
+  c.window = WindowConfig{};
+  c.cost = CostConfig{};
+  c.fusion.variant = "cross_attention";
+  return to_yaml(c);
+}
+
+std::string first_difference(const std::string& a, const std::string& b) {
+  std::istringstream x(a), y(b);
+  std::string lx, ly;
+  while (true) {
+    const bool gx = static_cast<bool>(std::getline(x, lx)), gy = static_cast<bool>(std::getline(y, ly));
+    if (!gx && !gy) return "";
+    if (lx != ly || gx != gy) return "'" + lx + "' became '" + ly + "'";
+  }
+}
+
+// Kills the process after this many optimiser steps (tests of resume after kill -9).
+int64_t kill_after_steps() {
+  static const int64_t n = [] {
+    const char* v = std::getenv("CROSSGAIT_KILL_AFTER_STEPS");
+    return v ? std::atoll(v) : int64_t{-1};
+  }();
+  return n;
+}
+
+struct Checkpoint {
+  int epoch = 0;
+  int64_t step = 0;
+  std::string config_yaml;
+};
+
+void save_checkpoint(const fs::path& file, Stage stage, const Checkpoint& meta, nn::Module& model,
+                     torch::optim::Optimizer& optimizer, const std::mt19937_64& rng) {
+  torch::serialize::OutputArchive archive;
+  archive.write("format", c10::IValue(std::string("crossgait-checkpoint")));
+  archive.write("format_version", c10::IValue(int64_t{kCheckpointFormatVersion}));
+  archive.write("stage", c10::IValue(std::string(stage_name(stage))));
+  archive.write("epoch", c10::IValue(int64_t{meta.epoch}));
+  archive.write("step", c10::IValue(meta.step));
+  archive.write("config", c10::IValue(meta.config_yaml));
+  std::ostringstream rng_text;
+  rng_text << rng;
+  archive.write("sampling_rng", c10::IValue(rng_text.str()));
+  {
+    auto generator = at::detail::getDefaultCPUGenerator();
+    std::lock_guard<std::mutex> lock(generator.mutex());
+    archive.write("torch_rng", generator.get_state());
+  }
+  torch::serialize::OutputArchive model_archive, optimizer_archive;
+  model.save(model_archive);
+  optimizer.save(optimizer_archive);
+  archive.write("model", model_archive);
+  archive.write("optimizer", optimizer_archive);
+  const fs::path tmp = file.string() + ".tmp-" + std::to_string(::getpid());
+  archive.save_to(tmp.string());
+  fs::rename(tmp, file);  // atomic: a crash leaves the previous epoch's checkpoint
+}
+
+std::string read_string(torch::serialize::InputArchive& archive, const char* key, const fs::path& file) {
+  c10::IValue v;
+  if (!archive.try_read(key, v) || !v.isString()) {
+    throw TrainingError(file.string() + ": not a crossgait checkpoint (no '" + key + "')");
+  }
+  return v.toStringRef();
+}
+
+int64_t read_int(torch::serialize::InputArchive& archive, const char* key, const fs::path& file) {
+  c10::IValue v;
+  if (!archive.try_read(key, v) || !v.isInt()) {
+    throw TrainingError(file.string() + ": not a crossgait checkpoint (no '" + key + "')");
+  }
+  return v.toInt();
+}
+
+// Loads a stage checkpoint into `model` (and the optimiser and RNGs when given). Any damage is a
+// TrainingError naming the file; nothing is modified on disk.
+Checkpoint load_checkpoint(const fs::path& file, Stage stage, const Config& config, nn::Module& model,
+                           torch::optim::Optimizer* optimizer, std::mt19937_64* rng) {
+  torch::serialize::InputArchive archive;
+  const std::string fix = ": delete it to retrain stage " + std::string(stage_name(stage)) +
+                          " from scratch, or use another --out";
+  try {
+    archive.load_from(file.string());
+  } catch (const c10::Error& e) {
+    throw TrainingError(file.string() + ": unreadable checkpoint (truncated or corrupt: " +
+                        std::string(e.what_without_backtrace()).substr(0, 200) + ")" + fix);
+  }
+  Checkpoint meta;
+  if (read_string(archive, "format", file) != "crossgait-checkpoint") {
+    throw TrainingError(file.string() + ": not a crossgait checkpoint" + fix);
+  }
+  const int64_t version = read_int(archive, "format_version", file);
+  if (version != kCheckpointFormatVersion) {
+    throw TrainingError(file.string() + ": checkpoint format version " + std::to_string(version) +
+                        ", this crossgait reads " + std::to_string(kCheckpointFormatVersion) + fix);
+  }
+  const std::string stored_stage = read_string(archive, "stage", file);
+  if (stored_stage != stage_name(stage)) {
+    throw TrainingError(file.string() + ": a checkpoint of stage '" + stored_stage + "', not '" +
+                        stage_name(stage) + "'" + fix);
+  }
+  meta.epoch = static_cast<int>(read_int(archive, "epoch", file));
+  meta.step = read_int(archive, "step", file);
+  meta.config_yaml = read_string(archive, "config", file);
+  const std::string difference =
+      first_difference(architecture_yaml(parse_config(meta.config_yaml, file.string())),
+                       architecture_yaml(config));
+  if (!difference.empty()) {
+    throw TrainingError(file.string() + ": the config changes the architecture this checkpoint was "
+                        "trained with (" + difference + "): use a new --out, or the run's config.yaml");
+  }
+  try {
+    torch::serialize::InputArchive model_archive;
+    archive.read("model", model_archive);
+    model.load(model_archive);
+    if (optimizer) {
+      torch::serialize::InputArchive optimizer_archive;
+      archive.read("optimizer", optimizer_archive);
+      optimizer->load(optimizer_archive);
+    }
+    if (rng) {
+      std::istringstream text(read_string(archive, "sampling_rng", file));
+      text >> *rng;
+      torch::Tensor state;
+      archive.read("torch_rng", state);
+      auto generator = at::detail::getDefaultCPUGenerator();
+      std::lock_guard<std::mutex> lock(generator.mutex());
+      generator.set_state(state);
+    }
+  } catch (const c10::Error& e) {
+    throw TrainingError(file.string() + ": checkpoint does not fit the model (" +
+                        std::string(e.what_without_backtrace()).substr(0, 300) + ")" + fix);
+  }
+  return meta;
+}
+
+// Parameters split as MAE's optim_factory does: no weight decay on biases and norms (ndim <= 1).
+std::vector<torch::optim::OptimizerParamGroup> parameter_groups(nn::Module& model) {
+  std::vector<torch::Tensor> decay, no_decay;
+  for (auto& p : model.parameters()) {
+    if (!p.requires_grad()) continue;
+    (p.dim() <= 1 ? no_decay : decay).push_back(p);
+  }
+  std::vector<torch::optim::OptimizerParamGroup> groups;
+  groups.emplace_back(decay);
+  if (!no_decay.empty()) groups.emplace_back(no_decay);
+  return groups;
+}
+
+std::unique_ptr<torch::optim::Optimizer> make_optimizer(nn::Module& model, const StageConfig& hp,
+                                                        bool mae_betas) {
+  auto groups = parameter_groups(model);
+  if (hp.optimizer == "adam") {
+    auto o = std::make_unique<torch::optim::Adam>(groups, torch::optim::AdamOptions(hp.lr).weight_decay(hp.weight_decay));
+    return o;
+  }
+  torch::optim::AdamWOptions options(hp.lr);
+  options.weight_decay(hp.weight_decay);
+  if (mae_betas) options.betas({0.9, 0.95});
+  auto o = std::make_unique<torch::optim::AdamW>(groups, options);
+  if (o->param_groups().size() > 1) {
+    auto& no_decay = static_cast<torch::optim::AdamWOptions&>(o->param_groups()[1].options());
+    no_decay.weight_decay(0.0);
+  }
+  return o;
+}
+
+// Warm-up then half-cosine to 0 over the stage (MAE); constant without warm-up.
+double learning_rate(const StageConfig& hp, int64_t step, int64_t steps_per_epoch) {
+  if (hp.warmup_epochs <= 0) return hp.lr;
+  const double epoch = static_cast<double>(step) / static_cast<double>(std::max<int64_t>(1, steps_per_epoch));
+  if (epoch < hp.warmup_epochs) return hp.lr * epoch / hp.warmup_epochs;
+  const double span = std::max(1e-9, static_cast<double>(hp.epochs - hp.warmup_epochs));
+  return hp.lr * 0.5 * (1.0 + std::cos(M_PI * std::min(1.0, (epoch - hp.warmup_epochs) / span)));
+}
+
+std::vector<std::vector<SampleRef>> shuffled_batches(std::vector<SampleRef> refs, int batch_size,
+                                                     std::mt19937_64& rng, bool flips) {
+  std::shuffle(refs.begin(), refs.end(), rng);
+  if (flips) {
+    for (auto& r : refs) r.flip = (rng() & 1) != 0;
+  }
+  const size_t b = static_cast<size_t>(batch_size);
+  std::vector<std::vector<SampleRef>> batches;
+  if (refs.size() <= b) {
+    batches.push_back(refs);
+    return batches;
+  }
+  for (size_t at = 0; at + b <= refs.size(); at += b) {  // drop the incomplete last batch
+    batches.emplace_back(refs.begin() + static_cast<std::ptrdiff_t>(at),
+                         refs.begin() + static_cast<std::ptrdiff_t>(at + b));
+  }
+  return batches;
+}
+
+std::vector<std::vector<SampleRef>> in_order_batches(const std::vector<SampleRef>& refs, size_t b) {
+  std::vector<std::vector<SampleRef>> batches;
+  for (size_t at = 0; at < refs.size(); at += b) {
+    batches.emplace_back(refs.begin() + static_cast<std::ptrdiff_t>(at),
+                         refs.begin() + static_cast<std::ptrdiff_t>(std::min(refs.size(), at + b)));
+  }
+  return batches;
+}
+
+std::vector<SampleRef> validation_refs(const TrainingData& data) {
+  auto refs = data.split(data::Split::kVal);
+  if (refs.size() > kMaxValidationSamples) {  // an even spread, deterministic
+    std::vector<SampleRef> spread;
+    for (size_t k = 0; k < kMaxValidationSamples; ++k) spread.push_back(refs[k * refs.size() / kMaxValidationSamples]);
+    refs = spread;
+  }
+  return refs;
+}
+
+// Per-sample masking noise: a window's mask depends on the seed and the window, not the batch.
+torch::Tensor sample_noise(const std::vector<SampleRef>& refs, int64_t num_patches, uint64_t seed) {
+  std::vector<torch::Tensor> rows;
+  rows.reserve(refs.size());
+  for (const auto& r : refs) {
+    rows.push_back(models::masking_noise(1, num_patches, mix(mix(seed, static_cast<uint64_t>(r.cls)),
+                                                             static_cast<uint64_t>(r.index))));
+  }
+  return torch::cat(rows, 0);
+}
+
+struct EncodedInputs {
+  torch::Tensor z_ts;    // [N, d_m] (undefined if the fusion ignores it)
+  torch::Tensor z_img;   // [N, tokens, d_e] (undefined if the fusion ignores it)
+  torch::Tensor labels;  // [N]
+};
+
+EncodedInputs encode_inputs(models::MaskedAutoencoderViT& vision, models::CausalCnnEncoder& ts,
+                            bool images, bool series, const Config& config,
+                            const TrainingData& data, const std::vector<SampleRef>& refs,
+                            uint64_t seed, const torch::Device& device,
+                            const std::function<void(int64_t, int64_t)>& on_progress) {
+  torch::NoGradGuard no_grad;
+  vision->eval();
+  ts->eval();
+  const double ratio = config.vision.mask_at_inference == "none" ? 0.0 : config.vision.mask_ratio;
+  std::vector<torch::Tensor> z_ts, z_img, labels;
+  auto batches = in_order_batches(refs, kEncodeBatch);
+  BatchPrefetcher loader(data, batches, {images, series});
+  int64_t done = 0;
+  for (size_t i = 0; i < batches.size(); ++i) {
+    Batch b = loader.next()->to(device);
+    if (images) {
+      const auto noise = sample_noise(batches[i], config.vision.num_patches(), seed).to(device);
+      z_img.push_back(vision->encode(b.images, ratio, noise).tokens.cpu());
+    }
+    if (series) z_ts.push_back(ts->forward(b.series).cpu());
+    labels.push_back(b.labels.cpu());
+    done += static_cast<int64_t>(batches[i].size());
+    if (on_progress) on_progress(done, static_cast<int64_t>(refs.size()));
+  }
+  EncodedInputs out;
+  if (refs.empty()) return out;
+  if (images) out.z_img = torch::cat(z_img, 0);
+  if (series) out.z_ts = torch::cat(z_ts, 0);
+  out.labels = torch::cat(labels, 0);
+  return out;
+}
+
+torch::Tensor rows_of(const torch::Tensor& t, const torch::Tensor& index) {
+  return t.defined() ? t.index_select(0, index) : t;
+}
+
+// The module a fusion-stage checkpoint holds: the fusion and, for SupCon, its projection head.
+struct FusionStageModelImpl : nn::Module {
+  FusionStageModelImpl(std::shared_ptr<models::FusionModule> f, const Config& config) : fusion(std::move(f)) {
+    register_module("fusion", fusion);
+    if (config.fusion.variant != "sterling") {
+      head = register_module("head", models::ProjectionHead(fusion->output_dim(), config.fusion));
+    }
+  }
+  std::shared_ptr<models::FusionModule> fusion;
+  models::ProjectionHead head{nullptr};
+};
+
+class Trainer {
+ public:
+  explicit Trainer(const TrainOptions& options)
+      : options_(options), config_(options.config), device_(training_device(options.config)),
+        data_(options.data, options.config) {
+    config_.fusion.variant = find_variant(options.variant).fusion_variant;
+  }
+
+  TrainResult run() {
+    torch::set_num_threads(config_.train.threads);
+    check_run_folder();
+    TrainResult result;
+    const Stage order[] = {Stage::kMae, Stage::kTimeSeries, Stage::kFusion, Stage::kRegressor};
+    for (Stage s : order) {
+      if (options_.only_stage && *options_.only_stage != s) continue;
+      result.stages.push_back(run_stage(s));
+    }
+    if (all_complete()) {
+      auto bundle = assemble_bundle();
+      const auto dir = model_dir(options_.out, options_.variant);
+      save_model_bundle(bundle, dir);
+      message("model bundle: " + dir.string());
+      result.model = dir;
+    }
+    return result;
+  }
+
+ private:
+  void message(const std::string& text) const {
+    if (options_.on_message) options_.on_message(text);
+  }
+
+  const StageConfig& hyper(Stage s) const {
+    switch (s) {
+      case Stage::kMae: return config_.train.mae;
+      case Stage::kTimeSeries: return config_.train.ts;
+      case Stage::kFusion: return config_.train.fusion;
+      case Stage::kRegressor: return config_.train.regressor;
+    }
+    return config_.train.mae;
+  }
+
+  fs::path checkpoint_of(Stage s) const { return stage_dir(options_.out, s, options_.variant) / "checkpoint.pt"; }
+
+  // The run folder's config.yaml: created on the first call; later calls must keep the
+  // architecture (else an error and nothing is touched).
+  void check_run_folder() {
+    fs::create_directories(options_.out);
+    const fs::path file = options_.out / "config.yaml";
+    if (fs::exists(file)) {
+      const Config stored = load_config(file);
+      const std::string difference = first_difference(architecture_yaml(stored), architecture_yaml(config_));
+      if (!difference.empty()) {
+        throw TrainingError(options_.out.string() + " was trained with another architecture (" +
+                            difference + "): use a new --out, or --config " + file.string());
+      }
+    }
+    Config to_store = config_;
+    to_store.fusion.variant = "cross_attention";  // variants are chosen with --variant
+    save_config(to_store, file);
+  }
+
+  bool complete(Stage s) const {
+    const auto file = checkpoint_of(s);
+    if (!fs::exists(file)) return false;
+    return completed_epochs(s) >= hyper(s).epochs;
+  }
+
+  int completed_epochs(Stage s) const {
+    const auto file = checkpoint_of(s);
+    if (!fs::exists(file)) return 0;
+    torch::serialize::InputArchive archive;
+    try {
+      archive.load_from(file.string());
+    } catch (const c10::Error&) {
+      return 0;
+    }
+    c10::IValue v;
+    return archive.try_read("epoch", v) && v.isInt() ? static_cast<int>(v.toInt()) : 0;
+  }
+
+  bool all_complete() const {
+    for (Stage s : {Stage::kMae, Stage::kTimeSeries, Stage::kFusion, Stage::kRegressor}) {
+      if (!complete(s)) return false;
+    }
+    return true;
+  }
+
+  // The finished weights of an earlier stage, frozen.
+  void load_frozen(Stage s, nn::Module& model) const {
+    const auto file = checkpoint_of(s);
+    if (!fs::exists(file) || completed_epochs(s) < hyper(s).epochs) {
+      throw TrainingError("stage " + std::string(stage_name(s)) + " is not complete (" +
+                          std::to_string(completed_epochs(s)) + " of " + std::to_string(hyper(s).epochs) +
+                          " epochs in " + file.string() + "): run `crossgait train` without --stage, or with --stage " +
+                          stage_name(s));
+    }
+    load_checkpoint(file, s, config_, model, nullptr, nullptr);
+    model.to(device_);
+    model.eval();
+    for (auto& p : model.parameters()) p.set_requires_grad(false);
+  }
+
+  ModelBundle assemble_bundle() const {
+    ModelBundle b = ModelBundle::with_fresh_modules(config_);
+    load_frozen(Stage::kMae, *b.vision);
+    load_frozen(Stage::kTimeSeries, *b.ts);
+    FusionStageModelImpl fusion_model(b.fusion, config_);
+    load_frozen(Stage::kFusion, fusion_model);
+    load_frozen(Stage::kRegressor, *b.regressor);
+    b.classes = data_.info().classes;
+    b.channel_names = data_.info().channel_names;
+    b.mean = data_.mean();
+    b.std = data_.std();
+    b.labels = data_.gait_labels();
+    b.to(torch::kCPU);
+    return b;
+  }
+
+  // --- the shared epoch loop ----------------------------------------------------------------
+
+  struct StageSpec {
+    Stage stage;
+    nn::Module* model;
+    torch::optim::Optimizer* optimizer;
+    int64_t steps_per_epoch;
+    // One epoch: calls step(loss, samples) after each optimiser step; begin_step() before.
+    std::function<void(std::mt19937_64&, const std::function<void()>&,
+                       const std::function<void(double, int64_t)>&)> train_epoch;
+    std::function<double()> validate;           // NaN without validation data
+    std::function<void(int)> after_epoch;       // optional
+    std::function<void()> on_fresh_start;       // optional: before the first epoch of a new stage
+  };
+
+  StageResult loop(StageSpec& spec) {
+    const Stage s = spec.stage;
+    const StageConfig& hp = hyper(s);
+    const auto dir = stage_dir(options_.out, s, options_.variant);
+    fs::create_directories(dir);
+    const auto file = dir / "checkpoint.pt";
+    std::mt19937_64 rng(mix(static_cast<uint64_t>(config_.train.seed), static_cast<uint64_t>(s) + 1));
+    torch::manual_seed(mix(static_cast<uint64_t>(config_.train.seed), static_cast<uint64_t>(s) + 11));
+    Checkpoint meta;
+    meta.config_yaml = to_yaml(config_);
+    if (fs::exists(file)) {
+      const auto stored = load_checkpoint(file, s, config_, *spec.model, spec.optimizer, &rng);
+      meta.epoch = stored.epoch;
+      meta.step = stored.step;
+      if (meta.epoch > 0 && meta.epoch < hp.epochs) {
+        message("stage " + std::string(stage_name(s)) + ": resuming after epoch " + std::to_string(meta.epoch) +
+                " of " + std::to_string(hp.epochs));
+      }
+    } else if (spec.on_fresh_start) {
+      spec.on_fresh_start();
+    }
+    StageResult result{s, 0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(), 0};
+    if (meta.epoch >= hp.epochs) {
+      if (!fs::exists(file)) save_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);  // 0 epochs
+      message("stage " + std::string(stage_name(s)) + ": complete (" + std::to_string(meta.epoch) + " epochs)");
+      return result;
+    }
+    MetricsLog log(dir / "metrics.csv", meta.epoch - 1);
+    const double clock_offset = log.kept().empty() ? 0.0 : log.kept().back().seconds;  // resumed
+    const auto start = std::chrono::steady_clock::now();
+    const auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+    const int64_t steps_total_left = (hp.epochs - meta.epoch) * spec.steps_per_epoch;
+    int64_t steps_done_here = 0;
+    static int64_t process_steps = 0;
+    for (int epoch = meta.epoch; epoch < hp.epochs; ++epoch) {
+      spec.model->train();
+      double loss_sum = 0;
+      int64_t step_in_epoch = 0;
+      auto last = std::chrono::steady_clock::now();
+      double lr = hp.lr;
+      const auto begin_step = [&] {
+        lr = learning_rate(hp, meta.step, spec.steps_per_epoch);
+        for (auto& g : spec.optimizer->param_groups()) g.options().set_lr(lr);
+      };
+      const auto end_step = [&](double loss, int64_t samples) {
+        const auto now = std::chrono::steady_clock::now();
+        const double dt = std::max(1e-9, std::chrono::duration<double>(now - last).count());
+        last = now;
+        ++meta.step;
+        ++step_in_epoch;
+        ++steps_done_here;
+        loss_sum += loss;
+        log.append({epoch, meta.step, "train", loss, lr, static_cast<double>(samples) / dt, clock_offset + elapsed()});
+        if (options_.on_progress) {
+          const double per_step = elapsed() / static_cast<double>(steps_done_here);
+          options_.on_progress({s, "train", epoch, hp.epochs, step_in_epoch, spec.steps_per_epoch, loss,
+                                static_cast<double>(samples) / dt,
+                                per_step * static_cast<double>(steps_total_left - steps_done_here)});
+        }
+        if (!std::isfinite(loss)) {
+          throw TrainingError("stage " + std::string(stage_name(s)) + ": the loss became " + std::to_string(loss) +
+                              " at step " + std::to_string(meta.step) + ": lower " + "train." + stage_name(s) +
+                              ".lr (now " + std::to_string(hp.lr) + ")");
+        }
+        if (++process_steps == kill_after_steps()) std::raise(SIGKILL);
+      };
+      spec.train_epoch(rng, begin_step, end_step);
+      spec.model->eval();
+      if (options_.on_progress) {
+        options_.on_progress({s, "validate", epoch, hp.epochs, 0, 0, 0, 0, 0});
+      }
+      const double val = spec.validate ? spec.validate() : std::numeric_limits<double>::quiet_NaN();
+      log.append({epoch, meta.step, "val", val, lr, 0, clock_offset + elapsed()});
+      if (spec.after_epoch) spec.after_epoch(epoch);
+      meta.epoch = epoch + 1;
+      save_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);
+      result.epochs_run++;
+      result.final_train_loss = loss_sum / static_cast<double>(std::max<int64_t>(1, step_in_epoch));
+      result.final_val_loss = val;
+    }
+    result.seconds = elapsed();
+    message("stage " + std::string(stage_name(s)) + ": " + std::to_string(result.epochs_run) + " epochs in " +
+            std::to_string(static_cast<int>(result.seconds)) + " s, train loss " +
+            std::to_string(result.final_train_loss) + ", validation loss " + std::to_string(result.final_val_loss));
+    return result;
+  }
+
+  StageResult run_stage(Stage s) {
+    // Initial weights come from the global generator: seed it per stage, so they depend on the
+    // seed alone, not on what the process did before.
+    torch::manual_seed(mix(static_cast<uint64_t>(config_.train.seed), static_cast<uint64_t>(s) + 21));
+    switch (s) {
+      case Stage::kMae: return mae_stage();
+      case Stage::kTimeSeries: return ts_stage();
+      case Stage::kFusion: return fusion_stage();
+      case Stage::kRegressor: return regressor_stage();
+    }
+    throw TrainingError("unknown stage");
+  }
+
+  // --- stage 1: MAE -------------------------------------------------------------------------
+
+  StageResult mae_stage() {
+    const StageConfig& hp = config_.train.mae;
+    models::MaskedAutoencoderViT mae(config_.vision);
+    mae->to(device_);
+    auto optimizer = make_optimizer(*mae, hp, /*mae_betas=*/true);
+    const auto& train_refs = data_.split(data::Split::kTrain);
+    const auto val_refs = validation_refs(data_);
+    const int64_t L = config_.vision.num_patches();
+    const uint64_t seed = static_cast<uint64_t>(config_.train.seed);
+    StageSpec spec{Stage::kMae, mae.ptr().get(), optimizer.get(),
+                   static_cast<int64_t>(train_refs.size() <= static_cast<size_t>(hp.batch_size)
+                                            ? 1 : train_refs.size() / static_cast<size_t>(hp.batch_size)),
+                   {}, {}, {}, {}};
+    spec.on_fresh_start = [&] {
+      if (config_.init.mae_checkpoint.empty()) return;
+      const fs::path file = config_.init.mae_checkpoint;
+      models::LoadOptions options;
+      options.allow_missing = true;  // the public pre-training checkpoints hold no decoder
+      const auto report = models::load_state_dict(*mae, models::read_state_dict(file), file.string(), options);
+      message("mae: initialised " + std::to_string(report.loaded.size()) + " tensors from " + file.string() +
+              (report.missing.empty() ? "" : " (" + std::to_string(report.missing.size()) + " not in the file, e.g. the decoder, start fresh)"));
+    };
+    spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
+                           const std::function<void(double, int64_t)>& end) {
+      auto batches = shuffled_batches(train_refs, hp.batch_size, rng, /*flips=*/true);
+      BatchPrefetcher loader(data_, batches, {true, false});
+      while (auto batch = loader.next()) {
+        Batch b = batch->to(device_);
+        begin();
+        const auto noise = torch::rand({b.images.size(0), L}).to(device_);
+        auto out = mae->forward(b.images, noise);
+        optimizer->zero_grad();
+        out.loss.backward();
+        optimizer->step();
+        end(out.loss.item<double>(), b.images.size(0));
+      }
+    };
+    spec.validate = [&]() -> double {
+      if (val_refs.empty()) return std::numeric_limits<double>::quiet_NaN();
+      torch::NoGradGuard no_grad;
+      double sum = 0;
+      int64_t n = 0;
+      auto batches = in_order_batches(val_refs, static_cast<size_t>(hp.batch_size));
+      BatchPrefetcher loader(data_, batches, {true, false});
+      for (size_t i = 0; i < batches.size(); ++i) {
+        Batch b = loader.next()->to(device_);
+        const auto noise = sample_noise(batches[i], L, mix(seed, 77)).to(device_);
+        sum += mae->forward(b.images, noise).loss.item<double>() * static_cast<double>(b.images.size(0));
+        n += b.images.size(0);
+      }
+      return sum / static_cast<double>(n);
+    };
+    spec.after_epoch = [&](int) {
+      const auto& refs = val_refs.empty() ? train_refs : val_refs;
+      std::vector<SampleRef> shown;
+      for (size_t k = 0; k < 4 && k < refs.size(); ++k) shown.push_back(refs[k * refs.size() / std::min<size_t>(4, refs.size())]);
+      torch::NoGradGuard no_grad;
+      Batch b = data_.load(shown, {true, false}).to(device_);
+      const auto noise = sample_noise(shown, L, mix(seed, 78)).to(device_);
+      auto out = mae->forward(b.images, noise);
+      save_mae_reconstructions(b.images.cpu(), out.pred.cpu(), out.mask.cpu(), config_.vision,
+                               stage_dir(options_.out, Stage::kMae, options_.variant) / "reconstructions.png");
+    };
+    return loop(spec);
+  }
+
+  // --- stage 2: causal CNN with the triplet loss --------------------------------------------
+
+  StageResult ts_stage() {
+    const StageConfig& hp = config_.train.ts;
+    models::CausalCnnEncoder encoder(config_.ts);
+    encoder->to(device_);
+    auto optimizer = make_optimizer(*encoder, hp, false);
+    const auto& train_refs = data_.split(data::Split::kTrain);
+    const auto val_refs = validation_refs(data_);
+    const int64_t T = config_.ts.window;
+    StageSpec spec{Stage::kTimeSeries, encoder.ptr().get(), optimizer.get(),
+                   static_cast<int64_t>(train_refs.size() <= static_cast<size_t>(hp.batch_size)
+                                            ? 1 : train_refs.size() / static_cast<size_t>(hp.batch_size)),
+                   {}, {}, {}, {}};
+    spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
+                           const std::function<void(double, int64_t)>& end) {
+      auto batches = shuffled_batches(train_refs, hp.batch_size, rng, false);
+      BatchPrefetcher loader(data_, batches, {false, true});
+      while (auto batch = loader.next()) {
+        Batch b = batch->to(device_);
+        begin();
+        const int64_t n = b.series.size(0);
+        // Negatives come from the other windows of the batch (a random draw of the train split).
+        const auto sample = models::draw_triplet_sample(n, n, T, config_.ts.triplet_negatives, rng);
+        auto loss = models::triplet_loss(encoder, b.series, b.series, sample);
+        optimizer->zero_grad();
+        loss.backward();
+        optimizer->step();
+        end(loss.item<double>(), n);
+      }
+    };
+    spec.validate = [&]() -> double {
+      if (val_refs.size() < 2) return std::numeric_limits<double>::quiet_NaN();
+      torch::NoGradGuard no_grad;
+      std::mt19937_64 fixed(mix(static_cast<uint64_t>(config_.train.seed), 99));
+      double sum = 0;
+      int64_t n = 0;
+      auto batches = in_order_batches(val_refs, static_cast<size_t>(hp.batch_size));
+      BatchPrefetcher loader(data_, batches, {false, true});
+      while (auto batch = loader.next()) {
+        Batch b = batch->to(device_);
+        const int64_t m = b.series.size(0);
+        if (m < 2) continue;
+        const auto sample = models::draw_triplet_sample(m, m, T, config_.ts.triplet_negatives, fixed);
+        sum += models::triplet_loss(encoder, b.series, b.series, sample).item<double>() * static_cast<double>(m);
+        n += m;
+      }
+      return n ? sum / static_cast<double>(n) : std::numeric_limits<double>::quiet_NaN();
+    };
+    return loop(spec);
+  }
+
+  // --- stage 3: fusion with SupCon (or VICReg for STERLING) ----------------------------------
+
+  EncodedInputs encode(Stage for_stage, const std::vector<SampleRef>& refs, const char* split,
+                       bool images, bool series) {
+    models::MaskedAutoencoderViT vision(config_.vision);
+    models::CausalCnnEncoder ts(config_.ts);
+    if (images) load_frozen(Stage::kMae, *vision);
+    if (series) load_frozen(Stage::kTimeSeries, *ts);
+    vision->to(device_);
+    ts->to(device_);
+    return encode_inputs(vision, ts, images, series, config_, data_, refs,
+                         mix(static_cast<uint64_t>(config_.train.seed), 1234), device_,
+                         [&](int64_t done, int64_t total) {
+                           if (options_.on_progress) {
+                             options_.on_progress({for_stage, std::string("encode ") + split, 0,
+                                                   hyper(for_stage).epochs, done, total, 0, 0, 0});
+                           }
+                         });
+  }
+
+  StageResult fusion_stage() {
+    const StageConfig& hp = config_.train.fusion;
+    auto fusion = models::make_fusion(config_);
+    FusionStageModelImpl model(fusion, config_);
+    model.to(device_);
+    auto optimizer = make_optimizer(model, hp, false);
+    if (complete(Stage::kFusion)) return loop_without_work(Stage::kFusion, model, *optimizer);
+    const bool images = fusion->uses_image(), series = fusion->uses_time_series();
+    const auto train_set = encode(Stage::kFusion, data_.split(data::Split::kTrain), "train", images, series);
+    const auto val_set = encode(Stage::kFusion, validation_refs(data_), "val", images, series);
+    const int64_t n = train_set.labels.size(0);
+    const int classes = data_.num_classes();
+    const int64_t batch = std::min<int64_t>(hp.batch_size, n);
+    StageSpec spec{Stage::kFusion, &model, optimizer.get(), std::max<int64_t>(1, n / batch), {}, {}, {}, {}};
+    // Class-balanced batches: each class contributes batch / classes windows, cycling through a
+    // shuffled list of its windows.
+    std::vector<std::vector<int64_t>> by_class(static_cast<size_t>(classes));
+    auto labels = train_set.labels.accessor<int64_t, 1>();
+    for (int64_t i = 0; i < n; ++i) by_class[static_cast<size_t>(labels[i])].push_back(i);
+    std::vector<size_t> cursor(static_cast<size_t>(classes), 0);
+    std::vector<int> present;
+    for (int c = 0; c < classes; ++c) {
+      if (!by_class[static_cast<size_t>(c)].empty()) present.push_back(c);
+    }
+    const auto loss_of = [&](const torch::Tensor& z_ts, const torch::Tensor& z_img, const torch::Tensor& y) {
+      if (config_.fusion.variant == "sterling") {
+        auto* sterling = dynamic_cast<models::SterlingFusionImpl*>(fusion.get());
+        auto [v, p] = sterling->codes(z_ts, z_img);
+        return models::vicreg_loss(v, p);
+      }
+      return models::supcon_loss(model.head->forward(fusion->forward(z_ts, z_img)), y,
+                                 config_.fusion.temperature, config_.fusion.base_temperature);
+    };
+    spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
+                           const std::function<void(double, int64_t)>& end) {
+      for (auto& list : by_class) std::shuffle(list.begin(), list.end(), rng);
+      std::fill(cursor.begin(), cursor.end(), 0);
+      const int64_t per_class = std::max<int64_t>(2, batch / static_cast<int64_t>(present.size()));
+      for (int64_t step = 0; step < spec.steps_per_epoch; ++step) {
+        std::vector<int64_t> chosen;
+        for (int c : present) {
+          auto& list = by_class[static_cast<size_t>(c)];
+          for (int64_t k = 0; k < per_class; ++k) {
+            auto& at = cursor[static_cast<size_t>(c)];
+            if (at == list.size()) {
+              std::shuffle(list.begin(), list.end(), rng);
+              at = 0;
+            }
+            chosen.push_back(list[at++]);
+          }
+        }
+        const auto index = torch::tensor(chosen, torch::kInt64);
+        begin();
+        auto loss = loss_of(rows_of(train_set.z_ts, index).to(device_), rows_of(train_set.z_img, index).to(device_),
+                            train_set.labels.index_select(0, index).to(device_));
+        optimizer->zero_grad();
+        loss.backward();
+        optimizer->step();
+        end(loss.item<double>(), static_cast<int64_t>(chosen.size()));
+      }
+    };
+    spec.validate = [&]() -> double {
+      if (!val_set.labels.defined() || val_set.labels.size(0) < 2) return std::numeric_limits<double>::quiet_NaN();
+      torch::NoGradGuard no_grad;
+      const int64_t m = val_set.labels.size(0);
+      double sum = 0;
+      int64_t count = 0;
+      for (int64_t at = 0; at < m; at += batch) {
+        const auto index = torch::arange(at, std::min(m, at + batch), torch::kInt64);
+        if (index.size(0) < 2) continue;
+        sum += loss_of(rows_of(val_set.z_ts, index).to(device_), rows_of(val_set.z_img, index).to(device_),
+                       val_set.labels.index_select(0, index).to(device_)).item<double>() * static_cast<double>(index.size(0));
+        count += index.size(0);
+      }
+      return count ? sum / static_cast<double>(count) : std::numeric_limits<double>::quiet_NaN();
+    };
+    return loop(spec);
+  }
+
+  // A stage already complete: skip encoding its inputs.
+  StageResult loop_without_work(Stage s, nn::Module& model, torch::optim::Optimizer& optimizer) {
+    StageSpec spec{s, &model, &optimizer, 1, {}, {}, {}, {}};
+    return loop(spec);
+  }
+
+  // --- stage 4: the regressor on frozen fused embeddings --------------------------------------
+
+  StageResult regressor_stage() {
+    const StageConfig& hp = config_.train.regressor;
+    auto fusion = models::make_fusion(config_);
+    models::GaitRegressor regressor(fusion->output_dim(), config_.regressor);
+    regressor->to(device_);
+    auto optimizer = make_optimizer(*regressor, hp, false);
+    if (complete(Stage::kRegressor)) return loop_without_work(Stage::kRegressor, *regressor, *optimizer);
+    const auto targets_by_class = data_.gait_targets();
+    FusionStageModelImpl fusion_model(fusion, config_);
+    load_frozen(Stage::kFusion, fusion_model);
+    const bool images = fusion->uses_image(), series = fusion->uses_time_series();
+    const auto fuse = [&](const EncodedInputs& in) {
+      torch::NoGradGuard no_grad;
+      std::vector<torch::Tensor> out;
+      const int64_t m = in.labels.defined() ? in.labels.size(0) : 0;
+      for (int64_t at = 0; at < m; at += kEncodeBatch) {
+        const auto index = torch::arange(at, std::min(m, at + kEncodeBatch), torch::kInt64);
+        out.push_back(fusion->forward(rows_of(in.z_ts, index).to(device_), rows_of(in.z_img, index).to(device_)).cpu());
+      }
+      return m ? torch::cat(out, 0) : torch::Tensor();
+    };
+    const auto train_in = encode(Stage::kRegressor, data_.split(data::Split::kTrain), "train", images, series);
+    const auto val_in = encode(Stage::kRegressor, validation_refs(data_), "val", images, series);
+    const auto z_train = fuse(train_in), z_val = fuse(val_in);
+    const auto y_train = targets_by_class.index_select(0, train_in.labels);
+    const auto y_val = val_in.labels.defined() ? targets_by_class.index_select(0, val_in.labels) : torch::Tensor();
+    const int64_t n = z_train.size(0);
+    const int64_t batch = std::min<int64_t>(hp.batch_size, n);
+    StageSpec spec{Stage::kRegressor, regressor.ptr().get(), optimizer.get(), std::max<int64_t>(1, n / batch), {}, {}, {}, {}};
+    spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
+                           const std::function<void(double, int64_t)>& end) {
+      std::vector<int64_t> order(static_cast<size_t>(n));
+      std::iota(order.begin(), order.end(), 0);
+      std::shuffle(order.begin(), order.end(), rng);
+      for (int64_t step = 0; step < spec.steps_per_epoch; ++step) {
+        const auto index = torch::tensor(std::vector<int64_t>(order.begin() + step * batch, order.begin() + (step + 1) * batch), torch::kInt64);
+        begin();
+        auto loss = torch::mse_loss(regressor->forward(z_train.index_select(0, index).to(device_)),
+                                    y_train.index_select(0, index).to(device_));
+        optimizer->zero_grad();
+        loss.backward();
+        optimizer->step();
+        end(loss.item<double>(), batch);
+      }
+    };
+    spec.validate = [&]() -> double {
+      if (!z_val.defined()) return std::numeric_limits<double>::quiet_NaN();
+      torch::NoGradGuard no_grad;
+      return torch::mse_loss(regressor->forward(z_val.to(device_)), y_val.to(device_)).item<double>();
+    };
+    return loop(spec);
+  }
+
+  const TrainOptions& options_;
+  Config config_;
+  torch::Device device_;
+  TrainingData data_;
+};
+
+}  // namespace
+
+TrainResult train(const TrainOptions& options) { return Trainer(options).run(); }
+
+torch::Tensor fused_embeddings(ModelBundle& bundle, const TrainingData& data,
+                               const std::vector<SampleRef>& refs, uint64_t seed,
+                               const std::function<void(int64_t, int64_t)>& on_progress) {
+  const torch::Device device = torch::kCPU;
+  bundle.to(device);
+  const bool images = bundle.fusion->uses_image(), series = bundle.fusion->uses_time_series();
+  const auto in = encode_inputs(bundle.vision, bundle.ts, images, series, bundle.config, data, refs, seed,
+                                device, on_progress);
+  torch::NoGradGuard no_grad;
+  std::vector<torch::Tensor> out;
+  const int64_t m = static_cast<int64_t>(refs.size());
+  for (int64_t at = 0; at < m; at += kEncodeBatch) {
+    const auto index = torch::arange(at, std::min(m, at + kEncodeBatch), torch::kInt64);
+    out.push_back(bundle.fusion->forward(rows_of(in.z_ts, index), rows_of(in.z_img, index)));
+  }
+  return m ? torch::cat(out, 0) : torch::empty({0, bundle.fusion->output_dim()});
+}
+
+}  // namespace crossgait::train
