@@ -379,6 +379,8 @@ class Trainer {
 
   TrainResult run() {
     torch::set_num_threads(config_.train.threads);
+    // Fail before hours of training, not at the last stage.
+    if (!options_.only_stage || *options_.only_stage == Stage::kRegressor) data_.gait_labels();
     check_run_folder();
     TrainResult result;
     const Stage order[] = {Stage::kMae, Stage::kTimeSeries, Stage::kFusion, Stage::kRegressor};
@@ -796,7 +798,7 @@ class Trainer {
         }
         const auto index = torch::tensor(chosen, torch::kInt64);
         begin();
-        auto loss = loss_of(rows_of(train_set.z_ts, index).to(device_), rows_of(train_set.z_img, index).to(device_),
+        auto loss = loss_of(on_device(rows_of(train_set.z_ts, index)), on_device(rows_of(train_set.z_img, index)),
                             train_set.labels.index_select(0, index).to(device_));
         optimizer->zero_grad();
         loss.backward();
@@ -813,7 +815,7 @@ class Trainer {
       for (int64_t at = 0; at < m; at += batch) {
         const auto index = torch::arange(at, std::min(m, at + batch), torch::kInt64);
         if (index.size(0) < 2) continue;
-        sum += loss_of(rows_of(val_set.z_ts, index).to(device_), rows_of(val_set.z_img, index).to(device_),
+        sum += loss_of(on_device(rows_of(val_set.z_ts, index)), on_device(rows_of(val_set.z_img, index)),
                        val_set.labels.index_select(0, index).to(device_)).item<double>() * static_cast<double>(index.size(0));
         count += index.size(0);
       }
@@ -847,7 +849,7 @@ class Trainer {
       const int64_t m = in.labels.defined() ? in.labels.size(0) : 0;
       for (int64_t at = 0; at < m; at += kEncodeBatch) {
         const auto index = torch::arange(at, std::min(m, at + kEncodeBatch), torch::kInt64);
-        out.push_back(fusion->forward(rows_of(in.z_ts, index).to(device_), rows_of(in.z_img, index).to(device_)).cpu());
+        out.push_back(fusion->forward(on_device(rows_of(in.z_ts, index)), on_device(rows_of(in.z_img, index))).cpu());
       }
       return m ? torch::cat(out, 0) : torch::Tensor();
     };
@@ -882,6 +884,9 @@ class Trainer {
     };
     return loop(spec);
   }
+
+  // Undefined tensors (a modality the variant ignores) stay undefined.
+  torch::Tensor on_device(const torch::Tensor& t) const { return t.defined() ? t.to(device_) : t; }
 
   const TrainOptions& options_;
   Config config_;

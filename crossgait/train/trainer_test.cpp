@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <random>
 
 #include "crossgait/data/dataset.h"
@@ -259,6 +260,55 @@ TEST_F(TrainedRun, AnArchitectureChangeOrACorruptCheckpointIsAClearErrorAndTouch
     EXPECT_NE(std::string(e.what()).find(ckpt.string() + ": unreadable checkpoint"), std::string::npos) << e.what();
   }
   EXPECT_EQ(fs::file_size(ckpt), bytes.size() / 2);  // left as it was, for the user to look at
+}
+
+TEST_F(TrainedRun, EveryVariantTrainsIntoItsOwnFolderAndSharesTheEncoders) {
+  const std::map<std::string, std::string> fusion_of = {
+      {"no_vision", "ts_only"}, {"no_proprio", "image_only"}, {"mlp", "mlp"}, {"sterling", "sterling"}};
+  for (const auto& [name, fusion] : fusion_of) {
+    TrainOptions options;
+    options.config = tiny_config();
+    options.data = *dir_ / "data.h5";
+    options.out = *dir_ / "run";
+    options.variant = name;
+    const auto result = train(options);
+    ASSERT_EQ(result.stages.size(), 4u);
+    EXPECT_EQ(result.stages[0].epochs_run, 0) << name;  // the MAE and CNN of the run are reused
+    EXPECT_EQ(result.stages[1].epochs_run, 0) << name;
+    EXPECT_EQ(result.stages[2].epochs_run, 6) << name;
+    ASSERT_TRUE(result.model.has_value()) << name;
+    EXPECT_EQ(*result.model, *dir_ / "run" / "variants" / name / "model");
+    auto bundle = load_model_bundle(*result.model);
+    EXPECT_EQ(bundle.config.fusion.variant, fusion);
+    TrainingData data(*dir_ / "data.h5", bundle.config);
+    const auto z = fused_embeddings(bundle, data, data.split(data::Split::kTest), 5);
+    EXPECT_EQ(z.size(0), 48);
+    EXPECT_EQ(z.size(1), name == "sterling" ? 128 : 16) << name;
+    EXPECT_TRUE(torch::isfinite(z).all().item<bool>()) << name;
+  }
+  // The CROSS-GAiT bundle is untouched by its variants.
+  EXPECT_EQ(load_model_bundle(*dir_ / "run" / "model").config.fusion.variant, "cross_attention");
+}
+
+TEST(Train, ADatasetOfAnotherFormatVersionIsRefused) {
+  auto dir = testing::make_temp_dir("train_version");
+  auto script = dir / "write.py";
+  std::ofstream(script) << "import sys, h5py\n"
+                           "with h5py.File(sys.argv[1], 'w') as f:\n"
+                           "    f.attrs['format'] = 'crossgait-dataset'\n"
+                           "    f.attrs['format_version'] = 7\n";
+  testing::run_python(script, {(dir / "v7.h5").string()});
+  TrainOptions options;
+  options.config = tiny_config();
+  options.data = dir / "v7.h5";
+  options.out = dir / "run";
+  try {
+    train(options);
+    ADD_FAILURE() << "no error";
+  } catch (const std::exception& e) {
+    EXPECT_NE(std::string(e.what()).find("v7.h5: dataset format version 7"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(dir / "run"));
 }
 
 TEST(Train, StagesNeedTheirPredecessorsAndLabels) {
