@@ -94,6 +94,8 @@ add_library(crossgait
   crossgait/train/metrics_log.cpp
   crossgait/train/training_plot.cpp
   crossgait/util/line_plot.cpp
+  crossgait/runtime/proprioception_buffer.cpp
+  crossgait/runtime/engine.cpp
 )
 add_library(crossgait::crossgait ALIAS crossgait)
 target_include_directories(crossgait PUBLIC
@@ -114,6 +116,7 @@ set_source_files_properties(
   crossgait/data/synchroniser.cpp crossgait/data/dataset.cpp crossgait/data/importer.cpp
   crossgait/util/npy.cpp crossgait/train/metrics_log.cpp
   crossgait/train/training_plot.cpp crossgait/util/line_plot.cpp
+  crossgait/runtime/proprioception_buffer.cpp
   PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 add_executable(crossgait_cli
@@ -155,6 +158,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/train/metrics_log_test.cpp
     crossgait/train/training_plot_test.cpp
     crossgait/train/trainer_test.cpp
+    crossgait/runtime/engine_test.cpp
   )
   target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})
@@ -178,6 +182,10 @@ if(CROSSGAIT_BUILD_BENCHMARKS)
   target_link_libraries(crossgait_bench_import PRIVATE crossgait::crossgait)
   target_compile_options(crossgait_bench_import PRIVATE ${CROSSGAIT_WARNINGS})
   set_source_files_properties(bench/import_bench.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
-  set_target_properties(crossgait_bench_modules crossgait_bench_import PROPERTIES
+  add_executable(crossgait_bench_train bench/train_bench.cpp)
+  target_link_libraries(crossgait_bench_train PRIVATE crossgait::crossgait)
+  target_compile_options(crossgait_bench_train PRIVATE ${CROSSGAIT_WARNINGS})
+  target_precompile_headers(crossgait_bench_train REUSE_FROM crossgait)
+  set_target_properties(crossgait_bench_modules crossgait_bench_import crossgait_bench_train PROPERTIES
     RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
 endif()

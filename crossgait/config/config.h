@@ -194,6 +194,31 @@ struct StageConfig {
   }
 };
 
+// The real-time engine on the robot (runtime/engine.h).
+struct RuntimeConfig {
+  double control_rate_hz = 60;      // Hz, gait parameters out (the paper: 60 Hz)
+  double camera_timeout_s = 0.5;    // s without a new camera frame: the camera counts as lost
+  double proprioception_timeout_s = 0.2;  // s without IMU or joint samples: proprioception lost
+  double safe_step_height = 0.12;   // m, the gait to fall back to while a sensor is lost
+  double safe_hip_splay = 0.13;     // m
+  double fallback_time_constant_s = 1.0;  // s, how fast the output decays to the safe gait
+  double clock_jump_s = 1.0;        // s; a stamp this far behind the last one restarts the buffers
+
+  template <class V>
+  void visit(V& v) {
+    v("control_rate_hz", control_rate_hz, "control ticks per second, Hz", Range{1, 10000});
+    v("camera_timeout_s", camera_timeout_s, "camera lost after this silence, s", Range{0.01, 3600});
+    v("proprioception_timeout_s", proprioception_timeout_s, "IMU/joints lost after this silence, s",
+      Range{0.001, 3600});
+    v("safe_step_height", safe_step_height, "fallback step height, m", Range{0, 2});
+    v("safe_hip_splay", safe_hip_splay, "fallback hip splay, m", Range{0, 2});
+    v("fallback_time_constant_s", fallback_time_constant_s, "decay to the fallback gait, s",
+      Range{0.001, 3600});
+    v("clock_jump_s", clock_jump_s, "backwards stamp jump that restarts the buffers, s",
+      Range{0.001, 3600});
+  }
+};
+
 // Where training starts from.
 struct InitConfig {
   std::string mae_checkpoint;  // a public MAE checkpoint (e.g. mae_pretrain_vit_base.pth); "": scratch
@@ -234,6 +259,7 @@ struct Config {
   CostConfig cost;
   TrainConfig train;
   InitConfig init;
+  RuntimeConfig runtime;
 
   template <class V>
   void visit(V& v) {
@@ -245,6 +271,7 @@ struct Config {
     v("cost", cost);
     v("train", train);
     v("init", init);
+    v("runtime", runtime);
   }
 };
 

@@ -114,10 +114,8 @@ bool ProprioceptionTrack::sample(const Stream& s, double t, double* out) const {
   const size_t lo = hi - 1;
   const double dt = s.t[hi] - s.t[lo];
   if (dt > options_.max_gap_s) return false;
-  const double w = (t - s.t[lo]) / dt;
-  for (size_t c = 0; c < s.values[lo].size(); ++c) {
-    out[c] = (1 - w) * s.values[lo][c] + w * s.values[hi][c];
-  }
+  interpolate_sample(s.t[lo], s.values[lo].data(), s.t[hi], s.values[hi].data(), t,
+                     s.values[lo].size(), out);
   return true;
 }
 

@@ -74,6 +74,14 @@ class ProprioceptionTrack {
   SyncReport report_;
 };
 
+// Linear interpolation between samples (t0, v0) and (t1, v1) at t, n values: the one formula of
+// the dataset's windows and the runtime engine's, so both give the same numbers.
+inline void interpolate_sample(double t0, const double* v0, double t1, const double* v1, double t,
+                               size_t n, double* out) {
+  const double w = (t - t0) / (t1 - t0);
+  for (size_t c = 0; c < n; ++c) out[c] = (1 - w) * v0[c] + w * v1[c];
+}
+
 // The canonical channel names: acc_x ... gyro_z, then effort/<joint>.
 std::vector<std::string> channel_names(const std::vector<std::string>& joint_names);
 

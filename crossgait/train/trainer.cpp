@@ -92,6 +92,7 @@ std::string architecture_yaml(Config c) {
   c.init = InitConfig{};
   c.window = WindowConfig{};
   c.cost = CostConfig{};
+  c.runtime = RuntimeConfig{};
   c.fusion.variant = "cross_attention";
   return to_yaml(c);
 }

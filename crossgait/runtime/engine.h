@@ -1,0 +1,135 @@
+// The real-time gait-adaptation engine (what runs on the robot): feed it camera frames, IMU
+// samples and joint states as they arrive; call tick() at the control rate.
+//
+// The vision encoder runs once per new camera frame, on its own thread (a slow frame never
+// delays a tick), and publishes the image tokens' cross-attention keys/values; each tick runs
+// the causal CNN on the last 4 s, the fusion on the cached keys/values, the regressor and the
+// dynamic window.
+//
+// Fault policy (documented in README): the output is always finite and inside the dynamic
+// window's bounds, and never moves more than its rate limit per tick.
+//   - camera lost (no new frame for runtime.camera_timeout_s; a frozen camera repeating the
+//     same picture counts as no new frame) or proprioception lost (IMU or joints silent for
+//     runtime.proprioception_timeout_s, or not enough clean history for a window): the model is
+//     not run; the output decays from its last value toward the safe gait
+//     (runtime.safe_step_height / safe_hip_splay) with runtime.fallback_time_constant_s;
+//   - NaN/Inf samples and stamps going backwards are dropped and counted; a stamp far behind
+//     the last one (runtime.clock_jump_s: a restarted clock) restarts the history;
+//   - the model's output not finite: treated like a lost sensor for that tick (health kFault).
+// Health returns to kNominal on the first tick at which the data is good again.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "crossgait/data/recording.h"
+#include "crossgait/gait/dynamic_window.h"
+#include "crossgait/models/cross_attention_fusion.h"
+#include "crossgait/runtime/proprioception_buffer.h"
+#include "crossgait/train/model_bundle.h"
+
+namespace crossgait::runtime {
+
+enum class Health {
+  kStarting,            // not yet 4 s of history or a first frame: fallback gait
+  kNominal,             // the model's output
+  kCameraLost,          // fallback: no new camera frame within the timeout
+  kProprioceptionLost,  // fallback: IMU or joint states stale, or no clean window
+  kFault,               // fallback: the model gave a non-finite output
+};
+const char* health_name(Health health);
+
+struct TickOutput {
+  double stamp = 0;
+  gait::GaitParameters gait;      // after the dynamic window: what the controller applies
+  gait::GaitParameters proposal;  // the regressor's output (NaN when the model did not run)
+  Health health = Health::kStarting;
+  double image_age_s = 0;         // age of the frame behind the cached tokens (inf if none)
+};
+
+struct EngineStats {
+  uint64_t frames_received = 0, frames_encoded = 0;
+  uint64_t frames_superseded = 0;  // replaced by a newer frame before the encoder got to them
+  uint64_t frames_frozen = 0;      // the same picture as the previous frame
+  uint64_t frames_rejected = 0;    // unusable (too small, wrong type)
+  uint64_t ticks = 0, ticks_nominal = 0;
+  BufferCounters proprioception;
+};
+
+struct EngineOptions {
+  bool vision_thread = true;  // false: frames are encoded by encode_pending_frame() (tests, offline)
+};
+
+class Engine {
+ public:
+  explicit Engine(train::ModelBundle bundle, EngineOptions options = {});
+  ~Engine();
+  Engine(const Engine&) = delete;
+  Engine& operator=(const Engine&) = delete;
+
+  void on_camera(const data::CameraFrame& frame);
+  void on_imu(const data::ImuSample& sample);
+  void on_joints(const data::JointStateSample& sample);
+
+  // One control tick at time `now` (s, the sensors' clock).
+  TickOutput tick(double now);
+
+  // Encodes the newest pending frame on the calling thread (vision_thread = false); returns
+  // whether there was one.
+  bool encode_pending_frame();
+  // Waits until the vision thread has encoded every frame received so far (tests).
+  void wait_for_vision();
+
+  EngineStats stats() const;
+  const train::ModelBundle& bundle() const { return bundle_; }
+
+  // The masking seed of a frame (mask_at_inference: paper): a function of its stamp, so the
+  // same frame gives the same tokens online and offline.
+  static uint64_t frame_seed(double stamp);
+
+ private:
+  struct VisionResult {
+    double stamp = 0;
+    torch::Tensor tokens;       // [1, tokens, d_e]
+    models::KeyValue image_kv;  // cross-attention fusions only
+  };
+  void vision_loop();
+  std::shared_ptr<const VisionResult> encode(const cv::Mat& rgb, double stamp);
+  gait::GaitParameters fallback(double dt) const;
+
+  train::ModelBundle bundle_;
+  RuntimeConfig runtime_;
+  models::CrossAttentionFusionImpl* cross_ = nullptr;  // the fusion when it is cross-attention
+  ProprioceptionBuffer proprioception_;
+  gait::DynamicWindow window_;
+  std::vector<float> raw_window_;
+  torch::Tensor series_;  // [1, C, T] normalised, reused every tick
+  std::vector<float> mean_, inv_std_;
+
+  // Camera frames: the newest waits in `pending_` for the encoder (older ones are superseded).
+  mutable std::mutex frame_mutex_;
+  std::condition_variable frame_ready_;
+  cv::Mat pending_;
+  double pending_stamp_ = 0;
+  bool has_pending_ = false;
+  uint64_t last_frame_hash_ = 0;
+  bool stop_ = false;
+  uint64_t encoding_ = 0;  // frames taken by the encoder and not yet published
+
+  mutable std::mutex result_mutex_;
+  std::shared_ptr<const VisionResult> result_;
+
+  mutable std::mutex stats_mutex_;
+  EngineStats stats_;
+  double last_tick_ = -1;
+  bool ever_nominal_ = false;
+  std::thread vision_thread_;
+};
+
+}  // namespace crossgait::runtime

@@ -1,0 +1,247 @@
+// The runtime engine: its output equals the offline model's on the same inputs, and under every
+// fault it stays finite, bounded and rate-limited, reports its health, and recovers.
+#include "crossgait/runtime/engine.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <functional>
+
+#include "crossgait/data/image_preprocess.h"
+#include "crossgait/data/synchroniser.h"
+#include "crossgait/models/test_support.h"
+
+namespace crossgait::runtime {
+namespace {
+
+namespace fs = std::filesystem;
+
+const char* kTinyConfig = R"(
+vision: {image_size: 32, crop: 64, patch_size: 8, embed_dim: 32, depth: 2, num_heads: 2,
+         decoder_embed_dim: 32, decoder_depth: 1, decoder_num_heads: 2}
+ts: {channels: 8, depth: 2, reduced_size: 16, out_dim: 16}
+fusion: {num_heads: 2, head_dim: 8, ffn_dim: 32, num_self_attention: 1, mlp_hidden: 32,
+         projection_hidden: 16, projection_dim: 8}
+regressor: {hidden: [16]}
+runtime: {camera_timeout_s: 0.5, proprioception_timeout_s: 0.2, safe_step_height: 0.12,
+          safe_hip_splay: 0.13, fallback_time_constant_s: 0.5}
+)";
+
+std::vector<std::string> joint_names() {
+  std::vector<std::string> names;
+  for (int j = 0; j < 12; ++j) names.push_back("joint" + std::to_string(j));
+  return names;
+}
+
+// A bundle of fresh (untrained) weights, saved so that the engine and the offline reference each
+// load their own copy; the regressor's bias is set so the model's gait sits inside the bounds,
+// away from the fallback gait.
+fs::path make_bundle() {
+  static const fs::path dir = [] {
+    auto d = testing::make_temp_dir("engine_bundle");
+    auto b = train::ModelBundle::with_fresh_modules(parse_config(kTinyConfig, "engine_test"));
+    b.classes = {"a", "b"};
+    b.channel_names = data::channel_names(joint_names());
+    b.mean.assign(18, 0.0f);
+    b.mean[2] = 9.81f;
+    b.std.assign(18, 2.0f);
+    b.labels = {{"a", {0.03, 0.05}}, {"b", {0.21, 0.17}}};
+    torch::NoGradGuard no_grad;
+    auto params = b.regressor->named_parameters();
+    for (auto& p : params) {
+      if (p.key().find("weight") != std::string::npos) p.value().mul_(0.05);
+    }
+    const auto last_bias = params[params.size() - 1].value();
+    last_bias.copy_(torch::tensor({0.22f, 0.18f}));
+    train::save_model_bundle(b, d / "model");
+    return d / "model";
+  }();
+  return dir;
+}
+
+cv::Mat picture(int k) {
+  cv::Mat rgb(80, 96, CV_8UC3);
+  for (int y = 0; y < rgb.rows; ++y) {
+    for (int x = 0; x < rgb.cols; ++x) {
+      rgb.at<cv::Vec3b>(y, x) = cv::Vec3b(static_cast<uint8_t>(x * 2 + k * 5), static_cast<uint8_t>(y * 3 + k),
+                                          static_cast<uint8_t>((x + y + 7 * k) % 256));
+    }
+  }
+  return rgb;
+}
+
+data::ImuSample imu_at(double t) {
+  return {t, {0.3 * std::sin(5 * t), 0.1 * t, 9.81 + std::sin(11 * t)}, {0.2 * std::cos(3 * t), 0.0, 0.05}};
+}
+
+data::JointStateSample joints_at(double t) {
+  data::JointStateSample s{t, joint_names(), {}};
+  for (int j = 0; j < 12; ++j) s.effort.push_back(5 * std::sin(2 * t + j) + j);
+  return s;
+}
+
+// Streams a robot's sensors into an engine over [from, to): IMU 200 Hz, joints 100 Hz, camera
+// 20 Hz, ticks at 60 Hz; `fault(t)` may suppress or alter each message. Checks every tick.
+struct Drive {
+  std::function<bool(const char* topic, double t)> drop = [](const char*, double) { return false; };
+  std::function<void(data::ImuSample&)> alter_imu = [](data::ImuSample&) {};
+  std::function<int(double t)> frame_of = [](double t) { return static_cast<int>(std::lround(t * 20)); };
+  std::function<double(double t)> clock = [](double t) { return t; };
+  std::vector<TickOutput> ticks;
+};
+
+void run(Engine& engine, Drive& d, double from, double to, const WindowConfig& bounds) {
+  // Integer sub-steps of 1/1200 s: every stream's period is a whole number of them.
+  const int64_t first = std::llround(from * 1200), last = std::llround(to * 1200);
+  for (int64_t i = first; i < last; ++i) {
+    const double t = d.clock(i / 1200.0);
+    if (i % 6 == 0 && !d.drop("imu", t)) {
+      auto s = imu_at(t);
+      d.alter_imu(s);
+      engine.on_imu(s);
+    }
+    if (i % 12 == 0 && !d.drop("joints", t)) engine.on_joints(joints_at(t));
+    if (i % 60 == 0 && !d.drop("camera", t)) {
+      engine.on_camera({t, picture(d.frame_of(t))});
+      engine.encode_pending_frame();
+    }
+    if (i % 20 == 0) {
+      const auto out = engine.tick(t);
+      ASSERT_TRUE(std::isfinite(out.gait.step_height) && std::isfinite(out.gait.hip_splay)) << t;
+      ASSERT_GE(out.gait.step_height, bounds.step_height_min - 1e-12) << t;
+      ASSERT_LE(out.gait.step_height, bounds.step_height_max + 1e-12) << t;
+      ASSERT_GE(out.gait.hip_splay, bounds.hip_splay_min - 1e-12) << t;
+      ASSERT_LE(out.gait.hip_splay, bounds.hip_splay_max + 1e-12) << t;
+      if (!d.ticks.empty()) {
+        ASSERT_LE(std::abs(out.gait.step_height - d.ticks.back().gait.step_height), bounds.max_step_height_change + 1e-12);
+        ASSERT_LE(std::abs(out.gait.hip_splay - d.ticks.back().gait.hip_splay), bounds.max_hip_splay_change + 1e-12);
+      }
+      d.ticks.push_back(out);
+    }
+  }
+}
+
+Health health_at(const Drive& d, double t) {
+  for (const auto& out : d.ticks) {
+    if (out.stamp >= t - 1e-9) return out.health;
+  }
+  return Health::kStarting;
+}
+
+TEST(Engine, OutputEqualsTheOfflineModelOnTheSameInputs) {
+  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  auto offline = train::load_model_bundle(make_bundle());
+  data::SyncOptions sync;
+  sync.joint_order = joint_names();
+  data::ProprioceptionTrack track(sync);
+  Drive d;
+  run(engine, d, 0.0, 5.0, offline.config.window);
+  for (int64_t i = 0; i < 5 * 1200; ++i) {
+    const double t = i / 1200.0;
+    if (i % 6 == 0) track.add_imu(imu_at(t));
+    if (i % 12 == 0) track.add_joints(joints_at(t));
+  }
+  track.finish();
+  const auto last = d.ticks.back();
+  ASSERT_EQ(last.health, Health::kNominal);
+  // The engine's window ends at the newest joint sample (100 Hz) at or before the tick.
+  const double t_end = std::floor(last.stamp * 100 + 1e-9) / 100;
+  std::vector<float> window(18 * 100);
+  ASSERT_TRUE(track.window_ending_at(t_end, window.data()));
+  auto series = torch::from_blob(window.data(), {1, 18, 100}).clone();
+  const auto mean = torch::tensor(offline.mean).view({1, 18, 1}), std = torch::tensor(offline.std).view({1, 18, 1});
+  series = (series - mean) / std;
+  const double frame_stamp = std::floor(last.stamp * 20 + 1e-9) / 20;
+  const auto& v = offline.config.vision;
+  const auto image = data::preprocess_camera_frame(picture(static_cast<int>(std::lround(frame_stamp * 20))), v, "test");
+  torch::NoGradGuard no_grad;
+  const auto tokens = offline.vision->encode(image.unsqueeze(0), v.mask_ratio,
+                                            models::masking_noise(1, v.num_patches(), Engine::frame_seed(frame_stamp))).tokens;
+  // The uncached fusion path: an independent check of the engine's cached keys/values.
+  const auto expected = offline.regressor->forward(offline.fusion->forward(offline.ts->forward(series), tokens));
+  EXPECT_NEAR(last.proposal.step_height, expected[0][0].item<double>(), 1e-5);
+  EXPECT_NEAR(last.proposal.hip_splay, expected[0][1].item<double>(), 1e-5);
+  EXPECT_NEAR(last.image_age_s, last.stamp - frame_stamp, 1e-9);
+}
+
+TEST(Engine, StartsAtTheSafeGaitThenFollowsTheModel) {
+  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  Drive d;
+  const auto& config = engine.bundle().config;
+  run(engine, d, 0.0, 6.0, config.window);
+  EXPECT_EQ(d.ticks.front().health, Health::kStarting);
+  EXPECT_DOUBLE_EQ(d.ticks.front().gait.step_height, config.runtime.safe_step_height);
+  EXPECT_EQ(health_at(d, 4.1), Health::kNominal);  // 4 s of history
+  // Nominal: the dynamic window follows the model's proposal at <= 0.01 m per tick.
+  EXPECT_NEAR(d.ticks.back().gait.step_height, d.ticks.back().proposal.step_height, 1e-9);
+  EXPECT_GT(d.ticks.back().gait.step_height, 0.18);
+}
+
+TEST(Engine, CameraLossFallsBackToTheSafeGaitAndRecovers) {
+  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  const auto& config = engine.bundle().config;
+  Drive d;
+  d.drop = [](const char* topic, double t) { return std::string(topic) == "camera" && t > 6.0 && t < 9.0; };
+  run(engine, d, 0.0, 11.0, config.window);
+  EXPECT_EQ(health_at(d, 6.4), Health::kNominal);  // within the 0.5 s timeout
+  EXPECT_EQ(health_at(d, 6.6), Health::kCameraLost);
+  EXPECT_EQ(health_at(d, 8.9), Health::kCameraLost);
+  const auto lost = std::find_if(d.ticks.begin(), d.ticks.end(), [](const TickOutput& o) { return o.stamp > 8.95; });
+  EXPECT_NEAR(std::prev(lost)->gait.step_height, config.runtime.safe_step_height, 0.01);  // decayed to safe
+  EXPECT_NEAR(std::prev(lost)->gait.hip_splay, config.runtime.safe_hip_splay, 0.01);
+  EXPECT_EQ(health_at(d, 9.1), Health::kNominal);
+}
+
+TEST(Engine, AFrozenCameraCountsAsLost) {
+  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  Drive d;
+  d.frame_of = [](double t) { return t > 6.0 ? 120 : static_cast<int>(std::lround(t * 20)); };
+  run(engine, d, 0.0, 8.0, engine.bundle().config.window);
+  EXPECT_EQ(health_at(d, 7.5), Health::kCameraLost);
+  EXPECT_GT(engine.stats().frames_frozen, 30u);
+}
+
+TEST(Engine, StaleOrNonFiniteProprioceptionFallsBackAndRecovers) {
+  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  Drive d;
+  d.drop = [](const char* topic, double t) { return std::string(topic) == "joints" && t > 5.0 && t < 5.5; };
+  d.alter_imu = [](data::ImuSample& s) {
+    if (s.stamp > 7.0 && s.stamp < 7.5) s.angular_velocity[1] = std::nan("");
+  };
+  run(engine, d, 0.0, 12.0, engine.bundle().config.window);
+  EXPECT_EQ(health_at(d, 5.3), Health::kProprioceptionLost);
+  EXPECT_EQ(health_at(d, 7.3), Health::kProprioceptionLost);
+  EXPECT_EQ(engine.stats().proprioception.non_finite, 99u);  // stamps strictly inside (7.0, 7.5) s at 200 Hz
+  // A 0.5 s hole is longer than the window's gap limit: back once 4 s of clean history exist.
+  EXPECT_EQ(health_at(d, 11.9), Health::kNominal);
+}
+
+TEST(Engine, StampsGoingBackwardsAreDroppedAndAClockResetRestartsTheHistory) {
+  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  Drive d;
+  run(engine, d, 0.0, 5.0, engine.bundle().config.window);
+  engine.on_imu(imu_at(4.5));  // late, out of order
+  EXPECT_EQ(engine.stats().proprioception.backwards, 1u);
+  // The clock restarts at 0 (a bag replayed from the start): the old history is discarded.
+  Drive again;
+  run(engine, again, 0.0, 6.0, engine.bundle().config.window);
+  EXPECT_GE(engine.stats().proprioception.clock_jumps, 1u);
+  EXPECT_NE(health_at(again, 2.0), Health::kNominal);
+  EXPECT_EQ(health_at(again, 5.9), Health::kNominal);
+}
+
+TEST(Engine, TheVisionThreadEncodesFramesOffTheTick) {
+  Engine engine(train::load_model_bundle(make_bundle()));
+  for (int k = 0; k < 10; ++k) engine.on_camera({k * 0.05, picture(k)});
+  engine.wait_for_vision();
+  const auto stats = engine.stats();
+  EXPECT_EQ(stats.frames_received, 10u);
+  EXPECT_EQ(stats.frames_encoded + stats.frames_superseded, 10u);
+  EXPECT_GE(stats.frames_encoded, 1u);
+  const auto out = engine.tick(0.46);
+  EXPECT_NEAR(out.image_age_s, 0.01, 1e-9);  // the newest frame (0.45 s) was encoded
+  EXPECT_EQ(out.health, Health::kStarting);  // no proprioception yet
+}
+
+}  // namespace
+}  // namespace crossgait::runtime
