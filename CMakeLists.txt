@@ -15,7 +15,7 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 find_package(Torch REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 find_package(yaml-cpp REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
@@ -108,17 +108,36 @@ set_source_files_properties(
   crossgait/util/npy.cpp
   PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
+# The MuJoCo simulator (crossgait/sim): its own library, so MuJoCo's and EGL's headers and
+# flags stay out of every other translation unit; no LibTorch, no precompiled header.
+find_package(mujoco REQUIRED)
+find_package(OpenGL REQUIRED COMPONENTS EGL OpenGL)
+add_library(crossgait_sim STATIC
+  crossgait/sim/terrain.cpp
+  crossgait/sim/robot.cpp
+  crossgait/sim/gait_controller.cpp
+  crossgait/sim/simulator.cpp
+  crossgait/sim/gait_source.cpp
+  crossgait/sim/scenario.cpp
+  crossgait/sim/collect.cpp
+)
+add_library(crossgait::sim ALIAS crossgait_sim)
+target_link_libraries(crossgait_sim PUBLIC crossgait::crossgait PRIVATE mujoco::mujoco OpenGL::EGL OpenGL::OpenGL)
+target_compile_options(crossgait_sim PRIVATE ${CROSSGAIT_WARNINGS})
+
 add_executable(crossgait_cli
   crossgait/cli/main.cpp
   crossgait/cli/info_command.cpp
   crossgait/cli/model_command.cpp
   crossgait/cli/mae_command.cpp
   crossgait/cli/data_command.cpp
+  crossgait/cli/sim_command.cpp
 )
 set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
-target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait CLI11::CLI11)
+target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim CLI11::CLI11)
 target_compile_options(crossgait_cli PRIVATE ${CROSSGAIT_WARNINGS})
 target_precompile_headers(crossgait_cli REUSE_FROM crossgait)
+set_source_files_properties(crossgait/cli/sim_command.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 if(CROSSGAIT_BUILD_TESTS)
   enable_testing()
@@ -141,8 +160,10 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/gait/gait_cost_test.cpp
     crossgait/util/npy_test.cpp
     crossgait/cli/cli_test.cpp
+    crossgait/sim/sim_test.cpp
   )
-  target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait GTest::gtest GTest::gtest_main)
+  set_source_files_properties(crossgait/sim/sim_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+  target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})
   target_compile_definitions(crossgait_tests PRIVATE
     CROSSGAIT_SOURCE_DIR="${CMAKE_SOURCE_DIR}"

@@ -25,5 +25,6 @@ void add_model_command(CLI::App& app);
 void add_config_command(CLI::App& app);
 void add_data_commands(CLI::App& app);
 void add_mae_command(CLI::App& app);
+void add_sim_commands(CLI::App& app);
 
 }  // namespace crossgait::cli

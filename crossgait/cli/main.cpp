@@ -30,6 +30,7 @@ int main(int argc, char** argv) {
   crossgait::cli::add_model_command(app);
   crossgait::cli::add_mae_command(app);
   crossgait::cli::add_data_commands(app);
+  crossgait::cli::add_sim_commands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

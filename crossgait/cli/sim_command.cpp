@@ -1,0 +1,225 @@
+// Simulator subcommands: sim collect (bags + manifest), sim grid (gait-cost grid, no camera),
+// sim run (one scenario with a gait source, optional video and plot), sim bench.
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <iomanip>
+#include <iostream>
+#include <sstream>
+
+#include "crossgait/cli/common.h"
+#include "crossgait/sim/collect.h"
+#include "crossgait/sim/scenario.h"
+#include "crossgait/sim/simulator.h"
+
+namespace crossgait::cli {
+
+namespace {
+
+// A status line on a terminal (rewritten in place), a line per trial otherwise.
+class TrialProgressBar {
+ public:
+  TrialProgressBar() : tty_(::isatty(STDERR_FILENO) != 0), start_(std::chrono::steady_clock::now()) {}
+  void operator()(const sim::GridProgress& p) {
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    const auto& t = *p.last;
+    const int width = 24, filled = static_cast<int>(width * static_cast<double>(p.done) / p.total);
+    const double eta = p.done ? seconds / p.done * (p.total - p.done) : 0;
+    std::fprintf(stderr, "%s[%s%s] trial %zu/%zu  %-10s h %.2f s %.2f v %.1f: %.2f m/s%s  %.1f s  eta %.0f s%s",
+                 tty_ ? "\r\033[K" : "", std::string(static_cast<size_t>(filled), '#').c_str(),
+                 std::string(static_cast<size_t>(width - filled), '.').c_str(), p.done, p.total,
+                 t.spec.terrain.c_str(), t.spec.gait.step_height, t.spec.gait.hip_splay, t.spec.speed, t.mean_speed,
+                 t.fell ? " FELL" : t.stalled ? " STALLED" : "", t.wall_seconds, eta, tty_ ? "" : "\n");
+    if (tty_ && p.done == p.total) std::fprintf(stderr, "\n");
+  }
+
+ private:
+  bool tty_;
+  std::chrono::steady_clock::time_point start_;
+};
+
+void print_table(const sim::GridResult& grid) {
+  std::cout << "gait cost (eq. 6) per terrain; rows step height, columns hip splay; '-' fell or stalled:\n";
+  for (const auto& terrain : grid.table.terrains) {
+    std::cout << "  " << terrain << "\n    step\\splay";
+    std::vector<double> splays, heights;
+    for (const auto& t : grid.trials) {
+      if (std::find(splays.begin(), splays.end(), t.spec.gait.hip_splay) == splays.end()) splays.push_back(t.spec.gait.hip_splay);
+      if (std::find(heights.begin(), heights.end(), t.spec.gait.step_height) == heights.end()) heights.push_back(t.spec.gait.step_height);
+    }
+    for (double s : splays) std::cout << std::setw(8) << s;
+    std::cout << "\n";
+    for (double h : heights) {
+      std::cout << "    " << std::setw(10) << h;
+      for (double s : splays) {
+        const gait::CostRow* row = nullptr;
+        for (const auto& r : grid.table.rows) {
+          if (r.terms.terrain == terrain && r.terms.gait.step_height == h && r.terms.gait.hip_splay == s) row = &r;
+        }
+        std::ostringstream cell;
+        if (row) cell << std::fixed << std::setprecision(2) << row->cost << (row->chosen ? "*" : " ");
+        else cell << "- ";
+        std::cout << std::setw(8) << cell.str();
+      }
+      std::cout << "\n";
+    }
+    const auto& best = grid.table.best.at(terrain);
+    std::cout << "    best: step height " << best.step_height << " m, hip splay " << best.hip_splay << " m\n";
+  }
+}
+
+struct CommonSimOptions {
+  double seconds = -1;
+  std::vector<double> speeds;
+  unsigned seed = 0;
+  std::vector<std::string> terrains;
+};
+
+sim::SimConfig sim_config(const CommonSimOptions& o) {
+  sim::SimConfig c;
+  if (o.seconds > 0) c.seconds_per_trial = o.seconds;
+  if (!o.speeds.empty()) c.speeds = o.speeds;
+  for (double v : c.speeds) {
+    if (!(v > 0 && v <= 1.5)) throw sim::SimError("--speeds: " + std::to_string(v) + " m/s is outside (0, 1.5]");
+  }
+  return c;
+}
+
+void add_common(CLI::App& cmd, CommonSimOptions& o) {
+  cmd.add_option("--seconds", o.seconds, "Seconds of walking per (terrain, gait, speed) (default 8)")
+      ->check(CLI::Range(1.0, 600.0));
+  cmd.add_option("--speeds", o.speeds, "Forward speeds in m/s (default 0.3,0.6)")->delimiter(',');
+  cmd.add_option("--seed", o.seed, "Seed of the worlds and the sensor noise (default 0)");
+  cmd.add_option("--terrains", o.terrains, "Terrains (default: hard, grass, vegetation, sand, pebbles)")
+      ->delimiter(',');
+}
+
+}  // namespace
+
+void add_sim_commands(CLI::App& app) {
+  auto* sim_cmd = app.add_subcommand("sim", "MuJoCo simulator: collect data, walk scenarios, benchmark");
+  sim_cmd->require_subcommand(1);
+
+  // sim collect
+  auto* collect = sim_cmd->add_subcommand("collect", "Walk every (terrain, gait, speed); write ROS 1 bags + manifest.yaml");
+  auto co = std::make_shared<CommonSimOptions>();
+  auto out = std::make_shared<std::string>();
+  auto compressed = std::make_shared<bool>(false);
+  add_common(*collect, *co);
+  collect->add_option("--out", *out, "Output folder (bags/, manifest.yaml, labels/)")->required();
+  collect->add_flag("--compressed", *compressed, "Store camera frames as PNG CompressedImage");
+  collect->callback([co, out, compressed] {
+    sim::CollectOptions o;
+    o.out = *out;
+    o.terrains = co->terrains;
+    for (const auto& t : o.terrains) sim::terrain(t);
+    o.config = sim_config(*co);
+    o.seed = co->seed;
+    o.compressed_images = *compressed;
+    TrialProgressBar bar;
+    o.progress = std::ref(bar);
+    auto r = sim::collect(o);
+    print_table(r.grid);
+    for (const auto& s : r.skipped_trials) std::cout << "skipped " << s << "\n";
+    std::cout << "wrote " << r.written << " recordings and " << r.manifest.string() << " (" << r.skipped
+              << " skipped) in " << std::fixed << std::setprecision(1) << r.seconds << " s; heat maps in "
+              << (std::filesystem::path(*out) / "labels").string() << "\n"
+              << "next: crossgait import --manifest " << r.manifest.string() << " --out dataset.h5\n";
+  });
+
+  // sim grid
+  auto* grid = sim_cmd->add_subcommand("grid", "Gait-cost grid per terrain without the camera (fast), heat maps");
+  auto go = std::make_shared<CommonSimOptions>();
+  auto grid_out = std::make_shared<std::string>();
+  add_common(*grid, *go);
+  grid->add_option("--out", *grid_out, "Folder for the heat maps (optional)");
+  grid->callback([go, grid_out] {
+    const auto terrains = go->terrains.empty() ? sim::training_terrain_names() : go->terrains;
+    TrialProgressBar bar;
+    auto r = sim::evaluate_gait_grid(terrains, sim_config(*go), CostConfig{}, go->seed, std::ref(bar));
+    print_table(r);
+    if (!grid_out->empty()) {
+      std::filesystem::create_directories(*grid_out);
+      auto files = gait::draw_cost_heatmaps(r.table, *grid_out);
+      std::cout << "heat maps: " << files.back().string() << "\n";
+    }
+  });
+
+  // sim run
+  auto* run = sim_cmd->add_subcommand("run", "Walk one of the paper's scenarios with a gait source");
+  struct RunArgs {
+    int scenario = 1;
+    std::string gait, video, plot;
+    bool oracle = false;
+    unsigned seed = 0;
+    double speed = 0.5;
+  };
+  auto ra = std::make_shared<RunArgs>();
+  run->add_option("--scenario", ra->scenario, "Scenario 1-4 (paper section V-D)")->required();
+  run->add_option("--gait", ra->gait, "Fixed gait STEP_HEIGHT,HIP_SPLAY in m, e.g. 0.21,0.05");
+  run->add_flag("--oracle", ra->oracle, "Terrain oracle: each terrain's best gait from the grid");
+  run->add_option("--seed", ra->seed, "Seed (default 0)");
+  run->add_option("--speed", ra->speed, "Forward speed command, m/s (default 0.5)")->check(CLI::Range(0.05, 1.5));
+  run->add_option("--video", ra->video, "Write a video of the run (.mp4)");
+  run->add_option("--plot", ra->plot, "Write a top-down trajectory plot (.png)");
+  run->callback([ra] {
+    const auto& scenario = sim::scenario(ra->scenario);
+    std::unique_ptr<sim::GaitSource> source;
+    if (ra->oracle) {
+      source = std::make_unique<sim::TerrainOracleGait>(sim::default_oracle_table(), gait::GaitParameters{0.12, 0.09});
+    } else if (!ra->gait.empty()) {
+      source = std::make_unique<sim::FixedGait>(sim::parse_gait(ra->gait));
+    } else {
+      throw sim::SimError("sim run: give --gait H,S (e.g. --gait 0.21,0.05) or --oracle");
+    }
+    sim::RunOptions o;
+    o.seed = ra->seed;
+    o.forward_speed = ra->speed;
+    o.video = ra->video;
+    auto m = sim::run_scenario(scenario, *source, o);
+    std::cout << "scenario " << scenario.id << " (" << scenario.description << "), " << m.source << ": "
+              << (m.success ? "SUCCESS" : "FAILED (" + m.failure_reason + ")") << "\n"
+              << std::fixed << std::setprecision(2) << "  time " << m.time_to_goal << " s, progress " << m.distance
+              << " m of " << scenario.goal_x - scenario.start_x << " m\n  cumulative joint effort "
+              << m.cumulative_joint_effort << " N m s\n  RMS IMU energy density " << m.rms_imu_energy_density
+              << "\n  wall " << m.wall_seconds << " s (" << m.sim_seconds / std::max(m.wall_seconds, 1e-9)
+              << "x real time)\n";
+    if (!ra->video.empty()) std::cout << "  video: " << ra->video << "\n";
+    if (!ra->plot.empty()) {
+      sim::plot_trajectory(scenario, m, ra->plot);
+      std::cout << "  plot: " << ra->plot << "\n";
+    }
+  });
+
+  // sim bench
+  auto* bench = sim_cmd->add_subcommand("bench", "Physics steps per second per terrain, camera frames per second");
+  bench->callback([] {
+    sim::SimConfig c;
+    data::RecordingVisitor none;
+    for (const auto& t : sim::terrain_names()) {
+      sim::SimulatorOptions so;
+      so.camera = false;
+      sim::Simulator s(sim::single_terrain_course(t, -2, 8), so);
+      s.set_command({0.12, 0.09, 0.5, 0});
+      const auto start = std::chrono::steady_clock::now();
+      const int steps = 2500;
+      for (int i = 0; i < steps; ++i) s.step(none);
+      const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      std::cout << std::left << std::setw(12) << t << std::right << std::setw(9) << std::fixed << std::setprecision(0)
+                << steps / sec << " steps/s  (" << std::setprecision(0) << steps * c.dt / sec << "x real time)\n";
+    }
+    for (const auto& t : {"hard", "vegetation"}) {
+      sim::SimulatorOptions so;
+      sim::Simulator s(sim::single_terrain_course(t, -2, 8), so);
+      const auto start = std::chrono::steady_clock::now();
+      const int frames = 60;
+      for (int i = 0; i < frames; ++i) s.render_front();
+      const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      std::cout << "camera " << c.camera_width << "x" << c.camera_height << " on " << t << ": " << std::setprecision(0)
+                << frames / sec << " frames/s\n";
+    }
+  });
+}
+
+}  // namespace crossgait::cli

@@ -1,0 +1,81 @@
+// Data collection in the simulator: every (terrain, gait, speed) walked for a while, written as
+// ROS 1 bags plus a manifest that `crossgait import` reads like any robot's; and the same trials
+// without the camera for the gait-cost grid (which gait is best on which terrain).
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "crossgait/config/config.h"
+#include "crossgait/data/recording.h"
+#include "crossgait/gait/gait_cost.h"
+#include "crossgait/sim/sim_config.h"
+
+namespace crossgait::sim {
+
+struct TrialSpec {
+  std::string terrain;
+  gait::GaitParameters gait;
+  double speed = 0.5;   // m/s
+  unsigned seed = 0;
+};
+
+struct TrialOutcome {
+  TrialSpec spec;
+  bool fell = false;      // fell before the end
+  bool stalled = false;   // mean speed below stall_fraction of the command
+  double mean_speed = 0;  // m/s after the settling time
+  gait::TrialTerms terms;  // eq. (6) terms after the settling time
+  double sim_seconds = 0, wall_seconds = 0;
+  bool usable() const { return !fell && !stalled; }
+};
+
+// Walks one trial: settle_seconds + seconds_per_trial on a straight course of the terrain. The
+// sensor stream goes to `sink` (camera frames only if `camera`).
+TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool camera,
+                       const data::RecordingVisitor& sink = {});
+
+struct GridProgress {
+  size_t done = 0, total = 0;
+  const TrialOutcome* last = nullptr;
+};
+
+struct GridResult {
+  std::vector<TrialOutcome> trials;
+  // Eq. (6) over the usable trials (a gait that falls or stalls has infinite cost: it is left
+  // out, as it cannot be a label).
+  gait::LabelTable table;
+};
+
+// The gait grid (config step_heights x hip_splays) on each terrain at each speed, no camera.
+GridResult evaluate_gait_grid(const std::vector<std::string>& terrains, const SimConfig& config,
+                              const CostConfig& weights, unsigned seed,
+                              const std::function<void(const GridProgress&)>& progress = {});
+
+struct CollectOptions {
+  std::filesystem::path out;         // folder: bags/, manifest.yaml, labels/
+  std::vector<std::string> terrains;  // empty: the five training terrains
+  SimConfig config;
+  CostConfig weights;
+  unsigned seed = 0;
+  bool compressed_images = false;    // PNG CompressedImage instead of raw Image
+  std::function<void(const GridProgress&)> progress;
+};
+
+struct CollectReport {
+  std::filesystem::path manifest;
+  size_t written = 0, skipped = 0;    // skipped: fell or stalled (no usable data for the label)
+  std::vector<std::string> skipped_trials;
+  GridResult grid;
+  std::vector<std::filesystem::path> heatmaps;
+  double seconds = 0;
+};
+
+// Writes <out>/bags/<terrain>_h<cm>_s<cm>_v<cm/s>.bag per usable trial, <out>/manifest.yaml
+// (atomically) and the gait-cost heat maps in <out>/labels/. SimError if `out` is not writable
+// or a terrain is unknown.
+CollectReport collect(const CollectOptions& options);
+
+}  // namespace crossgait::sim

@@ -1,0 +1,62 @@
+#include "crossgait/sim/gait_source.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+
+#include "crossgait/sim/terrain.h"
+
+namespace crossgait::sim {
+
+std::string FixedGait::name() const {
+  std::ostringstream s;
+  s << "fixed(" << gait_.step_height << "," << gait_.hip_splay << ")";
+  return s.str();
+}
+
+ScriptedGait::ScriptedGait(std::vector<Segment> segments) : segments_(std::move(segments)) {
+  if (segments_.empty()) throw std::invalid_argument("ScriptedGait: give at least one segment");
+  for (size_t i = 1; i < segments_.size(); ++i) {
+    if (segments_[i].start < segments_[i - 1].start) {
+      throw std::invalid_argument("ScriptedGait: segment " + std::to_string(i) + " starts before the previous one");
+    }
+  }
+}
+
+gait::GaitParameters ScriptedGait::gait(const GaitQuery& query) {
+  auto it = std::upper_bound(segments_.begin(), segments_.end(), query.stamp,
+                             [](double t, const Segment& s) { return t < s.start; });
+  return it == segments_.begin() ? segments_.front().gait : std::prev(it)->gait;
+}
+
+TerrainOracleGait::TerrainOracleGait(std::map<std::string, gait::GaitParameters> table,
+                                     gait::GaitParameters fallback)
+    : table_(std::move(table)), fallback_(fallback) {}
+
+gait::GaitParameters TerrainOracleGait::gait(const GaitQuery& query) {
+  auto it = table_.find(query.terrain);
+  if (it == table_.end()) it = table_.find(terrain(query.terrain).name);  // aliases
+  return it == table_.end() ? fallback_ : it->second;
+}
+
+std::map<std::string, gait::GaitParameters> default_oracle_table() {
+  return {{"hard", {0.03, 0.05}},     {"grass", {0.03, 0.05}}, {"vegetation", {0.21, 0.05}},
+          {"sand", {0.03, 0.09}},     {"pebbles", {0.03, 0.13}}, {"mulch", {0.03, 0.09}},
+          {"rocks", {0.12, 0.13}}};
+}
+
+gait::GaitParameters parse_gait(const std::string& text) {
+  std::istringstream in(text);
+  double h = NAN, s = NAN;
+  char comma = 0;
+  in >> h >> comma >> s;
+  if (!in || comma != ',' || !(in >> std::ws).eof() || !std::isfinite(h) || !std::isfinite(s) || h < 0 ||
+      s < 0 || h > 0.5 || s > 0.4) {
+    throw SimError("bad gait '" + text + "': expected STEP_HEIGHT,HIP_SPLAY in metres, e.g. 0.21,0.05 "
+                   "(step height 0-0.5, hip splay 0-0.4)");
+  }
+  return {h, s};
+}
+
+}  // namespace crossgait::sim

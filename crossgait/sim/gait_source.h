@@ -1,0 +1,87 @@
+// Where a run's gait parameters come from. The scenario runner only knows this interface: a fixed
+// gait, a script, a terrain oracle, and later the learned engine and the evaluation baselines.
+//
+// A source sees the sensor stream exactly as the bags carry it (camera frames at 20 Hz, IMU and
+// joint states at their rates, simulation-time stamps), in stamp order, and is asked for the gait
+// at each control tick.
+#pragma once
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "crossgait/data/recording.h"
+#include "crossgait/gait/dynamic_window.h"
+
+namespace crossgait::sim {
+
+// What the runner tells a source at a control tick. `terrain` is ground truth: only oracles
+// (and diagnostics) may use it; a learned source must rely on the sensors.
+struct GaitQuery {
+  double stamp = 0;      // s, simulation time
+  std::string terrain;   // the terrain under the torso
+};
+
+class GaitSource {
+ public:
+  virtual ~GaitSource() = default;
+  virtual std::string name() const = 0;
+  // Whether the source reads camera frames (the runner renders only if someone needs them).
+  virtual bool needs_camera() const { return false; }
+  // Called once before a run.
+  virtual void reset() {}
+  virtual void on_camera(const data::CameraFrame& frame) {}
+  virtual void on_imu(const data::ImuSample& sample) {}
+  virtual void on_joints(const data::JointStateSample& sample) {}
+  // The gait for this tick (step height m, hip splay m).
+  virtual gait::GaitParameters gait(const GaitQuery& query) = 0;
+};
+
+class FixedGait : public GaitSource {
+ public:
+  explicit FixedGait(gait::GaitParameters gait) : gait_(gait) {}
+  std::string name() const override;
+  gait::GaitParameters gait(const GaitQuery&) override { return gait_; }
+
+ private:
+  gait::GaitParameters gait_;
+};
+
+// Piecewise constant over time: each entry holds from its start time until the next one.
+class ScriptedGait : public GaitSource {
+ public:
+  struct Segment {
+    double start = 0;  // s
+    gait::GaitParameters gait;
+  };
+  // Segments sorted by start; std::invalid_argument if empty or unsorted.
+  explicit ScriptedGait(std::vector<Segment> segments);
+  std::string name() const override { return "scripted"; }
+  gait::GaitParameters gait(const GaitQuery& query) override;
+
+ private:
+  std::vector<Segment> segments_;
+};
+
+// Knows the terrain under the robot and looks its gait up in a table (an upper bound for any
+// gait-switching method: perfect terrain recognition, no lag).
+class TerrainOracleGait : public GaitSource {
+ public:
+  // Terrains missing from the table use `fallback`.
+  TerrainOracleGait(std::map<std::string, gait::GaitParameters> table, gait::GaitParameters fallback);
+  std::string name() const override { return "terrain-oracle"; }
+  gait::GaitParameters gait(const GaitQuery& query) override;
+
+ private:
+  std::map<std::string, gait::GaitParameters> table_;
+  gait::GaitParameters fallback_;
+};
+
+// The oracle's default table: each terrain's best gait measured on the gait grid (README).
+std::map<std::string, gait::GaitParameters> default_oracle_table();
+
+// "H,S" in metres (e.g. "0.21,0.05") -> gait; SimError naming the text and the expected form.
+gait::GaitParameters parse_gait(const std::string& text);
+
+}  // namespace crossgait::sim
