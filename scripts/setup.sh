@@ -18,6 +18,8 @@ PACKAGES=(
   libzstd-dev liblz4-dev                    # MCAP chunk compression
   librosbag-dev libroscpp-dev libsensor-msgs-dev libstd-msgs-dev libgeometry-msgs-dev
   ros-core python3-rosbag python3-sensor-msgs  # ROS 1 bags (python3-rosbag: the tests' reader)
+  libmujoco-dev libqhull-dev                # the simulator (MuJoCo 2.2.2; its CMake config needs qhull)
+  libegl-dev libegl-mesa0 libgl1-mesa-dri libopengl-dev  # headless camera rendering (EGL, Mesa)
 )
 command -v node >/dev/null && command -v npm >/dev/null || PACKAGES+=(nodejs npm)  # MCAP test writer
 

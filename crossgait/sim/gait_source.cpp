@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
@@ -35,9 +36,24 @@ TerrainOracleGait::TerrainOracleGait(std::map<std::string, gait::GaitParameters>
     : table_(std::move(table)), fallback_(fallback) {}
 
 gait::GaitParameters TerrainOracleGait::gait(const GaitQuery& query) {
-  auto it = table_.find(query.terrain);
-  if (it == table_.end()) it = table_.find(terrain(query.terrain).name);  // aliases
-  return it == table_.end() ? fallback_ : it->second;
+  auto lookup = [&](const std::string& name) {
+    if (name.empty()) return std::optional<gait::GaitParameters>{};
+    auto it = table_.find(name);
+    if (it == table_.end()) it = table_.find(terrain(name).name);  // aliases
+    return std::optional<gait::GaitParameters>(it == table_.end() ? fallback_ : it->second);
+  };
+  std::optional<gait::GaitParameters> result;
+  for (const auto* name : {&query.terrain, &query.terrain_ahead, &query.terrain_behind}) {
+    const auto g = lookup(*name);
+    if (!g) continue;
+    if (!result) {
+      result = g;
+    } else {
+      result->step_height = std::max(result->step_height, g->step_height);
+      result->hip_splay = std::max(result->hip_splay, g->hip_splay);
+    }
+  }
+  return result ? *result : fallback_;
 }
 
 std::map<std::string, gait::GaitParameters> default_oracle_table() {

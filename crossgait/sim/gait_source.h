@@ -16,11 +16,13 @@
 
 namespace crossgait::sim {
 
-// What the runner tells a source at a control tick. `terrain` is ground truth: only oracles
-// (and diagnostics) may use it; a learned source must rely on the sensors.
+// What the runner tells a source at a control tick. The terrains are ground truth: only oracles
+// (and diagnostics) may use them; a learned source must rely on the sensors.
 struct GaitQuery {
-  double stamp = 0;      // s, simulation time
-  std::string terrain;   // the terrain under the torso
+  double stamp = 0;            // s, simulation time
+  std::string terrain;         // under the torso centre
+  std::string terrain_ahead;   // under the ground the camera looks at (0.6 m ahead)
+  std::string terrain_behind;  // under the rear feet (0.4 m behind)
 };
 
 class GaitSource {
@@ -65,7 +67,9 @@ class ScriptedGait : public GaitSource {
 };
 
 // Knows the terrain under the robot and looks its gait up in a table (an upper bound for any
-// gait-switching method: perfect terrain recognition, no lag).
+// gait-switching method: perfect terrain recognition, no lag). Across a boundary (the camera's
+// ground, the torso and the rear feet on different terrains) it takes the larger step height and
+// the wider splay of their gaits, so no leg meets a terrain with a gait too low for it.
 class TerrainOracleGait : public GaitSource {
  public:
   // Terrains missing from the table use `fallback`.

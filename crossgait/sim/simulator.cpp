@@ -99,13 +99,14 @@ void ensure_gl_context() {
       error = "EGL: no display could be initialised (install libegl-mesa0 libgl1-mesa-dri, or set EGL_PLATFORM)";
       return;
     }
-    const EGLint attributes[] = {EGL_RED_SIZE, 8, EGL_GREEN_SIZE, 8, EGL_BLUE_SIZE, 8, EGL_ALPHA_SIZE, 8,
-                                 EGL_DEPTH_SIZE, 24, EGL_STENCIL_SIZE, 8, EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT,
-                                 EGL_NONE};
+    // Surfaceless Mesa offers pbuffer configs only (the default surface type is a window).
+    const EGLint attributes[] = {EGL_SURFACE_TYPE, EGL_PBUFFER_BIT, EGL_RED_SIZE, 8, EGL_GREEN_SIZE, 8,
+                                 EGL_BLUE_SIZE, 8, EGL_ALPHA_SIZE, 8, EGL_DEPTH_SIZE, 24, EGL_STENCIL_SIZE, 8,
+                                 EGL_RENDERABLE_TYPE, EGL_OPENGL_BIT, EGL_NONE};
     EGLConfig config;
     EGLint count = 0;
     if (!eglChooseConfig(display, attributes, &config, 1, &count) || count < 1) {
-      error = "EGL: no RGBA8 + depth OpenGL config";
+      error = "EGL: no RGBA8 + depth OpenGL pbuffer config (Mesa's libegl-mesa0 and libgl1-mesa-dri provide one)";
       return;
     }
     eglBindAPI(EGL_OPENGL_API);
@@ -273,8 +274,8 @@ void Simulator::Impl::build(const Course& course) {
         << " 0\" material=\"mat" << i << "\"" << contact(p.terrain->physics) << "/>\n";
       // A flat floor under the height field where it has no stones.
     }
-    x << "  <geom name=\"floor" << i << "\" type=\"box\" pos=\"" << cx << " 0 -0.05\" size=\"" << hx << " "
-      << half_width << " 0.05\" material=\"mat" << i << "\"" << contact(p.terrain->physics) << "/>\n";
+    x << "  <geom name=\"floor" << i << "\" type=\"box\" pos=\"" << cx << " 0 -0.25\" size=\"" << hx << " "
+      << half_width << " 0.25\" material=\"mat" << i << "\"" << contact(p.terrain->physics) << "/>\n";
   }
   // Hard run-out beyond the ends and along the sides (top at z = 0, not under the course, so
   // soft patches stay soft), so a robot that strays does not fall off the world.
@@ -478,9 +479,11 @@ void Simulator::Impl::apply_terrain_forces() {
       if (depth > 0) {
         const double vx = vf6[3], vy = vf6[4], speed = std::hypot(vx, vy);
         mjtNum force[3] = {0, 0, 0}, point[3] = {pf[0], pf[1], pf[2]};
-        const double plow = t.plow_stiffness * depth / (speed + 0.05);
-        force[0] = -(plow + t.sink_drag * depth) * vx;
-        force[1] = -(plow + t.sink_drag * depth) * vy;
+        // Applied explicitly, so the damping coefficient stays below what a step of the light
+        // lower leg can integrate stably (c dt / m < 1).
+        const double coefficient = std::min(t.plow_stiffness * depth / (speed + 0.3) + t.sink_drag * depth, 150.0);
+        force[0] = -coefficient * vx;
+        force[1] = -coefficient * vy;
         mj_applyFT(m, d, force, zero, point, shank_body[leg], d->qfrc_applied);
       }
     }

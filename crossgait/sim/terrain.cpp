@@ -57,8 +57,8 @@ std::vector<Terrain> make_terrains() {
   {
     Terrain x{"sand", "sand: friction 0.5, soft (feet sink ~3 cm), plowing, gentle dunes", true, {}, {}};
     x.physics.friction = 0.5;
-    x.physics.solref = {0.08, 1.5};
-    x.physics.solimp = {0.5, 0.95, 0.03};
+    x.physics.solref = {0.035, 1.0};
+    x.physics.solimp = {0.8, 0.95, 0.01};
     x.physics.relief = Relief::kBumps;
     x.physics.bump_height_min = 0.02;
     x.physics.bump_height_max = 0.05;
