@@ -228,7 +228,10 @@ void Simulator::Impl::build(const Course& course) {
     << "<option timestep=\"" << c.dt << "\"/>\n"
     << "<size njmax=\"1500\" nconmax=\"400\"/>\n"
     << "<visual>\n  <global offwidth=\"" << std::max(c.camera_width, 960) << "\" offheight=\""
-    << std::max(c.camera_height, 540) << "\"/>\n  <quality shadowsize=\"0\" offsamples=\"0\"/>\n";
+    << std::max(c.camera_height, 540) << "\"/>\n  <quality shadowsize=\"0\" offsamples=\"0\"/>\n"
+    // Near clipping scales with the model's extent (tens of metres with the run-out): keep it
+    // well under the 0.4 m from the front camera to the ground it looks at.
+    << "  <map znear=\"0.002\"/>\n";
   const char* headlight = light == Lighting::kSun        ? "ambient=\"0.35 0.35 0.35\" diffuse=\"0.25 0.25 0.25\""
                           : light == Lighting::kOvercast ? "ambient=\"0.55 0.55 0.57\" diffuse=\"0.25 0.25 0.26\""
                                                          : "ambient=\"0.22 0.24 0.28\" diffuse=\"0.15 0.16 0.2\"";
