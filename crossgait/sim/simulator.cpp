@@ -45,7 +45,8 @@ struct WorldPatch {
 // patches join without a step.
 HeightGrid make_relief(const Patch& p, const TerrainPhysics& t, double width, std::mt19937_64& rng) {
   HeightGrid g;
-  g.spacing = std::clamp(t.bump_radius_min / 1.5, 0.02, 0.05);
+  // Coarse enough to render fast on a CPU (llvmpipe draws every cell), fine enough for 3 cm stones.
+  g.spacing = std::clamp(t.bump_radius_min / 1.2, 0.03, 0.05);
   g.x0 = p.x_begin;
   g.y0 = -width / 2;
   g.cols = static_cast<int>(std::ceil((p.x_end - p.x_begin) / g.spacing)) + 1;
@@ -220,10 +221,6 @@ void Simulator::Impl::build(const Course& course) {
   // visual-only plants, then the robot.
   std::ostringstream x;
   const auto& c = options.config;
-  int stems = 0;
-  for (const auto& p : patches) {
-    stems += static_cast<int>(p.terrain->physics.stems_per_m2 * (p.patch.x_end - p.patch.x_begin) * 3.0);
-  }
   x << "<mujoco model=\"crossgait_world\">\n<compiler angle=\"radian\"/>\n"
     << "<option timestep=\"" << c.dt << "\"/>\n"
     << "<size njmax=\"1500\" nconmax=\"400\"/>\n"
@@ -297,8 +294,10 @@ void Simulator::Impl::build(const Course& course) {
   for (const auto& p : patches) {
     const auto& t = p.terrain->physics;
     if (t.stems_per_m2 <= 0) continue;
-    const auto n = static_cast<long>(t.stems_per_m2 * (p.patch.x_end - p.patch.x_begin) * 3.0);
-    std::uniform_real_distribution<double> ux(p.patch.x_begin, p.patch.x_end), uy(-1.5, 1.5),
+    // Only in the strip the robot and its camera see (drawing every plant costs camera time).
+    const double strip = std::min(1.2, half_width);
+    const auto n = static_cast<long>(t.stems_per_m2 * (p.patch.x_end - p.patch.x_begin) * 2 * strip);
+    std::uniform_real_distribution<double> ux(p.patch.x_begin, p.patch.x_end), uy(-strip, strip),
         uh(t.stem_height_min, t.stem_height_max), tilt(-0.25, 0.25), shade(0.75, 1.15), yaw(0, 2 * M_PI);
     for (long s = 0; s < n; ++s) {
       const double sx = ux(rng), sy = uy(rng), h = uh(rng), k = shade(rng);
@@ -315,7 +314,6 @@ void Simulator::Impl::build(const Course& course) {
   x << robot_body_mjcf(geometry, geometry.thigh_length + geometry.shank_length) << "</worldbody>\n"
     << robot_actuator_mjcf() << robot_sensor_mjcf() << "</mujoco>\n";
   xml = x.str();
-  (void)stems;
 }
 
 void Simulator::Impl::compile() {
