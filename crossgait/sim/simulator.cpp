@@ -225,7 +225,7 @@ void Simulator::Impl::build(const Course& course) {
     << "<option timestep=\"" << c.dt << "\"/>\n"
     << "<size njmax=\"1500\" nconmax=\"400\"/>\n"
     << "<visual>\n  <global offwidth=\"" << std::max(c.camera_width, 960) << "\" offheight=\""
-    << std::max(c.camera_height, 540) << "\"/>\n  <quality shadowsize=\"0\" offsamples=\"0\"/>\n"
+    << std::max(c.camera_height, 540) << "\"/>\n  <quality shadowsize=\"0\" offsamples=\"0\" numslices=\"12\" numstacks=\"6\"/>\n"
     // Near clipping scales with the model's extent (tens of metres with the run-out): keep it
     // well under the 0.4 m from the front camera to the ground it looks at.
     << "  <map znear=\"0.002\"/>\n";
@@ -290,12 +290,12 @@ void Simulator::Impl::build(const Course& course) {
   box("runout_front", x1 + side / 2, 0, side / 2, half_width + side);
   box("runout_left", mid, half_width + side / 2, half, side / 2);
   box("runout_right", mid, -half_width - side / 2, half, side / 2);
-  // Plants: thin stems with a leaf, visual only (the canopy forces act on the legs).
+  // Plants: thin stems with a flat leaf (boxes: cheap to draw), visual only (the canopy forces act on the legs).
   for (const auto& p : patches) {
     const auto& t = p.terrain->physics;
     if (t.stems_per_m2 <= 0) continue;
     // Only in the strip the robot and its camera see (drawing every plant costs camera time).
-    const double strip = std::min(1.2, half_width);
+    const double strip = std::min(1.0, half_width);
     const auto n = static_cast<long>(t.stems_per_m2 * (p.patch.x_end - p.patch.x_begin) * 2 * strip);
     std::uniform_real_distribution<double> ux(p.patch.x_begin, p.patch.x_end), uy(-strip, strip),
         uh(t.stem_height_min, t.stem_height_max), tilt(-0.25, 0.25), shade(0.75, 1.15), yaw(0, 2 * M_PI);
@@ -307,7 +307,7 @@ void Simulator::Impl::build(const Course& course) {
       x << "  <body pos=\"" << sx << " " << sy << " 0\" euler=\"" << ax << " " << ay << " " << az << "\">"
         << "<geom type=\"box\" size=\"0.006 0.006 " << h / 2 << "\" pos=\"0 0 " << h / 2
         << "\" contype=\"0\" conaffinity=\"0\" group=\"1\" rgba=\"" << rgb(col, 1) << "\"/>"
-        << "<geom type=\"ellipsoid\" size=\"0.07 0.03 0.008\" pos=\"0.03 0 " << 0.75 * h
+        << "<geom type=\"box\" size=\"0.07 0.03 0.003\" pos=\"0.03 0 " << 0.75 * h
         << "\" contype=\"0\" conaffinity=\"0\" group=\"1\" rgba=\"" << rgb(col, 1) << "\"/></body>\n";
     }
   }

@@ -46,7 +46,7 @@ std::vector<Terrain> make_terrains() {
     x.physics.tether_yield = 80;
     x.physics.stem_height_min = 0.25;
     x.physics.stem_height_max = 0.6;
-    x.physics.stems_per_m2 = 30;
+    x.physics.stems_per_m2 = 20;
     x.looks = {
         {"bushes", "flat", {0.2, 0.3, 0.12}, {0.18, 0.25, 0.1}, {0.3, 0.25, 0.15}, 0.3, 1.0, {0.15, 0.45, 0.12}},
         {"tall grass", "flat", {0.3, 0.35, 0.15}, {0.25, 0.3, 0.12}, {0.4, 0.4, 0.2}, 0.3, 1.0, {0.45, 0.55, 0.2}},
