@@ -106,11 +106,11 @@ std::vector<Terrain> make_terrains() {
     t.push_back(x);
   }
   {
-    Terrain x{"rocks", "irregular rocks (unseen): 5-12 cm stones 12-30 cm wide, friction 0.7", false, {}, {}};
+    Terrain x{"rocks", "irregular rocks (unseen): 4-9 cm stones 12-30 cm wide, friction 0.7", false, {}, {}};
     x.physics.friction = 0.7;
     x.physics.relief = Relief::kBumps;
-    x.physics.bump_height_min = 0.05;
-    x.physics.bump_height_max = 0.12;
+    x.physics.bump_height_min = 0.04;
+    x.physics.bump_height_max = 0.09;
     x.physics.bump_radius_min = 0.12;
     x.physics.bump_radius_max = 0.3;
     x.physics.bumps_per_m2 = 6;
