@@ -225,10 +225,48 @@ TEST(SimDeterminism, SameSeedSameRecordingOtherSeedOtherRecording) {
   EXPECT_EQ(a.frames[0].rows, c.camera_height);
 }
 
+// Wraps a source and checks the stream it is fed: rates, stamp order, no images unless asked.
+class StreamCheckingSource : public GaitSource {
+ public:
+  explicit StreamCheckingSource(GaitSource& inner) : inner_(inner) {}
+  std::string name() const override { return inner_.name(); }
+  void on_camera(const data::CameraFrame&) override { ++frames; }
+  void on_imu(const data::ImuSample& s) override {
+    in_order = in_order && s.stamp > last_imu;
+    last_imu = s.stamp;
+    ++imu;
+  }
+  void on_joints(const data::JointStateSample& s) override {
+    in_order = in_order && s.stamp > last_joints && s.names == joint_names() && s.effort.size() == 12u;
+    last_joints = s.stamp;
+    ++joints;
+  }
+  gait::GaitParameters gait(const GaitQuery& q) override { return inner_.gait(q); }
+  GaitSource& inner_;
+  long imu = 0, joints = 0, frames = 0;
+  double last_imu = -1, last_joints = -1;
+  bool in_order = true;
+};
+
+TEST(SimGaitSources, ScriptedIsPiecewiseConstantAndTheOracleCoversBoundaries) {
+  ScriptedGait script({{0, {0.03, 0.05}}, {2, {0.21, 0.09}}, {5, {0.12, 0.2}}});
+  EXPECT_EQ(script.gait({1.99, "hard", "", ""}).step_height, 0.03);
+  EXPECT_EQ(script.gait({2.0, "hard", "", ""}).step_height, 0.21);
+  EXPECT_EQ(script.gait({100, "hard", "", ""}).hip_splay, 0.2);
+  EXPECT_THROW(ScriptedGait({{2, {0.03, 0.05}}, {1, {0.03, 0.05}}}), std::invalid_argument);
+  TerrainOracleGait oracle({{"hard", {0.03, 0.09}}, {"vegetation", {0.21, 0.05}}}, {0.12, 0.13});
+  const auto both = oracle.gait({0, "hard", "vegetation", "hard"});  // vegetation ahead
+  EXPECT_EQ(both.step_height, 0.21);
+  EXPECT_EQ(both.hip_splay, 0.09);
+  EXPECT_EQ(oracle.gait({0, "concrete", "concrete", "concrete"}).hip_splay, 0.09);  // alias
+  EXPECT_EQ(oracle.gait({0, "sand", "sand", "sand"}).hip_splay, 0.13);              // fallback
+}
+
 TEST(SimScenario, OracleCrossesTheVegetationWhereLowFixedStepsGetStuck) {
   const auto& s = scenario(1);
   RunOptions o;
-  TerrainOracleGait oracle(default_oracle_table(), {0.12, 0.09});
+  TerrainOracleGait inner_oracle(default_oracle_table(), {0.12, 0.09});
+  StreamCheckingSource oracle(inner_oracle);
   FixedGait low({0.03, 0.05});
   const auto good = run_scenario(s, oracle, o);
   const auto bad = run_scenario(s, low, o);
@@ -243,6 +281,12 @@ TEST(SimScenario, OracleCrossesTheVegetationWhereLowFixedStepsGetStuck) {
   std::set<double> heights;
   for (const auto& p : good.trace) heights.insert(p.gait.step_height);
   EXPECT_GE(heights.size(), 2u);
+  // The source saw the bags' stream: IMU 250 Hz, joint states 125 Hz, in stamp order, no
+  // camera (the oracle does not ask for it, so nothing was rendered).
+  EXPECT_TRUE(oracle.in_order);
+  EXPECT_NEAR(oracle.imu / good.sim_seconds, 250, 1);
+  EXPECT_NEAR(oracle.joints / good.sim_seconds, 125, 1);
+  EXPECT_EQ(oracle.frames, 0);
   // Same seed, same run.
   TerrainOracleGait again(default_oracle_table(), {0.12, 0.09});
   const auto repeat = run_scenario(s, again, o);
