@@ -304,11 +304,15 @@ void Simulator::Impl::build(const Course& course) {
       const std::array<double, 3> col{std::min(1.0, p.look->stem_rgb[0] * k), std::min(1.0, p.look->stem_rgb[1] * k),
                                       std::min(1.0, p.look->stem_rgb[2] * k)};
       const double ax = tilt(rng), ay = tilt(rng), az = yaw(rng);
-      x << "  <body pos=\"" << sx << " " << sy << " 0\" euler=\"" << ax << " " << ay << " " << az << "\">"
-        << "<geom type=\"box\" size=\"0.006 0.006 " << h / 2 << "\" pos=\"0 0 " << h / 2
+      // World geoms, not bodies: hundreds of static bodies would slow MuJoCo's broad phase.
+      // Small tilts: the stem's centre and leaf follow the rotated axis to first order.
+      const std::string euler = std::to_string(ax) + " " + std::to_string(ay) + " " + std::to_string(az);
+      x << "  <geom type=\"box\" size=\"0.006 0.006 " << h / 2 << "\" pos=\"" << sx + ay * h / 2 << " "
+        << sy - ax * h / 2 << " " << h / 2 << "\" euler=\"" << euler
         << "\" contype=\"0\" conaffinity=\"0\" group=\"1\" rgba=\"" << rgb(col, 1) << "\"/>"
-        << "<geom type=\"box\" size=\"0.07 0.03 0.003\" pos=\"0.03 0 " << 0.75 * h
-        << "\" contype=\"0\" conaffinity=\"0\" group=\"1\" rgba=\"" << rgb(col, 1) << "\"/></body>\n";
+        << "<geom type=\"box\" size=\"0.07 0.03 0.003\" pos=\"" << sx + ay * 0.75 * h + 0.03 * std::cos(az) << " "
+        << sy - ax * 0.75 * h + 0.03 * std::sin(az) << " " << 0.75 * h << "\" euler=\"" << euler
+        << "\" contype=\"0\" conaffinity=\"0\" group=\"1\" rgba=\"" << rgb(col, 1) << "\"/>\n";
     }
   }
   x << robot_body_mjcf(geometry, geometry.thigh_length + geometry.shank_length) << "</worldbody>\n"
