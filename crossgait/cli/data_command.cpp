@@ -163,7 +163,7 @@ void add_data_commands(CLI::App& app) {
               << report.seconds << " s (" << report.windows / std::max(report.seconds, 1e-9)
               << " windows/s, " << report.bytes_read / 1e6 / std::max(report.seconds, 1e-9)
               << " MB/s)\n"
-              << std::defaultfloat;
+              << std::defaultfloat << std::setprecision(6);  // back to the stream defaults
     print_labels(report.labels);
   });
 

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -11,7 +12,9 @@
 
 #include "crossgait/data/dataset.h"
 #include "crossgait/gait/gait_cost.h"
+#include "crossgait/models/state_dict_io.h"
 #include "crossgait/models/test_support.h"
+#include "crossgait/models/vit_mae.h"
 #include "crossgait/train/metrics_log.h"
 
 namespace crossgait::train {
@@ -309,6 +312,38 @@ TEST(Train, ADatasetOfAnotherFormatVersionIsRefused) {
     EXPECT_NE(std::string(e.what()).find("v7.h5: dataset format version 7"), std::string::npos) << e.what();
   }
   EXPECT_FALSE(fs::exists(dir / "run"));
+}
+
+TEST(Train, TheMaeStartsFromInitMaeCheckpointWhenSet) {
+  auto dir = testing::make_temp_dir("train_init");
+  write_dataset(dir / "data.h5");
+  auto config = tiny_config();
+  // A public-style checkpoint: encoder weights only (MAE's pre-training release has no decoder).
+  torch::manual_seed(123);
+  models::MaskedAutoencoderViT source(config.vision);
+  models::StateDict encoder_only;
+  for (auto& [name, tensor] : models::module_state_dict(*source)) {
+    if (name.rfind("decoder", 0) != 0 && name != "mask_token") encoder_only.emplace_back(name, tensor);
+  }
+  models::write_state_dict(dir / "mae_pretrain.pth", encoder_only);
+  config.init.mae_checkpoint = (dir / "mae_pretrain.pth").string();
+  for (auto* stage : {&config.train.mae, &config.train.ts, &config.train.fusion, &config.train.regressor}) stage->epochs = 0;
+  TrainOptions options;
+  options.config = config;
+  options.data = dir / "data.h5";
+  options.out = dir / "run";
+  std::string messages;
+  options.on_message = [&](const std::string& m) { messages += m + "\n"; };
+  const auto result = train(options);
+  ASSERT_TRUE(result.model.has_value());
+  EXPECT_NE(messages.find("initialised " + std::to_string(encoder_only.size()) + " tensors"), std::string::npos) << messages;
+  auto bundle = load_model_bundle(*result.model);
+  const auto loaded = models::module_state_dict(*bundle.vision);
+  for (const auto& [name, tensor] : encoder_only) {
+    const auto it = std::find_if(loaded.begin(), loaded.end(), [&](const auto& p) { return p.first == name; });
+    ASSERT_NE(it, loaded.end()) << name;
+    EXPECT_TRUE(torch::equal(it->second, tensor)) << name;
+  }
 }
 
 TEST(Train, StagesNeedTheirPredecessorsAndLabels) {
