@@ -96,6 +96,7 @@ add_library(crossgait
   crossgait/util/line_plot.cpp
   crossgait/runtime/proprioception_buffer.cpp
   crossgait/runtime/engine.cpp
+  crossgait/runtime/sim_client.cpp
 )
 add_library(crossgait::crossgait ALIAS crossgait)
 target_include_directories(crossgait PUBLIC
@@ -178,6 +179,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/train/training_plot_test.cpp
     crossgait/train/trainer_test.cpp
     crossgait/runtime/engine_test.cpp
+    crossgait/runtime/sim_client_test.cpp
     crossgait/sim/sim_test.cpp
   )
   set_source_files_properties(crossgait/sim/sim_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)

@@ -8,6 +8,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "crossgait/runtime/sim_client.h"
 #include "crossgait/cli/common.h"
 #include "crossgait/sim/collect.h"
 #include "crossgait/sim/scenario.h"
@@ -150,7 +151,7 @@ void add_sim_commands(CLI::App& app) {
   auto* run = sim_cmd->add_subcommand("run", "Walk one of the paper's scenarios with a gait source");
   struct RunArgs {
     int scenario = 1;
-    std::string gait, video, plot;
+    std::string gait, video, plot, model;
     bool oracle = false;
     unsigned seed = 0;
     double speed = 0.5;
@@ -159,6 +160,7 @@ void add_sim_commands(CLI::App& app) {
   run->add_option("--scenario", ra->scenario, "Scenario 1-4 (paper section V-D)")->required();
   run->add_option("--gait", ra->gait, "Fixed gait STEP_HEIGHT,HIP_SPLAY in m, e.g. 0.21,0.05");
   run->add_flag("--oracle", ra->oracle, "Terrain oracle: each terrain's best gait from the grid");
+  run->add_option("--model", ra->model, "A trained model bundle (RUN/model): the runtime engine picks the gait");
   run->add_option("--seed", ra->seed, "Seed (default 0)");
   run->add_option("--speed", ra->speed, "Forward speed command, m/s (default 0.5)")->check(CLI::Range(0.05, 1.5));
   run->add_option("--video", ra->video, "Write a video of the run (.mp4)");
@@ -166,12 +168,14 @@ void add_sim_commands(CLI::App& app) {
   run->callback([ra] {
     const auto& scenario = sim::scenario(ra->scenario);
     std::unique_ptr<sim::GaitSource> source;
-    if (ra->oracle) {
+    if (!ra->model.empty()) {
+      source = std::make_unique<runtime::EngineGaitSource>(ra->model);
+    } else if (ra->oracle) {
       source = std::make_unique<sim::TerrainOracleGait>(sim::default_oracle_table(), gait::GaitParameters{0.12, 0.09});
     } else if (!ra->gait.empty()) {
       source = std::make_unique<sim::FixedGait>(sim::parse_gait(ra->gait));
     } else {
-      throw sim::SimError("sim run: give --gait H,S (e.g. --gait 0.21,0.05) or --oracle");
+      throw sim::SimError("sim run: give --gait H,S (e.g. --gait 0.21,0.05), --oracle or --model RUN/model");
     }
     sim::RunOptions o;
     o.seed = ra->seed;

@@ -1,0 +1,39 @@
+#include "crossgait/runtime/sim_client.h"
+
+#include "crossgait/runtime/engine.h"
+
+namespace crossgait::runtime {
+
+EngineGaitSource::EngineGaitSource(const std::filesystem::path& model_dir)
+    : model_dir_(model_dir), last_health_(Health::kStarting) {
+  reset();
+}
+
+EngineGaitSource::~EngineGaitSource() = default;
+
+void EngineGaitSource::reset() {
+  engine_ = std::make_unique<Engine>(train::load_model_bundle(model_dir_), EngineOptions{.vision_thread = false});
+  const auto& config = engine_->bundle().config;
+  name_ = "cross-gait (" + config.fusion.variant + ")";
+  needs_camera_ = engine_->bundle().fusion->uses_image();
+  last_health_ = Health::kStarting;
+  nominal_ticks_ = 0;
+}
+
+void EngineGaitSource::on_camera(const data::CameraFrame& frame) {
+  engine_->on_camera(frame);
+  engine_->encode_pending_frame();
+}
+
+void EngineGaitSource::on_imu(const data::ImuSample& sample) { engine_->on_imu(sample); }
+
+void EngineGaitSource::on_joints(const data::JointStateSample& sample) { engine_->on_joints(sample); }
+
+gait::GaitParameters EngineGaitSource::gait(const sim::GaitQuery& query) {
+  const auto out = engine_->tick(query.stamp);
+  last_health_ = out.health;
+  if (out.health == Health::kNominal) ++nominal_ticks_;
+  return out.gait;
+}
+
+}  // namespace crossgait::runtime

@@ -1,0 +1,45 @@
+// The learned model as a simulator gait source: the simulator drives the same runtime Engine
+// the robot runs (no second inference path). Frames are encoded synchronously as they arrive,
+// so a simulated run is deterministic whatever the machine's speed.
+#pragma once
+
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include "crossgait/sim/gait_source.h"
+
+namespace crossgait::runtime {
+
+class Engine;
+enum class Health;
+
+class EngineGaitSource : public sim::GaitSource {
+ public:
+  // Loads the model bundle (train::load_model_bundle); TrainingError naming the folder if bad.
+  explicit EngineGaitSource(const std::filesystem::path& model_dir);
+  ~EngineGaitSource() override;
+
+  std::string name() const override { return name_; }
+  bool needs_camera() const override { return needs_camera_; }
+  void reset() override;
+  void on_camera(const data::CameraFrame& frame) override;
+  void on_imu(const data::ImuSample& sample) override;
+  void on_joints(const data::JointStateSample& sample) override;
+  // One engine tick at the query's stamp; the terrains in the query are not used.
+  gait::GaitParameters gait(const sim::GaitQuery& query) override;
+
+  // The engine's health at the last tick, and how many ticks were nominal.
+  Health last_health() const { return last_health_; }
+  uint64_t nominal_ticks() const { return nominal_ticks_; }
+
+ private:
+  std::filesystem::path model_dir_;
+  std::string name_;
+  bool needs_camera_ = true;
+  std::unique_ptr<Engine> engine_;
+  Health last_health_;
+  uint64_t nominal_ticks_ = 0;
+};
+
+}  // namespace crossgait::runtime
