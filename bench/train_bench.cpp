@@ -31,6 +31,7 @@
 #include <vector>
 
 #include "crossgait/config/config.h"
+#include "crossgait/train/trainer.h"
 #include "crossgait/models/fusion.h"
 #include "crossgait/models/projection_head.h"
 #include "crossgait/models/regressor.h"
@@ -64,39 +65,8 @@ int64_t batch_of(const std::string& stage, const std::string& preset) {
   std::exit(2);
 }
 
-// --- the optimiser as the trainer's make_optimizer builds it ---------------------------------
-// (trainer.cpp keeps make_optimizer in an anonymous namespace: this is a copy of its logic.)
-
-// MAE's optim_factory split: no weight decay on biases and norms (ndim <= 1).
-std::vector<torch::optim::OptimizerParamGroup> parameter_groups(nn::Module& model) {
-  std::vector<torch::Tensor> decay, no_decay;
-  for (auto& p : model.parameters()) {
-    if (!p.requires_grad()) continue;
-    (p.dim() <= 1 ? no_decay : decay).push_back(p);
-  }
-  std::vector<torch::optim::OptimizerParamGroup> groups;
-  groups.emplace_back(decay);
-  if (!no_decay.empty()) groups.emplace_back(no_decay);
-  return groups;
-}
-
-std::unique_ptr<torch::optim::Optimizer> make_optimizer(nn::Module& model, const StageConfig& hp,
-                                                        bool mae_betas) {
-  auto groups = parameter_groups(model);
-  if (hp.optimizer == "adam") {
-    return std::make_unique<torch::optim::Adam>(
-        groups, torch::optim::AdamOptions(hp.lr).weight_decay(hp.weight_decay));
-  }
-  torch::optim::AdamWOptions options(hp.lr);
-  options.weight_decay(hp.weight_decay);
-  if (mae_betas) options.betas({0.9, 0.95});
-  auto o = std::make_unique<torch::optim::AdamW>(groups, options);
-  if (o->param_groups().size() > 1) {
-    auto& no_decay = static_cast<torch::optim::AdamWOptions&>(o->param_groups()[1].options());
-    no_decay.weight_decay(0.0);
-  }
-  return o;
-}
+// The optimiser exactly as the trainer builds it.
+using train::make_optimizer;
 
 // --- timing -------------------------------------------------------------------------------
 

@@ -9,6 +9,7 @@
 #include <csignal>
 #include <cstdlib>
 #include <limits>
+#include <map>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -70,6 +71,41 @@ fs::path stage_dir(const fs::path& run, Stage stage, const std::string& variant)
 
 fs::path model_dir(const fs::path& run, const std::string& variant) {
   return variant == "cross_gait" ? run / "model" : run / "variants" / variant / "model";
+}
+
+// Parameters split as MAE's optim_factory does: no weight decay on biases and norms (ndim <= 1).
+namespace {
+
+std::vector<torch::optim::OptimizerParamGroup> parameter_groups(nn::Module& model) {
+  std::vector<torch::Tensor> decay, no_decay;
+  for (auto& p : model.parameters()) {
+    if (!p.requires_grad()) continue;
+    (p.dim() <= 1 ? no_decay : decay).push_back(p);
+  }
+  std::vector<torch::optim::OptimizerParamGroup> groups;
+  groups.emplace_back(decay);
+  if (!no_decay.empty()) groups.emplace_back(no_decay);
+  return groups;
+}
+
+}  // namespace
+
+std::unique_ptr<torch::optim::Optimizer> make_optimizer(nn::Module& model, const StageConfig& hp,
+                                                        bool mae_betas) {
+  auto groups = parameter_groups(model);
+  if (hp.optimizer == "adam") {
+    auto o = std::make_unique<torch::optim::Adam>(groups, torch::optim::AdamOptions(hp.lr).weight_decay(hp.weight_decay));
+    return o;
+  }
+  torch::optim::AdamWOptions options(hp.lr);
+  options.weight_decay(hp.weight_decay);
+  if (mae_betas) options.betas({0.9, 0.95});
+  auto o = std::make_unique<torch::optim::AdamW>(groups, options);
+  if (o->param_groups().size() > 1) {
+    auto& no_decay = static_cast<torch::optim::AdamWOptions&>(o->param_groups()[1].options());
+    no_decay.weight_decay(0.0);
+  }
+  return o;
 }
 
 namespace {
@@ -227,36 +263,6 @@ Checkpoint load_checkpoint(const fs::path& file, Stage stage, const Config& conf
   return meta;
 }
 
-// Parameters split as MAE's optim_factory does: no weight decay on biases and norms (ndim <= 1).
-std::vector<torch::optim::OptimizerParamGroup> parameter_groups(nn::Module& model) {
-  std::vector<torch::Tensor> decay, no_decay;
-  for (auto& p : model.parameters()) {
-    if (!p.requires_grad()) continue;
-    (p.dim() <= 1 ? no_decay : decay).push_back(p);
-  }
-  std::vector<torch::optim::OptimizerParamGroup> groups;
-  groups.emplace_back(decay);
-  if (!no_decay.empty()) groups.emplace_back(no_decay);
-  return groups;
-}
-
-std::unique_ptr<torch::optim::Optimizer> make_optimizer(nn::Module& model, const StageConfig& hp,
-                                                        bool mae_betas) {
-  auto groups = parameter_groups(model);
-  if (hp.optimizer == "adam") {
-    auto o = std::make_unique<torch::optim::Adam>(groups, torch::optim::AdamOptions(hp.lr).weight_decay(hp.weight_decay));
-    return o;
-  }
-  torch::optim::AdamWOptions options(hp.lr);
-  options.weight_decay(hp.weight_decay);
-  if (mae_betas) options.betas({0.9, 0.95});
-  auto o = std::make_unique<torch::optim::AdamW>(groups, options);
-  if (o->param_groups().size() > 1) {
-    auto& no_decay = static_cast<torch::optim::AdamWOptions&>(o->param_groups()[1].options());
-    no_decay.weight_decay(0.0);
-  }
-  return o;
-}
 
 // Warm-up then half-cosine to 0 over the stage (MAE); constant without warm-up.
 double learning_rate(const StageConfig& hp, int64_t step, int64_t steps_per_epoch) {
@@ -440,17 +446,24 @@ class Trainer {
     return completed_epochs(s) >= hyper(s).epochs;
   }
 
+  // Read from the checkpoint once per stage (a paper-size MAE checkpoint is over a gigabyte);
+  // loop() updates it with every checkpoint it writes.
   int completed_epochs(Stage s) const {
+    if (const auto known = epochs_done_.find(s); known != epochs_done_.end()) return known->second;
     const auto file = checkpoint_of(s);
-    if (!fs::exists(file)) return 0;
-    torch::serialize::InputArchive archive;
-    try {
-      archive.load_from(file.string());
-    } catch (const c10::Error&) {
-      return 0;
+    int epochs = 0;
+    if (fs::exists(file)) {
+      torch::serialize::InputArchive archive;
+      try {
+        archive.load_from(file.string());
+        c10::IValue v;
+        if (archive.try_read("epoch", v) && v.isInt()) epochs = static_cast<int>(v.toInt());
+      } catch (const c10::Error&) {
+        return 0;  // unreadable: not cached, loop() reports it when it loads the file
+      }
     }
-    c10::IValue v;
-    return archive.try_read("epoch", v) && v.isInt() ? static_cast<int>(v.toInt()) : 0;
+    epochs_done_[s] = epochs;
+    return epochs;
   }
 
   bool all_complete() const {
@@ -530,6 +543,7 @@ class Trainer {
     StageResult result{s, 0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(), 0};
     if (meta.epoch >= hp.epochs) {
       if (!fs::exists(file)) save_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);  // 0 epochs
+      epochs_done_[s] = meta.epoch;
       message("stage " + std::string(stage_name(s)) + ": complete (" + std::to_string(meta.epoch) + " epochs)");
       return result;
     }
@@ -582,6 +596,7 @@ class Trainer {
       if (spec.after_epoch) spec.after_epoch(epoch);
       meta.epoch = epoch + 1;
       save_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);
+      epochs_done_[s] = meta.epoch;
       result.epochs_run++;
       result.final_train_loss = loss_sum / static_cast<double>(std::max<int64_t>(1, step_in_epoch));
       result.final_val_loss = val;
@@ -890,6 +905,7 @@ class Trainer {
   torch::Tensor on_device(const torch::Tensor& t) const { return t.defined() ? t.to(device_) : t; }
 
   const TrainOptions& options_;
+  mutable std::map<Stage, int> epochs_done_;  // completed epochs per stage (see completed_epochs)
   Config config_;
   torch::Device device_;
   TrainingData data_;

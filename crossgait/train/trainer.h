@@ -77,6 +77,11 @@ struct TrainResult {
 // Runs the stages. TrainingError for bad input or a run folder that does not match.
 TrainResult train(const TrainOptions& options);
 
+// A stage's optimiser from its hyper-parameters (Adam or AdamW; mae_betas: MAE's (0.9, 0.95)),
+// with MAE's optim_factory split: no weight decay on biases and norms (ndim <= 1).
+std::unique_ptr<torch::optim::Optimizer> make_optimizer(torch::nn::Module& model, const StageConfig& hp,
+                                                        bool mae_betas);
+
 // Where a variant's stage folder is inside a run.
 std::filesystem::path stage_dir(const std::filesystem::path& run, Stage stage,
                                 const std::string& variant);
