@@ -203,6 +203,10 @@ struct RuntimeConfig {
   double safe_hip_splay = 0.13;     // m
   double fallback_time_constant_s = 1.0;  // s, how fast the output decays to the safe gait
   double clock_jump_s = 1.0;        // s; a stamp this far behind the last one restarts the buffers
+  // Arithmetic of the vision encoder at inference: fp32, bf16 (oneDNN, AVX-512 BF16) or int8
+  // (dynamically quantised linear layers); the time series, fusion and regressor stay fp32.
+  std::string vision_precision = "fp32";
+  int threads = 2;                  // intra-op threads of the engine's model (LibTorch)
 
   template <class V>
   void visit(V& v) {
@@ -216,6 +220,34 @@ struct RuntimeConfig {
       Range{0.001, 3600});
     v("clock_jump_s", clock_jump_s, "backwards stamp jump that restarts the buffers, s",
       Range{0.001, 3600});
+    v("vision_precision", vision_precision, "vision encoder arithmetic at inference",
+      std::vector<std::string>{"fp32", "bf16", "int8"});
+    v("threads", threads, "intra-op threads of the engine", Range{1, 256});
+  }
+};
+
+// The ROS 1 node (crossgait node): its topics. Inputs as the recordings' manifest names them.
+struct RosConfig {
+  std::string node_name = "crossgait";
+  std::string camera_topic = "/camera/image_raw";  // sensor_msgs/Image or sensor_msgs/CompressedImage
+  std::string imu_topic = "/imu";                  // sensor_msgs/Imu
+  std::string joint_states_topic = "/joint_states";  // sensor_msgs/JointState
+  std::string gait_topic = "/gait_parameters";     // out: geometry_msgs/Vector3Stamped, x step, y splay (m)
+  std::string health_topic = "/crossgait/health";  // out: std_msgs/String, the engine's health
+  std::string diagnostics_topic = "/diagnostics";  // out: diagnostic_msgs/DiagnosticArray
+  double diagnostics_rate_hz = 1;                  // Hz
+
+  template <class V>
+  void visit(V& v) {
+    v("node_name", node_name, "ROS node name");
+    v("camera_topic", camera_topic, "camera topic (Image or CompressedImage)");
+    v("imu_topic", imu_topic, "IMU topic (sensor_msgs/Imu)");
+    v("joint_states_topic", joint_states_topic, "joint states topic (sensor_msgs/JointState)");
+    v("gait_topic", gait_topic, "gait parameters out (geometry_msgs/Vector3Stamped)");
+    v("health_topic", health_topic, "health out (std_msgs/String)");
+    v("diagnostics_topic", diagnostics_topic, "diagnostics out (diagnostic_msgs/DiagnosticArray)");
+    v("diagnostics_rate_hz", diagnostics_rate_hz, "diagnostics messages per second, Hz",
+      Range{0.01, 1000});
   }
 };
 
@@ -260,6 +292,7 @@ struct Config {
   TrainConfig train;
   InitConfig init;
   RuntimeConfig runtime;
+  RosConfig ros;
 
   template <class V>
   void visit(V& v) {
@@ -272,6 +305,7 @@ struct Config {
     v("train", train);
     v("init", init);
     v("runtime", runtime);
+    v("ros", ros);
   }
 };
 
