@@ -132,6 +132,9 @@ add_library(crossgait_sim STATIC
   crossgait/sim/gait_source.cpp
   crossgait/sim/scenario.cpp
   crossgait/sim/collect.cpp
+  # Table II's closed loop needs the simulator, so its evaluation lives in the simulator's library.
+  crossgait/eval/baselines.cpp
+  crossgait/eval/scenario_eval.cpp
 )
 add_library(crossgait::sim ALIAS crossgait_sim)
 target_link_libraries(crossgait_sim PUBLIC crossgait::crossgait PRIVATE mujoco::mujoco OpenGL::EGL OpenGL::OpenGL)
@@ -146,12 +149,14 @@ add_executable(crossgait_cli
   crossgait/cli/train_command.cpp
   crossgait/cli/plot_command.cpp
   crossgait/cli/sim_command.cpp
+  crossgait/cli/eval_scenarios_command.cpp
 )
 set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
 target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim CLI11::CLI11)
 target_compile_options(crossgait_cli PRIVATE ${CROSSGAIT_WARNINGS})
 target_precompile_headers(crossgait_cli REUSE_FROM crossgait)
-set_source_files_properties(crossgait/cli/sim_command.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+set_source_files_properties(crossgait/cli/sim_command.cpp crossgait/cli/eval_scenarios_command.cpp
+  PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 if(CROSSGAIT_BUILD_TESTS)
   enable_testing()
@@ -180,7 +185,9 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/train/trainer_test.cpp
     crossgait/runtime/engine_test.cpp
     crossgait/runtime/sim_client_test.cpp
+    crossgait/runtime/test_bundle.cpp
     crossgait/sim/sim_test.cpp
+    crossgait/eval/scenario_eval_test.cpp
   )
   set_source_files_properties(crossgait/sim/sim_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
   target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim GTest::gtest GTest::gtest_main)

@@ -28,5 +28,7 @@ void add_mae_command(CLI::App& app);
 void add_train_commands(CLI::App& app);
 void add_plot_command(CLI::App& app);
 void add_sim_commands(CLI::App& app);
+// `eval scenarios` inside the `eval` group.
+void add_eval_scenarios_command(CLI::App& eval);
 
 }  // namespace crossgait::cli

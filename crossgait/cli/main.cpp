@@ -33,6 +33,8 @@ int main(int argc, char** argv) {
   crossgait::cli::add_train_commands(app);
   crossgait::cli::add_plot_command(app);
   crossgait::cli::add_sim_commands(app);
+  crossgait::cli::add_eval_scenarios_command(
+      *app.add_subcommand("eval", "Evaluate a trained model: the paper's tables")->require_subcommand(1));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

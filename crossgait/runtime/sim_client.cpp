@@ -36,4 +36,6 @@ gait::GaitParameters EngineGaitSource::gait(const sim::GaitQuery& query) {
   return out.gait;
 }
 
+std::map<std::string, gait::GaitParameters> EngineGaitSource::labels() const { return engine_->bundle().labels; }
+
 }  // namespace crossgait::runtime

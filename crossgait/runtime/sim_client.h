@@ -4,6 +4,7 @@
 #pragma once
 
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <string>
 
@@ -32,6 +33,8 @@ class EngineGaitSource : public sim::GaitSource {
   // The engine's health at the last tick, and how many ticks were nominal.
   Health last_health() const { return last_health_; }
   uint64_t nominal_ticks() const { return nominal_ticks_; }
+  // The training labels of the bundle: each seen terrain's gait.
+  std::map<std::string, gait::GaitParameters> labels() const;
 
  private:
   std::filesystem::path model_dir_;

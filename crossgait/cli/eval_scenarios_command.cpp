@@ -1,0 +1,79 @@
+// eval scenarios: Table II, the four closed-loop scenarios for every method (eval/scenario_eval.h).
+#include <iostream>
+#include <sstream>
+
+#include "crossgait/cli/common.h"
+#include "crossgait/eval/scenario_eval.h"
+
+namespace crossgait::cli {
+
+namespace {
+
+std::vector<int> parse_ids(const std::string& text) {
+  std::vector<int> ids;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    try {
+      size_t used = 0;
+      ids.push_back(std::stoi(item, &used));
+      if (used != item.size()) throw std::invalid_argument(item);
+    } catch (const std::exception&) {
+      throw CLI::ValidationError("--scenarios", "'" + text + "': expected scenario ids like 1,2,3,4");
+    }
+  }
+  return ids;
+}
+
+std::vector<std::string> parse_list(const std::string& text) {
+  std::vector<std::string> items;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ',')) {
+    if (!item.empty()) items.push_back(item);
+  }
+  return items;
+}
+
+}  // namespace
+
+void add_eval_scenarios_command(CLI::App& eval) {
+  auto* cmd = eval.add_subcommand("scenarios", "Table II: the four closed-loop scenarios for every method");
+  struct Args {
+    std::string model, out, scenarios = "1,2,3,4", methods, fixed_gait = "0.12,0.09";
+    int trials = 10;
+    double speed = 0.5;
+    bool video = false;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--model", a->model, "CROSS-GAiT bundle RUN/model (ablations from RUN/variants/*/model)")->required();
+  cmd->add_option("--out", a->out, "Output folder (default RUN/eval/scenarios)");
+  cmd->add_option("--trials", a->trials, "Trials (seeds) per scenario and method (default 10)")->check(CLI::Range(1, 1000));
+  cmd->add_option("--scenarios", a->scenarios, "Scenario ids, comma-separated (default 1,2,3,4)");
+  std::string keys;
+  for (const auto& m : eval::scenario_methods()) keys += (keys.empty() ? "" : ", ") + m.key;
+  cmd->add_option("--methods", a->methods, "Methods, comma-separated (default all): " + keys);
+  cmd->add_option("--fixed-gait", a->fixed_gait, "The fixed built-in gait STEP,SPLAY in m (default 0.12,0.09)");
+  cmd->add_option("--speed", a->speed, "Forward speed command, m/s (default 0.5)")->check(CLI::Range(0.05, 1.5));
+  cmd->add_flag("--video", a->video, "Also record the first CROSS-GAiT trial of each scenario (mp4)");
+  cmd->callback([a] {
+    eval::ScenarioEvalOptions o;
+    o.model = std::filesystem::path(a->model).lexically_normal();
+    if (o.model.filename().empty()) o.model = o.model.parent_path();  // "run/model/"
+    o.out = a->out.empty() ? o.model.parent_path() / "eval" / "scenarios" : std::filesystem::path(a->out);
+    o.scenarios = parse_ids(a->scenarios);
+    o.methods = parse_list(a->methods);
+    o.trials = a->trials;
+    o.fixed_gait = sim::parse_gait(a->fixed_gait);
+    o.forward_speed = a->speed;
+    o.video = a->video;
+    o.on_message = [](const std::string& s) { std::cerr << s << "\n"; };
+    const auto r = eval::evaluate_scenarios(o);
+    std::cout << "\nTable II (" << o.trials << " trials per scenario and method; metrics over successful trials)\n\n"
+              << r.table_markdown << "\nUnseen terrains\n\n"
+              << r.unseen_markdown << "\nwritten to " << o.out.string() << "/ (table.md, results.csv, "
+              << "gaits_scenario*.png, trajectories/, unseen.md" << (o.video ? ", videos/" : "") << ")\n";
+  });
+}
+
+}  // namespace crossgait::cli

@@ -1,0 +1,84 @@
+// Table II: the paper's four closed-loop scenarios in the simulator, several trials (seeds) per
+// method, the learned models driven through the same runtime engine the robot runs.
+//
+// Methods, in the table's order: ProNav-like and AMCO-like (eval/baselines.h), CROSS-GAiT w/o
+// proprioception, w/o vision, CROSS-GAiT, and two reference rows: the robot's built-in fixed gait
+// and the terrain oracle (each terrain's best gait from the cost grid, known ground truth).
+//
+// An output folder holds
+//   results.csv       one row per trial, appended as each trial ends (a re-run skips the trials
+//                     already there, so an interrupted evaluation continues)
+//   traces/           each trial's gait and position over time (CSV)
+//   table.md          Table II (mean ± std over the successful trials; success rate over all)
+//   gaits_scenario<N>.png        step height and hip splay along the course per method, with the
+//                                terrain underneath (the paper's Fig. 1, bottom)
+//   trajectories/scenario<N>_<method>.png   top-down paths (first seed)
+//   unseen.md         the learned models' gaits on terrains the training never saw
+//   videos/           optional: the first CROSS-GAiT trial of each scenario
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "crossgait/eval/baselines.h"
+#include "crossgait/sim/scenario.h"
+
+namespace crossgait::eval {
+
+struct ScenarioMethod {
+  std::string key;    // fixed, pronav, amco, no_proprio, no_vision, cross_gait, oracle
+  std::string label;  // the table's row
+};
+// Every method, in Table II's order.
+const std::vector<ScenarioMethod>& scenario_methods();
+
+struct ScenarioEvalOptions {
+  std::filesystem::path model;        // RUN/model; the ablations are read from RUN/variants/<name>/model
+  std::filesystem::path out;          // the output folder
+  std::vector<int> scenarios = {1, 2, 3, 4};
+  int trials = 10;                    // seeds 0 .. trials-1 per scenario and method
+  std::vector<std::string> methods;   // keys; empty: all (learned ones whose bundle exists)
+  gait::GaitParameters fixed_gait = PredefinedGaits{}.normal;
+  double forward_speed = 0.5;         // m/s
+  bool video = false;                 // a video of the first CROSS-GAiT trial per scenario
+  double time_limit_s = 0;            // > 0: caps each trial's simulated time (tests)
+  std::function<void(const std::string&)> on_message;  // progress lines
+};
+
+struct TrialResult {
+  int scenario = 0;
+  std::string method;
+  unsigned seed = 0;
+  bool success = false;
+  std::string failure_reason;
+  double cumulative_joint_effort = 0, rms_imu_energy_density = 0, time_to_goal = 0, distance = 0;
+  double wall_seconds = 0;
+};
+
+struct ScenarioEvalResult {
+  std::vector<TrialResult> trials;  // every trial of the requested scenarios and methods
+  std::string table_markdown;       // Table II
+  std::string unseen_markdown;      // the unseen-terrain report
+  std::vector<std::filesystem::path> files;  // everything written
+};
+
+class ScenarioEvalError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// Table II in Markdown, the paper's layout (metric groups of rows, a column per scenario):
+// success rate over all trials, the other metrics mean ± sample std over the successful ones.
+std::string table_ii_markdown(const std::vector<TrialResult>& trials, const std::vector<int>& scenario_ids,
+                              const std::vector<std::string>& methods);
+
+// Runs the missing trials and writes the folder. ScenarioEvalError naming the problem for an
+// unknown method, a missing model or a results file of another version; SimError for an
+// unknown scenario.
+ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& options);
+
+}  // namespace crossgait::eval

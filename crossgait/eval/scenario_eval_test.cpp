@@ -1,0 +1,202 @@
+// Table II's machinery: the baselines' features against hand-derived values, their switching,
+// the table's arithmetic, and an evaluation that runs, writes its files and continues after an
+// interruption.
+#include "crossgait/eval/scenario_eval.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "crossgait/models/test_support.h"
+#include "crossgait/runtime/test_bundle.h"
+
+namespace crossgait::eval {
+namespace {
+
+data::ImuSample imu(double t, double az, double wz = 0) { return {t, {0, 0, az}, {0, 0, wz}}; }
+data::JointStateSample joints(double t, std::vector<double> effort) { return {t, {"a", "b", "c"}, std::move(effort)}; }
+
+TEST(ProprioceptiveWindow, AveragesEffortAndImuEnergyOverTheLastSecond) {
+  ProprioceptiveWindow w(1.0);
+  for (int i = 0; i <= 200; ++i) {
+    const double t = i * 0.01;
+    // 1 m/s^2 above gravity and 2 rad/s yaw: energy 1 + 4, vibration sqrt(5); older samples differ.
+    w.on_imu(t < 0.9 ? imu(t, 30.0) : imu(t, 9.81 + 1.0, 2.0));
+    if (i % 2 == 0) w.on_joints(joints(t, t < 0.9 ? std::vector<double>{50, 50, 50} : std::vector<double>{1, -2, 3}));
+  }
+  ASSERT_TRUE(w.ready(2.0));
+  EXPECT_NEAR(w.vibration(), std::sqrt(5.0), 1e-9);
+  EXPECT_NEAR(w.effort(), 6.0, 1e-9);  // |1| + |-2| + |3|
+  EXPECT_FALSE(ProprioceptiveWindow(1.0).ready(2.0));
+}
+
+TEST(GroundAppearance, GreennessAndLaplacianTextureMatchHandValues) {
+  // Lower two thirds green, upper third red: greenness 1 over the ground part; a flat image has
+  // no texture.
+  cv::Mat rgb(90, 60, CV_8UC3, cv::Scalar(200, 0, 0));
+  rgb(cv::Rect(0, 30, 60, 60)).setTo(cv::Scalar(20, 180, 20));
+  auto g = ground_appearance(rgb);
+  EXPECT_DOUBLE_EQ(g.greenness, 1.0);
+  EXPECT_DOUBLE_EQ(g.texture, 0.0);
+  // A one-pixel checkerboard of 0/255: the 4-neighbour Laplacian is +-4 * 255 everywhere
+  // (reflected borders keep the pattern), so the mean |Laplacian| is 1020; nothing is green.
+  cv::Mat board(90, 60, CV_8UC3);
+  for (int y = 0; y < board.rows; ++y) {
+    for (int x = 0; x < board.cols; ++x) board.at<cv::Vec3b>(y, x) = (x + y) % 2 ? cv::Vec3b(255, 255, 255) : cv::Vec3b(0, 0, 0);
+  }
+  g = ground_appearance(board);
+  EXPECT_DOUBLE_EQ(g.greenness, 0.0);
+  EXPECT_NEAR(g.texture, 1020.0, 1e-6);
+}
+
+TEST(ProNavLikeGait, SwitchesByTheCostRelativeToTheGaitsOwnReferenceAndHoldsForTheDwellTime) {
+  BaselineCalibration c;
+  c.effort = {10, 20, 30, 40};
+  c.vibration = {1, 1, 1, 1};
+  PredefinedGaits gaits;
+  ProNavLikeGait g(c, gaits);
+  g.reset();
+  double t = 0;
+  auto feed = [&](double seconds, double effort, double vibration) {
+    gait::GaitParameters out{};
+    for (const double end = t + seconds; t < end; t += 0.004) {
+      g.on_imu(imu(t, 9.81 + vibration));
+      if (std::fmod(t, 0.008) < 0.004) g.on_joints(joints(t, {effort, 0, 0}));
+      out = g.gait({t, "", "", ""});
+    }
+    return out;
+  };
+  // Before a full window: the built-in gait.
+  auto out = feed(0.5, 100, 1);
+  EXPECT_DOUBLE_EQ(out.step_height, gaits.normal.step_height);
+  // Effort 2.5x the built-in gait's reference (20 N m): cost 2.5 > 2.2 -> high step (at t = 1 s).
+  out = feed(0.6, 50, 1);
+  EXPECT_DOUBLE_EQ(out.step_height, gaits.high_step.step_height);
+  EXPECT_DOUBLE_EQ(out.hip_splay, gaits.high_step.hip_splay);
+  // Now judged against the high-step reference (40 N m): 44 N m is a cost of 1.1 -> efficient,
+  // but only once the new gait has a full window of its own (t = 2 s).
+  out = feed(0.8, 44, 1);
+  EXPECT_DOUBLE_EQ(out.step_height, gaits.high_step.step_height);
+  out = feed(0.6, 44, 1);
+  EXPECT_DOUBLE_EQ(out.step_height, gaits.efficient.step_height);
+  EXPECT_DOUBLE_EQ(out.hip_splay, gaits.efficient.hip_splay);
+}
+
+TEST(AmcoLikeGait, LiftsItsFeetWhenPlantsAreAhead) {
+  BaselineCalibration c;
+  c.effort = {10, 10, 10, 10};
+  c.vibration = {1, 1, 1, 1};
+  c.texture = 5;
+  AmcoLikeGait g(c);
+  g.reset();
+  EXPECT_TRUE(g.needs_camera());
+  cv::Mat green(90, 60, CV_8UC3, cv::Scalar(20, 180, 20));
+  g.on_camera({0.0, green});
+  const auto out = g.gait({0.0, "", "", ""});
+  EXPECT_DOUBLE_EQ(out.step_height, PredefinedGaits{}.high_step.step_height);
+}
+
+TEST(TableII, SuccessRateOverAllTrialsAndMeansOverTheSuccessfulOnes) {
+  std::vector<TrialResult> t;
+  auto add = [&](int scenario, const std::string& method, bool ok, double effort, double time) {
+    TrialResult r;
+    r.scenario = scenario;
+    r.method = method;
+    r.success = ok;
+    r.cumulative_joint_effort = effort;
+    r.rms_imu_energy_density = 0.5;
+    r.time_to_goal = time;
+    t.push_back(r);
+  };
+  add(1, "fixed", true, 1000, 30);
+  add(1, "fixed", true, 2000, 40);
+  add(1, "fixed", false, 50, 5);  // a failure: counts in the rate, not in the means
+  add(2, "fixed", false, 10, 3);
+  const auto md = table_ii_markdown(t, {1, 2}, {"fixed"});
+  EXPECT_NE(md.find("| fixed built-in gait | 67 (2/3) | 0 (0/1) |"), std::string::npos) << md;
+  // mean 1500, sample std sqrt(((500)^2 * 2) / 1) = 707.1
+  EXPECT_NE(md.find("| 1500 ± 707 | – |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| 35.0 ± 7.1 | – |"), std::string::npos) << md;
+}
+
+std::filesystem::path tiny_bundle(const std::filesystem::path& run) {
+  return testing::save_untrained_simulator_bundle(run, {{"hard", {0.03, 0.09}}, {"pebbles", {0.03, 0.13}}});
+}
+
+int count_lines(const std::filesystem::path& file) {
+  std::ifstream in(file);
+  int n = 0;
+  for (std::string line; std::getline(in, line);) ++n;
+  return n;
+}
+
+TEST(EvaluateScenarios, WritesTheTableTracesAndPlotsAndContinuesWhereItStopped) {
+  const auto run = testing::make_temp_dir("scenario_eval");
+  ScenarioEvalOptions o;
+  o.model = tiny_bundle(run);
+  o.out = run / "eval";
+  o.scenarios = {2};
+  o.trials = 2;
+  o.methods = {"fixed", "cross_gait"};
+  o.time_limit_s = 6;  // s: a short walk onto concrete; every trial ends at the time limit
+  std::vector<std::string> messages;
+  o.on_message = [&](const std::string& s) { messages.push_back(s); };
+  // The first run is cut short after one method (as if interrupted); the second completes it.
+  auto first = o;
+  first.methods = {"fixed"};
+  auto r = evaluate_scenarios(first);
+  ASSERT_EQ(r.trials.size(), 2u);
+  EXPECT_EQ(count_lines(o.out / "results.csv"), 3);
+  r = evaluate_scenarios(o);
+  ASSERT_EQ(r.trials.size(), 4u);
+  EXPECT_EQ(count_lines(o.out / "results.csv"), 5) << "the fixed-gait trials ran twice";
+  bool continued = false;
+  for (const auto& m : messages) continued |= m.find("continuing: 2 of 4") != std::string::npos;
+  EXPECT_TRUE(continued);
+  for (const auto& t : r.trials) {
+    EXPECT_FALSE(t.success);
+    EXPECT_EQ(t.failure_reason, "time limit");
+    EXPECT_NEAR(t.time_to_goal, 6.0, 0.01);
+    EXPECT_GT(t.distance, 1.5);  // about 0.5 m/s once walking
+    EXPECT_GT(t.cumulative_joint_effort, 0);
+  }
+  // Same seed, same fixed gait, another folder: the simulation is deterministic.
+  auto again = first;
+  again.out = run / "again";
+  again.trials = 1;
+  const double effort = r.trials[0].cumulative_joint_effort;
+  EXPECT_NEAR(evaluate_scenarios(again).trials[0].cumulative_joint_effort, effort, 1e-8 * effort);
+  EXPECT_NE(r.table_markdown.find("| CROSS-GAiT | 0 (0/2) |"), std::string::npos) << r.table_markdown;
+  const cv::Mat gaits = cv::imread((o.out / "gaits_scenario2.png").string());
+  ASSERT_FALSE(gaits.empty());
+  EXPECT_GT(gaits.rows, 600);
+  cv::Scalar mean, sd;
+  cv::meanStdDev(gaits, mean, sd);
+  EXPECT_GT(sd[0], 10) << "the plot is blank";
+  EXPECT_TRUE(std::filesystem::exists(o.out / "trajectories" / "scenario2_cross_gait.png"));
+  EXPECT_TRUE(std::filesystem::exists(o.out / "traces" / "scenario2_cross_gait_seed1.csv"));
+  // The learned model's gaits are reported per terrain, concrete (hard) was seen in training.
+  EXPECT_NE(r.unseen_markdown.find("| CROSS-GAiT | hard | yes |"), std::string::npos) << r.unseen_markdown;
+}
+
+TEST(EvaluateScenarios, AMissingVariantOrAnUnknownMethodIsAClearError) {
+  const auto run = testing::make_temp_dir("scenario_eval_errors");
+  ScenarioEvalOptions o;
+  o.model = tiny_bundle(run);
+  o.out = run / "eval";
+  o.methods = {"no_vision"};
+  try {
+    evaluate_scenarios(o);
+    FAIL() << "no error";
+  } catch (const ScenarioEvalError& e) {
+    EXPECT_NE(std::string(e.what()).find("--variant no_vision"), std::string::npos) << e.what();
+  }
+  o.methods = {"pronavv"};
+  EXPECT_THROW(evaluate_scenarios(o), ScenarioEvalError);
+}
+
+}  // namespace
+}  // namespace crossgait::eval

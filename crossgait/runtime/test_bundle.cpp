@@ -1,0 +1,29 @@
+#include "crossgait/runtime/test_bundle.h"
+
+#include "crossgait/data/synchroniser.h"
+#include "crossgait/sim/robot.h"
+#include "crossgait/train/model_bundle.h"
+
+namespace crossgait::testing {
+
+std::filesystem::path save_untrained_simulator_bundle(const std::filesystem::path& dir,
+                                                      const std::map<std::string, gait::GaitParameters>& labels) {
+  const char* config_text = R"(
+vision: {image_size: 32, patch_size: 8, embed_dim: 32, depth: 2, num_heads: 2,
+         decoder_embed_dim: 32, decoder_depth: 1, decoder_num_heads: 2}
+ts: {channels: 8, depth: 2, reduced_size: 16, out_dim: 16}
+fusion: {num_heads: 2, head_dim: 8, ffn_dim: 32, num_self_attention: 1, mlp_hidden: 32,
+         projection_hidden: 16, projection_dim: 8}
+regressor: {hidden: [16]}
+)";
+  auto bundle = train::ModelBundle::with_fresh_modules(parse_config(config_text, "untrained simulator bundle"));
+  for (const auto& [terrain, gait] : labels) bundle.classes.push_back(terrain);
+  bundle.channel_names = data::channel_names(sim::joint_names());
+  bundle.mean.assign(bundle.channel_names.size(), 0.0f);
+  bundle.std.assign(bundle.channel_names.size(), 10.0f);
+  bundle.labels = labels;
+  train::save_model_bundle(bundle, dir / "model");
+  return dir / "model";
+}
+
+}  // namespace crossgait::testing
