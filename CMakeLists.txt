@@ -33,6 +33,9 @@ foreach(lib rosbag_storage roslz4 roscpp_serialization rostime cpp_common consol
   find_library(ROS1_LIB_${lib} ${lib} REQUIRED)
   list(APPEND ROS1_LIBRARIES ${ROS1_LIB_${lib}})
 endforeach()
+# libsvm (Debian libsvm-dev) for Table I's support-vector classifier; no CMake or pkg-config file.
+find_path(LIBSVM_INCLUDE_DIR libsvm/svm.h REQUIRED)
+find_library(LIBSVM_LIBRARY svm REQUIRED)
 # Debian's python3-torch is installed for /usr/bin/python3; a pyenv python first on PATH lacks it.
 set(CROSSGAIT_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with PyTorch, for the parity tests")
 
@@ -97,6 +100,11 @@ add_library(crossgait
   crossgait/runtime/proprioception_buffer.cpp
   crossgait/runtime/engine.cpp
   crossgait/runtime/sim_client.cpp
+  crossgait/eval/svc.cpp
+  crossgait/eval/metrics.cpp
+  crossgait/eval/confusion_plot.cpp
+  crossgait/eval/embedding_report.cpp
+  crossgait/eval/embedding_eval.cpp
 )
 add_library(crossgait::crossgait ALIAS crossgait)
 target_include_directories(crossgait PUBLIC
@@ -104,8 +112,10 @@ target_include_directories(crossgait PUBLIC
   "$<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/generated>")
 target_link_libraries(crossgait PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} yaml-cpp spdlog::spdlog
   ${HDF5_LIBRARIES} PkgConfig::ZSTD PkgConfig::LZ4 ${ROS1_LIBRARIES} ${CMAKE_DL_LIBS})
+target_link_libraries(crossgait PRIVATE ${LIBSVM_LIBRARY})
 target_include_directories(crossgait SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS}
   ${ROS1_INCLUDE_DIRS})
+target_include_directories(crossgait SYSTEM PRIVATE ${LIBSVM_INCLUDE_DIR})
 target_compile_options(crossgait PRIVATE ${CROSSGAIT_WARNINGS})
 # One precompiled header serves the library, the tool, the tests and the benchmarks.
 target_precompile_headers(crossgait PRIVATE <torch/torch.h> <vector> <string> <memory>)
@@ -118,6 +128,8 @@ set_source_files_properties(
   crossgait/util/npy.cpp crossgait/train/metrics_log.cpp
   crossgait/train/training_plot.cpp crossgait/util/line_plot.cpp
   crossgait/runtime/proprioception_buffer.cpp
+  crossgait/eval/svc.cpp crossgait/eval/metrics.cpp crossgait/eval/confusion_plot.cpp
+  crossgait/eval/embedding_report.cpp
   PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 # The MuJoCo simulator (crossgait/sim): its own library, so MuJoCo's and EGL's headers and
@@ -146,12 +158,14 @@ add_executable(crossgait_cli
   crossgait/cli/train_command.cpp
   crossgait/cli/plot_command.cpp
   crossgait/cli/sim_command.cpp
+  crossgait/cli/eval_command.cpp
 )
 set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
 target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim CLI11::CLI11)
 target_compile_options(crossgait_cli PRIVATE ${CROSSGAIT_WARNINGS})
 target_precompile_headers(crossgait_cli REUSE_FROM crossgait)
-set_source_files_properties(crossgait/cli/sim_command.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+set_source_files_properties(crossgait/cli/sim_command.cpp crossgait/cli/eval_command.cpp
+  PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 if(CROSSGAIT_BUILD_TESTS)
   enable_testing()
@@ -177,12 +191,17 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/util/line_plot_test.cpp
     crossgait/train/metrics_log_test.cpp
     crossgait/train/training_plot_test.cpp
+    crossgait/train/test_fixture.cpp
     crossgait/train/trainer_test.cpp
+    crossgait/eval/metrics_test.cpp
+    crossgait/eval/svc_test.cpp
+    crossgait/eval/embedding_eval_test.cpp
     crossgait/runtime/engine_test.cpp
     crossgait/runtime/sim_client_test.cpp
     crossgait/sim/sim_test.cpp
   )
-  set_source_files_properties(crossgait/sim/sim_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+  set_source_files_properties(crossgait/sim/sim_test.cpp crossgait/train/test_fixture.cpp
+    PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
   target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})
   target_compile_definitions(crossgait_tests PRIVATE

@@ -15,6 +15,7 @@ PACKAGES=(
   libopencv-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libhdf5-dev python3-h5py                  # datasets (h5py: the tests' independent reader/writer)
+  libsvm-dev python3-sklearn                # Table I's SVC (sklearn: the tests' reference)
   libzstd-dev liblz4-dev                    # MCAP chunk compression
   librosbag-dev libroscpp-dev libsensor-msgs-dev libstd-msgs-dev libgeometry-msgs-dev
   ros-core python3-rosbag python3-sensor-msgs  # ROS 1 bags (python3-rosbag: the tests' reader)

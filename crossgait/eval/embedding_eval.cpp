@@ -1,0 +1,235 @@
+#include "crossgait/eval/embedding_eval.h"
+
+#include <torch/torch.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+#include "crossgait/train/model_bundle.h"
+#include "crossgait/train/trainer.h"
+#include "crossgait/train/training_data.h"
+
+namespace crossgait::eval {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string join(const std::vector<std::string>& names) {
+  std::string out;
+  for (size_t i = 0; i < names.size(); ++i) out += (i ? ", " : "") + names[i];
+  return out;
+}
+
+fs::path without_trailing_slash(fs::path p) {
+  p = p.lexically_normal();
+  if (p.filename().empty() && p.has_parent_path()) p = p.parent_path();
+  return p;
+}
+
+Matrix to_matrix(const torch::Tensor& z) {
+  const auto d = z.to(torch::kDouble).contiguous();
+  Matrix m{d.size(0), d.size(1), {}};
+  m.data.assign(d.data_ptr<double>(), d.data_ptr<double>() + d.numel());
+  return m;
+}
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// The dataset must be the one the model reads: same classes in the same order, same channels.
+void check_dataset(const train::ModelBundle& bundle, const fs::path& model, const train::TrainingData& data) {
+  const auto& info = data.info();
+  if (info.classes != bundle.classes) {
+    throw EvalError(data.file().string() + ": its classes are [" + join(info.classes) + "] but the model " +
+                    model.string() + " was trained on [" + join(bundle.classes) +
+                    "]: evaluate on a dataset with the model's classes, in the same order (the one it was "
+                    "trained on)");
+  }
+  if (info.channels != bundle.config.ts.input_channels || info.window != bundle.config.ts.window) {
+    throw EvalError(data.file().string() + ": windows are " + std::to_string(info.channels) + " channels x " +
+                    std::to_string(info.window) + " samples, the model " + model.string() + " reads " +
+                    std::to_string(bundle.config.ts.input_channels) + " x " + std::to_string(bundle.config.ts.window));
+  }
+  if (!info.channel_names.empty() && !bundle.channel_names.empty() && info.channel_names != bundle.channel_names) {
+    throw EvalError(data.file().string() + ": its channels are [" + join(info.channel_names) + "] but the model " +
+                    model.string() + " was trained on [" + join(bundle.channel_names) +
+                    "]: import the data with the model's channel order");
+  }
+}
+
+bool same_normalisation(const train::ModelBundle& bundle, const train::TrainingData& data) {
+  if (bundle.mean.size() != data.mean().size() || bundle.std.size() != data.std().size()) return false;
+  for (size_t i = 0; i < bundle.mean.size(); ++i) {
+    const double tolerance = 1e-4 * std::max(1.0, std::abs(static_cast<double>(bundle.std[i])));
+    if (std::abs(bundle.mean[i] - data.mean()[i]) > tolerance || std::abs(bundle.std[i] - data.std()[i]) > tolerance) {
+      return false;
+    }
+  }
+  return true;
+}
+
+}  // namespace
+
+std::vector<size_t> spread_subset(const std::vector<int>& classes, int num_classes, int64_t max_windows) {
+  std::vector<size_t> keep;
+  if (max_windows <= 0 || static_cast<int64_t>(classes.size()) <= max_windows) {
+    for (size_t i = 0; i < classes.size(); ++i) keep.push_back(i);
+    return keep;
+  }
+  std::vector<std::vector<size_t>> by_class(static_cast<size_t>(num_classes));
+  for (size_t i = 0; i < classes.size(); ++i) by_class.at(static_cast<size_t>(classes[i])).push_back(i);
+  const double total = static_cast<double>(classes.size());
+  for (const auto& rows : by_class) {
+    if (rows.empty()) continue;
+    const auto share = static_cast<size_t>(static_cast<double>(max_windows) * static_cast<double>(rows.size()) / total);
+    const size_t n = std::clamp<size_t>(share, 1, rows.size());
+    for (size_t j = 0; j < n; ++j) keep.push_back(rows[j * rows.size() / n]);
+  }
+  std::sort(keep.begin(), keep.end());
+  return keep;
+}
+
+fs::path resolve_model_dir(const fs::path& model) {
+  const auto m = without_trailing_slash(model);
+  if (fs::exists(m / "bundle.yaml")) return m;
+  if (fs::exists(m / "model" / "bundle.yaml")) return m / "model";
+  throw EvalError(model.string() + (fs::exists(m) ? ": not a model bundle (no bundle.yaml in it or in model/)"
+                                                   : ": no such model folder") +
+                  ": pass RUN/model of a run that `crossgait train` completed");
+}
+
+EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
+  if (o.seeds < 1) throw EvalError("--seeds must be at least 1");
+  if (!o.masked && !o.unmasked) throw EvalError("nothing to evaluate: neither masked nor unmasked inference");
+  const auto given = resolve_model_dir(o.model);
+  if (!fs::exists(o.data)) {
+    throw EvalError(o.data.string() + ": no such dataset: pass the HDF5 file of `crossgait import` or `crossgait sim collect`");
+  }
+  auto message = [&](const std::string& m) {
+    if (o.on_message) o.on_message(m);
+  };
+  auto load = [](const fs::path& dir) {
+    try {
+      return train::load_model_bundle(dir);
+    } catch (const train::TrainingError& e) {
+      throw EvalError(e.what());
+    }
+  };
+
+  // Which variant the given bundle is, and where the run's other variants are.
+  auto first = load(given);
+  std::string given_method = "cross_gait";
+  for (const auto& v : train::variants()) {
+    if (v.fusion_variant == first.config.fusion.variant) given_method = v.name;
+  }
+  fs::path run = given.parent_path();
+  if (given_method != "cross_gait" && run.parent_path().filename() == "variants") run = run.parent_path().parent_path();
+
+  std::unique_ptr<train::TrainingData> data;
+  try {
+    data = std::make_unique<train::TrainingData>(o.data, first.config);
+  } catch (const train::TrainingError& e) {
+    throw EvalError(std::string(e.what()) + " (model " + given.string() + ")");
+  }
+  check_dataset(first, given, *data);
+  if (!same_normalisation(first, *data)) {
+    message("warning: " + o.data.string() + " normalises the time series differently from the model (another "
+            "dataset?): its windows are normalised with the dataset's statistics");
+  }
+
+  auto refs_of = [&](data::Split split, const char* name) {
+    const auto& all = data->split(split);
+    std::vector<int> classes;
+    for (const auto& r : all) classes.push_back(r.cls);
+    std::vector<train::SampleRef> refs;
+    for (size_t i : spread_subset(classes, data->num_classes(), o.max_windows)) refs.push_back(all[i]);
+    if (refs.empty()) {
+      throw EvalError(o.data.string() + ": the " + name + " split holds no window: Table I needs both a training and "
+                      "a test split (see the dataset's recordings table)");
+    }
+    return refs;
+  };
+  const auto train_refs = refs_of(data::Split::kTrain, "training");
+  const auto test_refs = refs_of(data::Split::kTest, "test");
+  std::vector<int> y_train, y_test;
+  for (const auto& r : train_refs) y_train.push_back(r.cls);
+  for (const auto& r : test_refs) y_test.push_back(r.cls);
+
+  EmbeddingEvaluation e;
+  e.model = given;
+  e.data = o.data;
+  e.classes = data->info().classes;
+  e.mask_ratio = first.config.vision.mask_ratio;
+  e.train_windows = static_cast<int64_t>(train_refs.size());
+  for (const auto& r : test_refs) e.test.push_back({r.cls, r.index});
+  torch::set_num_threads(o.threads > 0 ? o.threads : std::max(1, first.config.train.threads));
+
+  for (const auto& method : table_methods()) {
+    const fs::path dir = method.name == given_method ? given : train::model_dir(run, method.name);
+    if (!fs::exists(dir / "bundle.yaml")) {
+      e.missing.push_back(method.name + " (" + dir.string() + ")");
+      message(method.name + ": not trained in this run (no " + (dir / "bundle.yaml").string() + "), left out");
+      continue;
+    }
+    auto bundle = method.name == given_method ? std::move(first) : load(dir);
+    check_dataset(bundle, dir, *data);
+    const bool images = bundle.fusion->uses_image();
+    for (bool masked : {true, false}) {
+      if ((masked && !o.masked) || (!masked && !o.unmasked)) continue;
+      bundle.config.vision.mask_at_inference = masked ? "paper" : "none";
+      MethodRun run_result;
+      run_result.method = method.name;
+      run_result.masked = masked;
+      // Without masking (or without images) the embeddings do not depend on the seed.
+      const bool seeded = masked && images;
+      Matrix z_train, z_test;
+      for (int s = 1; s <= o.seeds; ++s) {
+        const auto seed = static_cast<uint64_t>(s);
+        const auto t0 = std::chrono::steady_clock::now();
+        if (seeded || s == 1) {
+          auto embed = [&](const std::vector<train::SampleRef>& refs, const char* split) {
+            return to_matrix(train::fused_embeddings(bundle, *data, refs, seed, [&](int64_t done, int64_t total) {
+              if (o.on_progress) o.on_progress({method.name, masked, seed, split, done, total});
+            }));
+          };
+          z_train = embed(train_refs, "train");
+          z_test = embed(test_refs, "test");
+        }
+        const double embed_s = seconds_since(t0);
+        const auto t1 = std::chrono::steady_clock::now();
+        auto svc_options = o.svc;
+        svc_options.seed = seed;
+        const auto fitted = fit_svc(z_train, y_train, svc_options);
+        SeedRun r;
+        r.seed = seed;
+        r.c = fitted.c;
+        r.gamma = fitted.gamma;
+        r.cv_accuracy = std::numeric_limits<double>::quiet_NaN();
+        for (size_t i = 0; i < fitted.cv_accuracy.size(); ++i) {
+          if (o.svc.c_grid[i] == fitted.c) r.cv_accuracy = fitted.cv_accuracy[i];
+        }
+        r.support_vectors = fitted.svc->support_vectors();
+        r.predicted = fitted.predict(z_test);
+        r.metrics = classification_metrics(y_test, r.predicted, data->num_classes());
+        run_result.dim = z_train.cols;
+        char line[320];
+        std::snprintf(line, sizeof line,
+                      "%-10s %-8s seed %d: SVC C=%g gamma=%.3g (%d-fold CV accuracy %.1f %%), test accuracy %.1f %%, "
+                      "macro F1 %.1f %%  [embed %.1f s, SVC %.1f s]",
+                      method.name.c_str(), masked ? "masked" : "unmasked", s, r.c, r.gamma, fitted.folds,
+                      100 * r.cv_accuracy, 100 * r.metrics.accuracy, 100 * r.metrics.f1, embed_s, seconds_since(t1));
+        message(line);
+        run_result.seeds.push_back(std::move(r));
+      }
+      e.runs.push_back(std::move(run_result));
+    }
+  }
+  return e;
+}
+
+}  // namespace crossgait::eval

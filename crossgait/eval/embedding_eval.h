@@ -1,0 +1,54 @@
+// Table I: how well a trained model's fused embeddings Z_comb separate the terrains. For
+// CROSS-GAiT and each ablation/baseline trained in the same run (train::variants()), the
+// embeddings of the training split fit an SVC (svc.h) and those of the test split are scored
+// (metrics.h), with the paper's masking at inference and without, repeated over seeds.
+// The header is LibTorch-free, so the command-line layer compiles without it.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "crossgait/eval/embedding_report.h"
+#include "crossgait/eval/svc.h"
+
+namespace crossgait::eval {
+
+struct EmbeddingEvalProgress {
+  std::string method;  // MethodInfo::name
+  bool masked = true;
+  uint64_t seed = 0;
+  std::string split;   // "train" or "test"
+  int64_t done = 0, total = 0;  // windows embedded
+};
+
+struct EmbeddingEvalOptions {
+  // RUN/model (the CROSS-GAiT bundle) or RUN; its variants are RUN/variants/<name>/model.
+  std::filesystem::path model;
+  std::filesystem::path data;    // the HDF5 dataset (train and test splits)
+  int seeds = 3;                 // seeds 1..N: masking of both splits and the CV folds
+  int64_t max_windows = 0;       // > 0: at most this many windows per split, spread over classes
+  bool masked = true, unmasked = true;
+  int threads = 0;               // LibTorch intra-op threads (0: the model's train.threads)
+  SvcSearchOptions svc = {};     // its seed is replaced by each run's seed
+  std::function<void(const EmbeddingEvalProgress&)> on_progress = nullptr;
+  std::function<void(const std::string&)> on_message = nullptr;  // one line per fit, warnings
+};
+
+// The CROSS-GAiT bundle folder for --model: the folder itself if it holds bundle.yaml, else its
+// model/ subfolder. EvalError naming the path and `crossgait train` otherwise.
+std::filesystem::path resolve_model_dir(const std::filesystem::path& model);
+
+// Runs the evaluation. EvalError for a missing model or dataset, a dataset whose classes or
+// channels are not the model's, or a split without windows; a variant that was not trained is
+// listed in `missing`, not an error.
+EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& options);
+
+// The windows of a split kept by max_windows, as indices into `classes` (each window's class),
+// ascending: per class in proportion to its share (at least one), evenly spaced inside the class
+// so its whole span is sampled. All of them if max_windows <= 0 or there are no more.
+std::vector<size_t> spread_subset(const std::vector<int>& classes, int num_classes, int64_t max_windows);
+
+}  // namespace crossgait::eval

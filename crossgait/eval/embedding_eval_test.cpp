@@ -1,0 +1,228 @@
+// `crossgait eval embeddings` end to end on the tiny trained run (CROSS-GAiT and every variant,
+// the test fixture's tiny config): the table, the files, metrics that scikit-learn recomputes from
+// the written predictions, a missing variant, and bad input.
+#include "crossgait/eval/embedding_eval.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <regex>
+#include <sstream>
+
+#include "crossgait/models/test_support.h"
+#include "crossgait/train/test_fixture.h"
+#include "crossgait/train/trainer.h"
+
+namespace crossgait::eval {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::vector<std::vector<std::string>> read_csv(const fs::path& file) {
+  std::vector<std::vector<std::string>> rows;
+  std::ifstream in(file);
+  std::string line;
+  while (std::getline(in, line)) {
+    std::vector<std::string> cells;
+    std::string cell;
+    bool quoted = false;
+    for (char ch : line) {
+      if (ch == '"') {
+        quoted = !quoted;
+      } else if (ch == ',' && !quoted) {
+        cells.push_back(cell), cell.clear();
+      } else {
+        cell += ch;
+      }
+    }
+    cells.push_back(cell);
+    rows.push_back(cells);
+  }
+  return rows;
+}
+
+class EvalEmbeddings : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    const auto start = std::chrono::steady_clock::now();
+    dir_ = new fs::path(testing::make_temp_dir("eval_embeddings"));
+    testing::write_tiny_dataset(*dir_ / "data.h5");
+    for (const auto& v : train::variants()) {
+      train::TrainOptions options;
+      options.config = testing::tiny_config();
+      options.data = *dir_ / "data.h5";
+      options.out = *dir_ / "run";
+      options.variant = v.name;
+      ASSERT_TRUE(train::train(options).model.has_value()) << v.name;
+    }
+    std::printf("[ fixture  ] trained CROSS-GAiT and %zu variants in %.1f s\n", train::variants().size() - 1,
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  }
+  static void TearDownTestSuite() { delete dir_; }
+  static std::string cli() { return testing::cli_path().string() + " eval embeddings"; }
+  static fs::path* dir_;
+};
+fs::path* EvalEmbeddings::dir_ = nullptr;
+
+TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
+  const auto out = *dir_ / "eval";
+  const auto start = std::chrono::steady_clock::now();
+  auto r = testing::run_command(cli() + " --model " + (*dir_ / "run" / "model").string() + " --data " +
+                                (*dir_ / "data.h5").string() + " --seeds 2 --out " + out.string());
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::printf("[ command  ] eval embeddings (5 methods, 2 seeds, masked + unmasked) in %.1f s\n%s\n", seconds,
+              testing::read_text(out / "table.md").c_str());
+  EXPECT_NE(r.output.find("cross_gait masked   seed 2: SVC C="), std::string::npos) << r.output;
+
+  // table.md: both tables, a row of four "mean ± std" percentages for every method.
+  const auto table = testing::read_text(out / "table.md");
+  const auto unmasked_at = table.find("## Unmasked");
+  ASSERT_NE(table.find("## Masked"), std::string::npos) << table;
+  ASSERT_NE(unmasked_at, std::string::npos) << table;
+  const std::regex number(R"((\d+\.\d\d) ± (\d+\.\d\d))");
+  for (const auto& m : table_methods()) {
+    for (const size_t from : {size_t{0}, unmasked_at}) {
+      const auto at = table.find("| " + m.label + " ", from);
+      ASSERT_NE(at, std::string::npos) << m.label << "\n" << table;
+      const auto line = table.substr(at, table.find('\n', at) - at);
+      int found = 0;
+      for (auto it = std::sregex_iterator(line.begin(), line.end(), number); it != std::sregex_iterator(); ++it) {
+        const double v = std::stod((*it)[1]);
+        EXPECT_GE(v, 0.0);
+        EXPECT_LE(v, 100.0);
+        ++found;
+      }
+      EXPECT_EQ(found, 4) << line;
+    }
+  }
+  EXPECT_EQ(table.find("Not trained"), std::string::npos);
+
+  // results.csv: 5 methods x 2 maskings x 2 seeds, CROSS-GAiT far above chance (1/3).
+  const auto results = read_csv(out / "results.csv");
+  ASSERT_EQ(results.size(), 1u + 5 * 2 * 2);
+  ASSERT_EQ(results[0][11], "accuracy");
+  double cross_gait_masked = 0;
+  for (size_t i = 1; i < results.size(); ++i) {
+    EXPECT_EQ(results[i][9], "144");  // training windows
+    EXPECT_EQ(results[i][10], "48");  // test windows
+    if (results[i][0] == "cross_gait" && results[i][2] == "paper") cross_gait_masked += std::stod(results[i][11]) / 2;
+  }
+  EXPECT_GT(cross_gait_masked, 0.75) << "chance is 1/3";
+
+  // predictions.csv holds everything needed to recompute the metrics: scikit-learn agrees.
+  std::ofstream(*dir_ / "recompute.py") <<
+      "import csv, sys, warnings\n"
+      "warnings.filterwarnings('ignore')\n"
+      "from sklearn.metrics import accuracy_score, precision_recall_fscore_support\n"
+      "groups = {}\n"
+      "for row in csv.DictReader(open(sys.argv[1] + '/predictions.csv')):\n"
+      "    g = groups.setdefault((row['method'], row['masking'], row['seed']), ([], []))\n"
+      "    g[0].append(row['truth']); g[1].append(row['predicted'])\n"
+      "worst = 0.0\n"
+      "for row in csv.DictReader(open(sys.argv[1] + '/results.csv')):\n"
+      "    t, p = groups[(row['method'], row['masking'], row['seed'])]\n"
+      "    pr, rc, f1, _ = precision_recall_fscore_support(t, p, average='macro')\n"
+      "    for ours, theirs in [('accuracy', accuracy_score(t, p)), ('precision', pr), ('recall', rc), ('f1', f1)]:\n"
+      "        worst = max(worst, abs(float(row[ours]) - theirs))\n"
+      "print(len(groups), repr(worst))\n";
+  std::istringstream recomputed(testing::run_python(*dir_ / "recompute.py", {out.string()}));
+  int groups = 0;
+  double worst = 1;
+  recomputed >> groups >> worst;
+  EXPECT_EQ(groups, 20);
+  EXPECT_LT(worst, 1e-9);
+
+  // A confusion-matrix picture per method: blue cells, text, a sensible size.
+  for (const auto& m : table_methods()) {
+    const auto png = out / ("confusion_" + m.name + ".png");
+    const cv::Mat image = cv::imread(png.string());
+    ASSERT_FALSE(image.empty()) << png;
+    EXPECT_GT(image.cols, 400) << png;  // masked and unmasked side by side
+    EXPECT_GT(image.rows, 200) << png;
+    int blue = 0, dark = 0;
+    for (int y = 0; y < image.rows; ++y) {
+      for (int x = 0; x < image.cols; ++x) {
+        const auto p = image.at<cv::Vec3b>(y, x);
+        blue += p[0] > p[2] + 60;
+        dark += p[0] + p[1] + p[2] < 150;
+      }
+    }
+    EXPECT_GT(blue, 2000) << png << ": no coloured cells";
+    EXPECT_GT(dark, 200) << png << ": no text";
+  }
+  for (const auto& entry : fs::directory_iterator(out)) {
+    EXPECT_EQ(entry.path().string().find(".tmp"), std::string::npos) << entry.path();
+  }
+}
+
+TEST_F(EvalEmbeddings, AMissingVariantIsReportedAndMaxWindowsSubsamples) {
+  const auto lonely = *dir_ / "lonely";
+  fs::create_directories(lonely);
+  fs::copy(*dir_ / "run" / "model", lonely / "model", fs::copy_options::recursive);
+  auto r = testing::run_command(cli() + " --model " + lonely.string() + " --data " + (*dir_ / "data.h5").string() +
+                                " --seeds 1 --max-windows 24 --masking paper");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("no_vision: not trained in this run"), std::string::npos) << r.output;
+  const auto out = lonely / "eval" / "embeddings";  // the default folder
+  const auto table = testing::read_text(out / "table.md");
+  EXPECT_NE(table.find("| CROSS-GAiT (ours) "), std::string::npos) << table;
+  EXPECT_EQ(table.find("| STERLING  "), std::string::npos) << table;
+  EXPECT_NE(table.find("Not trained in this run"), std::string::npos) << table;
+  EXPECT_EQ(table.find("## Unmasked"), std::string::npos) << table;
+  const auto results = read_csv(out / "results.csv");
+  ASSERT_EQ(results.size(), 2u);
+  EXPECT_EQ(results[1][9], "24");  // 8 windows of each class, from each split
+  EXPECT_EQ(results[1][10], "24");
+  EXPECT_TRUE(fs::exists(out / "confusion_cross_gait.png"));
+  EXPECT_FALSE(fs::exists(out / "confusion_mlp.png"));
+}
+
+TEST_F(EvalEmbeddings, BadInputIsAClearErrorAndWritesNothing) {
+  const auto model = (*dir_ / "run" / "model").string(), data = (*dir_ / "data.h5").string();
+  const auto out = *dir_ / "bad_out";
+  const std::string to = " --out " + out.string();
+  auto r = testing::run_command(cli() + " --model " + (*dir_ / "nowhere").string() + " --data " + data + to);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find((*dir_ / "nowhere").string() + ": no such model folder"), std::string::npos) << r.output;
+  r = testing::run_command(cli() + " --model " + (*dir_ / "run" / "mae").string() + " --data " + data + to);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("not a model bundle"), std::string::npos) << r.output;
+  r = testing::run_command(cli() + " --model " + model + " --data " + (*dir_ / "missing.h5").string() + to);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("missing.h5: no such dataset"), std::string::npos) << r.output;
+
+  testing::TinyDatasetOptions other;
+  other.terrains = {"smooth", "rough", "sand"};
+  testing::write_tiny_dataset(*dir_ / "other_classes.h5", other);
+  r = testing::run_command(cli() + " --model " + model + " --data " + (*dir_ / "other_classes.h5").string() + to);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("other_classes.h5: its classes are [smooth, rough, sand] but the model"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("trained on [smooth, rough, soft]"), std::string::npos) << r.output;
+
+  testing::TinyDatasetOptions narrow;
+  narrow.channels = 12;
+  testing::write_tiny_dataset(*dir_ / "narrow.h5", narrow);
+  r = testing::run_command(cli() + " --model " + model + " --data " + (*dir_ / "narrow.h5").string() + to);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("narrow.h5: windows are 12 x 100"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find(model), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(EvalSpreadSubset, KeepsEachClassInProportionEvenlySpaced) {
+  std::vector<int> classes(10, 0);
+  classes.insert(classes.end(), 5, 1);
+  classes.push_back(2);
+  const auto keep = spread_subset(classes, 3, 8);
+  // 8 * 10/16 = 5 of class 0 (every other), 8 * 5/16 = 2 of class 1, class 2 keeps its one.
+  EXPECT_EQ(keep, (std::vector<size_t>{0, 2, 4, 6, 8, 10, 12, 15}));
+  EXPECT_EQ(spread_subset(classes, 3, 0).size(), 16u);
+}
+
+}  // namespace
+}  // namespace crossgait::eval

@@ -1,0 +1,238 @@
+#include "crossgait/eval/embedding_report.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+#include "crossgait/eval/confusion_plot.h"
+#include "crossgait/eval/svc.h"
+#include "crossgait/util/line_plot.h"
+
+namespace crossgait::eval {
+
+namespace fs = std::filesystem;
+
+const std::vector<MethodInfo>& table_methods() {
+  static const std::vector<MethodInfo> methods = {
+      {"sterling", "STERLING"},
+      {"no_vision", "CROSS-GAiT w/o Vision"},
+      {"no_proprio", "CROSS-GAiT w/o Prop."},
+      {"mlp", "CROSS-GAiT w MLP"},
+      {"cross_gait", "CROSS-GAiT (ours)"},
+  };
+  return methods;
+}
+
+namespace {
+
+std::string label_of(const std::string& method) {
+  for (const auto& m : table_methods()) {
+    if (m.name == method) return m.label;
+  }
+  return method;
+}
+
+std::string format(const char* pattern, double a, double b) {
+  char text[64];
+  std::snprintf(text, sizeof text, pattern, a, b);
+  return text;
+}
+
+// Terminal columns of UTF-8 text ("±" is two bytes, one column).
+size_t columns(const std::string& s) {
+  size_t n = 0;
+  for (unsigned char ch : s) n += (ch & 0xC0) != 0x80;
+  return n;
+}
+
+std::string pad(const std::string& s, size_t width) {
+  return s + std::string(width > columns(s) ? width - columns(s) : 0, ' ');
+}
+
+const char* masking_name(bool masked) { return masked ? "paper" : "none"; }
+
+}  // namespace
+
+MeanStd mean_std(const std::vector<double>& values) {
+  MeanStd r;
+  if (values.empty()) return r;
+  for (double v : values) r.mean += v;
+  r.mean /= static_cast<double>(values.size());
+  if (values.size() > 1) {
+    double sq = 0;
+    for (double v : values) sq += (v - r.mean) * (v - r.mean);
+    r.std = std::sqrt(sq / static_cast<double>(values.size() - 1));
+  }
+  return r;
+}
+
+std::string format_table(const EmbeddingEvaluation& e, bool masked) {
+  std::vector<std::vector<std::string>> rows = {
+      {"Method", "Accuracy (%)", "Precision (%)", "Recall (%)", "F1-Score (%)"}};
+  for (const auto& m : table_methods()) {
+    for (const auto& run : e.runs) {
+      if (run.method != m.name || run.masked != masked) continue;
+      std::vector<double> values[4];
+      for (const auto& s : run.seeds) {
+        values[0].push_back(100 * s.metrics.accuracy);
+        values[1].push_back(100 * s.metrics.precision);
+        values[2].push_back(100 * s.metrics.recall);
+        values[3].push_back(100 * s.metrics.f1);
+      }
+      std::vector<std::string> row = {m.label};
+      for (const auto& v : values) {
+        const auto ms = mean_std(v);
+        row.push_back(format("%.2f ± %.2f", ms.mean, ms.std));
+      }
+      rows.push_back(row);
+    }
+  }
+  if (rows.size() == 1) return "";
+  std::vector<size_t> width(5, 0);
+  for (const auto& r : rows) {
+    for (size_t i = 0; i < r.size(); ++i) width[i] = std::max(width[i], columns(r[i]));
+  }
+  std::ostringstream out;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    out << "|";
+    for (size_t c = 0; c < rows[i].size(); ++c) out << " " << pad(rows[i][c], width[c]) << " |";
+    out << "\n";
+    if (i == 0) {
+      out << "|";
+      // Numbers right-aligned, as in the paper.
+      for (size_t c = 0; c < width.size(); ++c) out << " " << std::string(width[c] - (c ? 1 : 0), '-') << (c ? ": |" : " |");
+      out << "\n";
+    }
+  }
+  return out.str();
+}
+
+std::string format_report(const EmbeddingEvaluation& e) {
+  size_t seeds = 0;
+  int64_t dims = 0;
+  for (const auto& r : e.runs) seeds = std::max(seeds, r.seeds.size()), dims = std::max(dims, r.dim);
+  std::ostringstream out;
+  out << "# Table I: terrain classification of the fused embeddings by an SVC\n\n"
+      << "Model: " << e.model.string() << "  \nDataset: " << e.data.string() << " (" << e.classes.size()
+      << " classes: ";
+  for (size_t i = 0; i < e.classes.size(); ++i) out << (i ? ", " : "") << e.classes[i];
+  out << ")  \nSVC (RBF kernel, standardised features, gamma 'scale', C by 5-fold CV) fitted on "
+      << e.train_windows << " training windows, scored on " << e.test.size() << " test windows; mean ± std over "
+      << seeds << " seed" << (seeds == 1 ? "" : "s") << " (masking and CV folds).\n\n";
+  for (bool masked : {true, false}) {
+    const auto table = format_table(e, masked);
+    if (table.empty()) continue;
+    if (masked) {
+      out << "## Masked at inference (the paper: " << std::lround(100 * e.mask_ratio)
+          << " % of the image patches, seeded)\n\n";
+    } else {
+      out << "## Unmasked at inference (every image patch)\n\n";
+    }
+    out << table << "\n";
+  }
+  if (!e.missing.empty()) {
+    out << "Not trained in this run (so not in the table):\n";
+    for (const auto& m : e.missing) out << "- " << m << "\n";
+    out << "\n";
+  }
+  out << "The paper's Table I (its dataset, ViT-B/16), for comparison:\n\n"
+         "| Method | Accuracy (%) | Precision (%) | Recall (%) | F1-Score (%) |\n"
+         "| ------ | -----------: | ------------: | ---------: | -----------: |\n"
+         "| STERLING | 94.21 | 96.59 | 97.15 | 96.86 |\n"
+         "| CROSS-GAiT w/o Vision | 93.48 | 93.49 | 93.47 | 93.41 |\n"
+         "| CROSS-GAiT w/o Prop. | 94.19 | 94.10 | 95.23 | 94.16 |\n"
+         "| CROSS-GAiT w MLP | 95.27 | 95.41 | 95.38 | 95.44 |\n"
+         "| CROSS-GAiT (ours) | 98.45 | 97.52 | 98.64 | 98.09 |\n";
+  return out.str();
+}
+
+void write_text_atomic(const fs::path& file, const std::string& text) {
+  static std::atomic<int> counter{0};
+  auto tmp = file;
+  tmp += ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    out << text;
+    out.close();
+    if (!out) {
+      std::error_code ignored;
+      fs::remove(tmp, ignored);
+      throw EvalError(file.string() + ": cannot write (does the folder exist and is it writable?)");
+    }
+  }
+  fs::rename(tmp, file);
+}
+
+std::vector<fs::path> write_embedding_report(const EmbeddingEvaluation& e, const fs::path& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw EvalError(dir.string() + ": cannot create the output folder: " + ec.message());
+  std::vector<fs::path> written;
+  write_text_atomic(dir / "table.md", format_report(e));
+  written.push_back(dir / "table.md");
+
+  std::ostringstream results;
+  results << "method,label,masking,seed,dim,c,gamma,cv_accuracy,support_vectors,train_windows,test_windows,"
+             "accuracy,precision,recall,f1\n";
+  std::ostringstream predictions;
+  predictions << "method,masking,seed,class,window,truth,predicted\n";
+  char number[48];
+  auto g = [&](double v) {
+    std::snprintf(number, sizeof number, "%.10g", v);
+    return std::string(number);
+  };
+  for (const auto& run : e.runs) {
+    for (const auto& s : run.seeds) {
+      results << run.method << ",\"" << label_of(run.method) << "\"," << masking_name(run.masked) << "," << s.seed
+              << "," << run.dim << "," << g(s.c) << "," << g(s.gamma) << "," << g(s.cv_accuracy) << ","
+              << s.support_vectors << "," << e.train_windows << "," << e.test.size() << "," << g(s.metrics.accuracy)
+              << "," << g(s.metrics.precision) << "," << g(s.metrics.recall) << "," << g(s.metrics.f1) << "\n";
+      for (size_t i = 0; i < e.test.size() && i < s.predicted.size(); ++i) {
+        const auto& w = e.test[i];
+        predictions << run.method << "," << masking_name(run.masked) << "," << s.seed << "," << w.cls << ","
+                    << w.index << "," << e.classes[static_cast<size_t>(w.cls)] << ","
+                    << e.classes[static_cast<size_t>(s.predicted[i])] << "\n";
+      }
+    }
+  }
+  write_text_atomic(dir / "results.csv", results.str());
+  written.push_back(dir / "results.csv");
+  write_text_atomic(dir / "predictions.csv", predictions.str());
+  written.push_back(dir / "predictions.csv");
+
+  for (const auto& m : table_methods()) {
+    std::vector<cv::Mat> panels;
+    for (bool masked : {true, false}) {
+      for (const auto& run : e.runs) {
+        if (run.method != m.name || run.masked != masked || run.seeds.empty()) continue;
+        const size_t k = e.classes.size();
+        std::vector<std::vector<int64_t>> sum(k, std::vector<int64_t>(k, 0));
+        std::vector<double> accuracy;
+        for (const auto& s : run.seeds) {
+          accuracy.push_back(100 * s.metrics.accuracy);
+          for (size_t t = 0; t < k; ++t) {
+            for (size_t p = 0; p < k; ++p) sum[t][p] += s.metrics.confusion[t][p];
+          }
+        }
+        const auto ms = mean_std(accuracy);
+        const std::string title = m.label + (masked ? ", masked" : ", unmasked") + ": " +
+                                  std::to_string(run.seeds.size()) + " seeds summed, accuracy " +
+                                  format("%.1f ± %.1f %%", ms.mean, ms.std);
+        panels.push_back(render_confusion_matrix(sum, e.classes, title));
+      }
+    }
+    if (panels.empty()) continue;
+    const auto png = dir / ("confusion_" + m.name + ".png");
+    util::write_png_atomic(util::render_grid(panels, 2), png);
+    written.push_back(png);
+  }
+  return written;
+}
+
+}  // namespace crossgait::eval

@@ -1,0 +1,26 @@
+// Classification metrics as scikit-learn computes them (accuracy_score, confusion_matrix,
+// precision_recall_fscore_support(average='macro')), so Table I means what the paper's does.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+namespace crossgait::eval {
+
+struct ClassificationMetrics {
+  double accuracy = 0;
+  // Macro averages over the classes that occur in the truth or the predictions (sklearn's
+  // labels=None): a class absent from both does not count. Zero division gives 0, as sklearn's
+  // default zero_division="warn" does: precision of a class never predicted, recall of a class
+  // never true. F1 is the mean of the per-class F1, not the F1 of the macro P and R.
+  double precision = 0, recall = 0, f1 = 0;
+  std::vector<double> class_precision, class_recall, class_f1;  // per class index
+  std::vector<int64_t> support;                                   // true windows per class
+  std::vector<std::vector<int64_t>> confusion;  // [true][predicted], every class 0..K-1
+};
+
+// std::invalid_argument for different lengths, no windows, or a class outside 0..num_classes-1.
+ClassificationMetrics classification_metrics(const std::vector<int>& truth, const std::vector<int>& predicted,
+                                             int num_classes);
+
+}  // namespace crossgait::eval
