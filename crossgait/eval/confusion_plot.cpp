@@ -46,13 +46,25 @@ cv::Mat render_confusion_matrix(const std::vector<std::vector<int64_t>>& confusi
     const auto s = text_size(c, label_scale);
     label_w = std::max(label_w, s.width), label_h = std::max(label_h, s.height);
   }
+  std::vector<std::string> lines;  // the title, one line per '\n'
+  for (size_t at = 0;;) {
+    const size_t end = title.find('\n', at);
+    lines.push_back(title.substr(at, end == std::string::npos ? std::string::npos : end - at));
+    if (end == std::string::npos) break;
+    at = end + 1;
+  }
+  int title_w = 0;
+  for (const auto& l : lines) title_w = std::max(title_w, text_size(l, 0.55).width);
   const int cell = std::clamp(560 / k, 40, 90);
-  const int left = label_w + 50, top = 50 + label_w + 16;
-  const int width = std::max(left + k * cell + 20, text_size(title, 0.55).width + 20);
+  const int header = 22 * static_cast<int>(lines.size());
+  int left = label_w + 50;
+  const int top = header + 28 + label_w + 16;
+  const int width = std::max(left + k * cell + 20, title_w + 20);
+  left += (width - (left + k * cell + 20)) / 2;  // the matrix centred under a wider title
   const int height = top + k * cell + 20;
   cv::Mat img(height, width, CV_8UC3, kWhite);
-  centred_text(img, title, {width / 2, 18}, 0.55, kBlack);
-  centred_text(img, "predicted", {left + k * cell / 2, 40}, 0.5, kGrey);
+  for (size_t i = 0; i < lines.size(); ++i) centred_text(img, lines[i], {width / 2, 18 + 22 * static_cast<int>(i)}, 0.55, kBlack);
+  centred_text(img, "predicted", {left + k * cell / 2, header + 18}, 0.5, kGrey);
   // "true", written upwards beside the row labels.
   {
     const auto s = text_size("true", 0.5);
@@ -60,7 +72,7 @@ cv::Mat render_confusion_matrix(const std::vector<std::vector<int64_t>>& confusi
     cv::putText(word, "true", {2, s.height + 2}, kFont, 0.5, kGrey, 1, cv::LINE_AA);
     cv::rotate(word, word, cv::ROTATE_90_COUNTERCLOCKWISE);
     const int y = std::clamp(top + k * cell / 2 - word.rows / 2, 0, height - word.rows);
-    word.copyTo(img(cv::Rect(4, y, word.cols, word.rows)));
+    word.copyTo(img(cv::Rect(std::max(4, left - label_w - 40), y, word.cols, word.rows)));
   }
   for (int c = 0; c < k; ++c) {
     const auto& name = classes[static_cast<size_t>(c)];

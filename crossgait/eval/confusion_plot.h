@@ -10,7 +10,8 @@
 
 namespace crossgait::eval {
 
-// A BGR image; std::invalid_argument if the matrix is not classes x classes.
+// A BGR image; the title may hold several lines ('\n', ASCII: OpenCV's fonts have no other
+// characters). std::invalid_argument if the matrix is not classes x classes.
 cv::Mat render_confusion_matrix(const std::vector<std::vector<int64_t>>& confusion,
                                 const std::vector<std::string>& classes, const std::string& title);
 

@@ -221,9 +221,9 @@ std::vector<fs::path> write_embedding_report(const EmbeddingEvaluation& e, const
           }
         }
         const auto ms = mean_std(accuracy);
-        const std::string title = m.label + (masked ? ", masked" : ", unmasked") + ": " +
-                                  std::to_string(run.seeds.size()) + " seeds summed, accuracy " +
-                                  format("%.1f ± %.1f %%", ms.mean, ms.std);
+        const std::string title = m.label + (masked ? ", masked at inference" : ", unmasked") + "\n" +
+                                  std::to_string(run.seeds.size()) + " seed" + (run.seeds.size() == 1 ? "" : "s") +
+                                  " summed, accuracy " + format("%.1f +/- %.1f %%", ms.mean, ms.std);
         panels.push_back(render_confusion_matrix(sum, e.classes, title));
       }
     }
