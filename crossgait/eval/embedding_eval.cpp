@@ -209,6 +209,7 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
         r.seed = seed;
         r.c = fitted.c;
         r.gamma = fitted.gamma;
+        r.folds = fitted.folds;
         r.cv_accuracy = std::numeric_limits<double>::quiet_NaN();
         for (size_t i = 0; i < fitted.cv_accuracy.size(); ++i) {
           if (o.svc.c_grid[i] == fitted.c) r.cv_accuracy = fitted.cv_accuracy[i];

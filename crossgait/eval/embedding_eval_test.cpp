@@ -104,12 +104,13 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
   // results.csv: 5 methods x 2 maskings x 2 seeds, CROSS-GAiT far above chance (1/3).
   const auto results = read_csv(out / "results.csv");
   ASSERT_EQ(results.size(), 1u + 5 * 2 * 2);
-  ASSERT_EQ(results[0][11], "accuracy");
+  ASSERT_EQ(results[0][12], "accuracy");
   double cross_gait_masked = 0;
   for (size_t i = 1; i < results.size(); ++i) {
-    EXPECT_EQ(results[i][9], "144");  // training windows
-    EXPECT_EQ(results[i][10], "48");  // test windows
-    if (results[i][0] == "cross_gait" && results[i][2] == "paper") cross_gait_masked += std::stod(results[i][11]) / 2;
+    EXPECT_EQ(results[i][7], "5");     // CV folds
+    EXPECT_EQ(results[i][10], "144");  // training windows
+    EXPECT_EQ(results[i][11], "48");   // test windows
+    if (results[i][0] == "cross_gait" && results[i][2] == "paper") cross_gait_masked += std::stod(results[i][12]) / 2;
   }
   EXPECT_GT(cross_gait_masked, 0.75) << "chance is 1/3";
 
@@ -175,8 +176,8 @@ TEST_F(EvalEmbeddings, AMissingVariantIsReportedAndMaxWindowsSubsamples) {
   EXPECT_EQ(table.find("## Unmasked"), std::string::npos) << table;
   const auto results = read_csv(out / "results.csv");
   ASSERT_EQ(results.size(), 2u);
-  EXPECT_EQ(results[1][9], "24");  // 8 windows of each class, from each split
-  EXPECT_EQ(results[1][10], "24");
+  EXPECT_EQ(results[1][10], "24");  // 8 windows of each class, from each split
+  EXPECT_EQ(results[1][11], "24");
   EXPECT_TRUE(fs::exists(out / "confusion_cross_gait.png"));
   EXPECT_FALSE(fs::exists(out / "confusion_mlp.png"));
 }

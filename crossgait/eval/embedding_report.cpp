@@ -115,14 +115,19 @@ std::string format_table(const EmbeddingEvaluation& e, bool masked) {
 
 std::string format_report(const EmbeddingEvaluation& e) {
   size_t seeds = 0;
-  int64_t dims = 0;
-  for (const auto& r : e.runs) seeds = std::max(seeds, r.seeds.size()), dims = std::max(dims, r.dim);
+  int folds = 0;
+  for (const auto& r : e.runs) {
+    seeds = std::max(seeds, r.seeds.size());
+    for (const auto& s : r.seeds) folds = std::max(folds, s.folds);
+  }
   std::ostringstream out;
   out << "# Table I: terrain classification of the fused embeddings by an SVC\n\n"
       << "Model: " << e.model.string() << "  \nDataset: " << e.data.string() << " (" << e.classes.size()
       << " classes: ";
   for (size_t i = 0; i < e.classes.size(); ++i) out << (i ? ", " : "") << e.classes[i];
-  out << ")  \nSVC (RBF kernel, standardised features, gamma 'scale', C by 5-fold CV) fitted on "
+  out << ")  \nSVC (RBF kernel, standardised features, gamma 'scale', "
+      << (folds > 0 ? "C by " + std::to_string(folds) + "-fold CV" : std::string("C = 1, too few windows for CV"))
+      << ") fitted on "
       << e.train_windows << " training windows, scored on " << e.test.size() << " test windows; mean ± std over "
       << seeds << " seed" << (seeds == 1 ? "" : "s") << " (masking and CV folds).\n\n";
   for (bool masked : {true, false}) {
@@ -178,7 +183,7 @@ std::vector<fs::path> write_embedding_report(const EmbeddingEvaluation& e, const
   written.push_back(dir / "table.md");
 
   std::ostringstream results;
-  results << "method,label,masking,seed,dim,c,gamma,cv_accuracy,support_vectors,train_windows,test_windows,"
+  results << "method,label,masking,seed,dim,c,gamma,cv_folds,cv_accuracy,support_vectors,train_windows,test_windows,"
              "accuracy,precision,recall,f1\n";
   std::ostringstream predictions;
   predictions << "method,masking,seed,class,window,truth,predicted\n";
@@ -190,7 +195,7 @@ std::vector<fs::path> write_embedding_report(const EmbeddingEvaluation& e, const
   for (const auto& run : e.runs) {
     for (const auto& s : run.seeds) {
       results << run.method << ",\"" << label_of(run.method) << "\"," << masking_name(run.masked) << "," << s.seed
-              << "," << run.dim << "," << g(s.c) << "," << g(s.gamma) << "," << g(s.cv_accuracy) << ","
+              << "," << run.dim << "," << g(s.c) << "," << g(s.gamma) << "," << s.folds << "," << g(s.cv_accuracy) << ","
               << s.support_vectors << "," << e.train_windows << "," << e.test.size() << "," << g(s.metrics.accuracy)
               << "," << g(s.metrics.precision) << "," << g(s.metrics.recall) << "," << g(s.metrics.f1) << "\n";
       for (size_t i = 0; i < e.test.size() && i < s.predicted.size(); ++i) {
