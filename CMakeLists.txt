@@ -194,6 +194,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/train/test_fixture.cpp
     crossgait/train/trainer_test.cpp
     crossgait/eval/metrics_test.cpp
+    crossgait/eval/confusion_plot_test.cpp
     crossgait/eval/svc_test.cpp
     crossgait/eval/embedding_eval_test.cpp
     crossgait/runtime/engine_test.cpp
@@ -201,6 +202,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/sim/sim_test.cpp
   )
   set_source_files_properties(crossgait/sim/sim_test.cpp crossgait/train/test_fixture.cpp
+    crossgait/eval/confusion_plot_test.cpp
     PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
   target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})
