@@ -41,6 +41,12 @@ void run_embeddings(const EmbeddingsOptions& o) {
     const auto now = std::chrono::steady_clock::now();
     if (p.done < p.total && now - last < std::chrono::milliseconds(100)) return;
     last = now;
+    if (p.split == "svc") {
+      std::fprintf(stderr, "\r\033[K%s %s seed %llu: fitting the SVC (cross-validating C)", p.method.c_str(),
+                   p.masked ? "masked" : "unmasked", static_cast<unsigned long long>(p.seed));
+      std::fflush(stderr);
+      return;
+    }
     std::fprintf(stderr, "\r\033[K%s %s seed %llu: embedding %s windows %lld/%lld", p.method.c_str(),
                  p.masked ? "masked" : "unmasked", static_cast<unsigned long long>(p.seed), p.split.c_str(),
                  static_cast<long long>(p.done), static_cast<long long>(p.total));

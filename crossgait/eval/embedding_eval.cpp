@@ -201,6 +201,7 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
           z_test = embed(test_refs, "test");
         }
         const double embed_s = seconds_since(t0);
+        if (o.on_progress) o.on_progress({method.name, masked, seed, "svc", 0, 0});
         const auto t1 = std::chrono::steady_clock::now();
         auto svc_options = o.svc;
         svc_options.seed = seed;

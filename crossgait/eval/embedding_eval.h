@@ -20,7 +20,7 @@ struct EmbeddingEvalProgress {
   std::string method;  // MethodInfo::name
   bool masked = true;
   uint64_t seed = 0;
-  std::string split;   // "train" or "test"
+  std::string split;   // "train" or "test" (embedding), "svc" (fitting: done = total = 0)
   int64_t done = 0, total = 0;  // windows embedded
 };
 
