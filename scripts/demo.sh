@@ -1,20 +1,22 @@
 #!/usr/bin/env bash
 # The whole pipeline without a robot: set up and build, collect a small simulated dataset
-# (MuJoCo quadruped, five terrains x the 20-gait grid), import it, train the `small` model with
-# shortened epochs, plot the training curves, and walk scenario 1 with the terrain oracle
-# (video + trajectory). Everything lands in one folder, printed at the end.
+# (MuJoCo quadruped, five terrains x the 20-gait grid), import and label it, train the `small`
+# model and its Table I variants with shortened epochs, evaluate Table I (embeddings) and a short
+# Table II (closed-loop scenarios, with a video), and write report.md with every table and plot.
+# Everything lands in one folder, printed at the end. Re-running resumes where it stopped.
 #
-#   scripts/demo.sh [--quick] [--out DIR]     (--quick: three terrains, shorter walks; minutes)
-# Evaluation (Table I, Table II) joins when it lands.
+#   scripts/demo.sh [--quick|--ci] [--out DIR]
+#     --quick: three terrains, shorter walks, fewer trials; --ci: the smallest run (CI checks it)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-quick=0
+size=full
 out=demo
 while [ $# -gt 0 ]; do
   case "$1" in
-    --quick) quick=1 ;;
+    --quick) size=quick ;;
+    --ci) size=ci ;;
     --out) out="$2"; shift ;;
-    *) echo "usage: scripts/demo.sh [--quick] [--out DIR]" >&2; exit 2 ;;
+    *) echo "usage: scripts/demo.sh [--quick|--ci] [--out DIR]" >&2; exit 2 ;;
   esac
   shift
 done
@@ -22,24 +24,36 @@ scripts/setup.sh
 cli=build/bin/crossgait
 mkdir -p "$out"
 start=$(date +%s)
-step() { echo; echo "== [$(( $(date +%s) - start )) s] $*"; }
+timings="$out/timings.txt"
+: > "$timings"
+last_step=""
+last_time=$start
+record() { [ -z "$last_step" ] || echo "$last_step $(( $(date +%s) - last_time ))" >> "$timings"; }
+step() { record; last_step="$1"; last_time=$(date +%s); echo; echo "== [$(( last_time - start )) s] $1: ${2:-}"; }
 
 $cli info
 
-if [ "$quick" = 1 ]; then
-  terrains=(hard vegetation sand); seconds=5; epochs_mae=1; epochs_fusion=5; epochs_regressor=20
-else
-  terrains=(hard grass vegetation sand pebbles); seconds=6; epochs_mae=3; epochs_fusion=15; epochs_regressor=40
-fi
+case "$size" in
+  full)  terrains=(hard grass vegetation sand pebbles); seconds=6; epochs_mae=3; epochs_fusion=15
+         epochs_regressor=40; seeds=3; scenarios=1,2,3,4; trials=2 ;;
+  quick) terrains=(hard vegetation sand pebbles); seconds=5; epochs_mae=1; epochs_fusion=5
+         epochs_regressor=20; seeds=2; scenarios=2,3; trials=1 ;;
+  ci)    terrains=(hard vegetation sand); seconds=5; epochs_mae=1; epochs_fusion=5
+         epochs_regressor=20; seeds=1; scenarios=2; trials=1 ;;
+esac
 
-step "simulated data collection: ${terrains[*]} x 20 gaits, ${seconds} s each"
-$cli sim collect --out "$out/simdata" --seconds "$seconds" --speeds 0.5 --terrains "${terrains[@]}"
+step "collect" "simulated data collection: ${terrains[*]} x 20 gaits, ${seconds} s each"
+[ -f "$out/simdata/manifest.yaml" ] ||
+  $cli sim collect --out "$out/simdata" --seconds "$seconds" --speeds 0.5 --terrains "${terrains[@]}"
 
-step "import into a training dataset"
-$cli import --manifest "$out/simdata/manifest.yaml" --out "$out/data.h5"
-$cli dataset info "$out/data.h5"
+step "import" "import into a training dataset"
+[ -f "$out/data.h5" ] || $cli import --manifest "$out/simdata/manifest.yaml" --out "$out/data.h5"
+$cli dataset info "$out/data.h5" | tee "$out/dataset_info.txt"
 
-step "the small model's config, with the demo's shorter training"
+step "label" "gait cost of every (terrain, gait) and each terrain's best gait (Fig. 3)"
+$cli label "$out/data.h5" --out-dir "$out/labels"
+
+step "config" "the small model's config, with the demo's shorter training"
 $cli config show --preset small | /usr/bin/python3 -c '
 import sys, yaml
 c = yaml.safe_load(sys.stdin)
@@ -50,16 +64,29 @@ t["fusion"]["epochs"] = '"$epochs_fusion"'
 t["regressor"]["epochs"] = '"$epochs_regressor"'
 yaml.safe_dump(c, sys.stdout, sort_keys=False)' > "$out/demo_config.yaml"
 
-step "training (re-run this script to resume an interrupted run)"
+step "train" "CROSS-GAiT (re-run this script to resume an interrupted run)"
 $cli train --config "$out/demo_config.yaml" --data "$out/data.h5" --out "$out/run"
 $cli plot "$out/run"
 
-step "scenario 1 (concrete, mulch, pebbles, dense vegetation) with the terrain oracle"
-$cli sim run --scenario 1 --oracle --video "$out/scenario1.mp4" --plot "$out/scenario1.png"
+step "variants" "Table I's ablations and STERLING (they reuse the MAE and CNN stages)"
+for v in no_vision no_proprio mlp sterling; do
+  $cli train --config "$out/demo_config.yaml" --data "$out/data.h5" --out "$out/run" --variant "$v"
+done
 
-step "done in $(( $(date +%s) - start )) s"
-echo "results in $out/:"
-echo "  simdata/labels/     gait-cost heat maps of the collected grid"
-echo "  run/plots/          training curves;  run/mae/reconstructions.png  MAE reconstructions"
-echo "  run/model/          the trained model bundle"
-echo "  scenario1.mp4/.png  the oracle's walk through scenario 1"
+step "table1" "Table I: SVC on the embeddings of the test recordings, $seeds seed(s)"
+$cli eval embeddings --model "$out/run/model" --data "$out/data.h5" --seeds "$seeds"
+
+step "table2" "Table II: scenarios $scenarios, $trials trial(s) per method, video of CROSS-GAiT"
+$cli eval scenarios --model "$out/run/model" --scenarios "$scenarios" --trials "$trials" --video
+
+step "report" "report.md"
+record
+/usr/bin/python3 scripts/demo_report.py "$out" --timings "$timings"
+
+echo
+echo "== done in $(( $(date +%s) - start )) s. The report: $out/report.md"
+echo "  labels/                  gait-cost heat maps (Fig. 3)"
+echo "  run/plots/               training curves;  run/mae/reconstructions.png  MAE reconstructions"
+echo "  run/model/               the trained model bundle (run/variants/*/model: the ablations)"
+echo "  run/eval/embeddings/     Table I, confusion matrices"
+echo "  run/eval/scenarios/      Table II, gait traces, trajectories, unseen terrains, videos/"

@@ -76,14 +76,18 @@ struct BaselineCalibration {
 BaselineCalibration calibrate_on_hard_ground(const sim::SimConfig& config, const PredefinedGaits& gaits,
                                              unsigned seed = 0, double seconds = 6);
 
-// The switching thresholds (dimensionless: a feature over its hard-ground reference).
+// The switching thresholds (dimensionless: a feature over its hard-ground reference). Set from
+// 8 s walks of each predefined gait on the five training terrains (seed 1): the built-in gait
+// costs about 1.01 on hard ground, 1.11 on pebbles, 1.17 on sand, 1.42 on grass and 1.74 in
+// dense vegetation (where only the high step makes progress); hard ground's camera texture
+// ranges from 0.3 to 1 times the reference with the look, sand and vegetation about 3, pebbles 9.
 struct SwitchingRules {
-  double efficient_below = 1.15;  // cost under this: the efficient gait
-  double stable_above = 1.5;      // cost over this: the stable gait
-  double high_step_above = 2.2;   // cost over this: the high-step gait
+  double efficient_below = 1.08;  // cost under this: the efficient gait
+  double stable_above = 1.3;      // cost over this: the stable gait
+  double high_step_above = 1.6;   // cost over this: the high-step gait
   double dwell_s = 1.0;           // s, the least time between two switches
   double green_above = 0.35;      // AMCO-like: plants ahead -> high step before entering them
-  double rough_above = 1.8;       // AMCO-like: texture over its hard-ground reference -> stable
+  double rough_above = 5.0;       // AMCO-like: texture over its hard-ground reference -> stable
 };
 
 class ProNavLikeGait : public sim::GaitSource {

@@ -72,15 +72,15 @@ TEST(ProNavLikeGait, SwitchesByTheCostRelativeToTheGaitsOwnReferenceAndHoldsForT
   // Before a full window: the built-in gait.
   auto out = feed(0.5, 100, 1);
   EXPECT_DOUBLE_EQ(out.step_height, gaits.normal.step_height);
-  // Effort 2.5x the built-in gait's reference (20 N m): cost 2.5 > 2.2 -> high step (at t = 1 s).
+  // Effort 2.5x the built-in gait's reference (20 N m): cost 2.5 > 1.6 -> high step (at t = 1 s).
   out = feed(0.6, 50, 1);
   EXPECT_DOUBLE_EQ(out.step_height, gaits.high_step.step_height);
   EXPECT_DOUBLE_EQ(out.hip_splay, gaits.high_step.hip_splay);
-  // Now judged against the high-step reference (40 N m): 44 N m is a cost of 1.1 -> efficient,
-  // but only once the new gait has a full window of its own (t = 2 s).
-  out = feed(0.8, 44, 1);
+  // Now judged against the high-step reference (40 N m): 40 N m is a cost of 1 -> efficient, but
+  // only once the new gait has a full window of its own (t = 2 s).
+  out = feed(0.8, 40, 1);
   EXPECT_DOUBLE_EQ(out.step_height, gaits.high_step.step_height);
-  out = feed(0.6, 44, 1);
+  out = feed(0.6, 40, 1);
   EXPECT_DOUBLE_EQ(out.step_height, gaits.efficient.step_height);
   EXPECT_DOUBLE_EQ(out.hip_splay, gaits.efficient.hip_splay);
 }

@@ -1,0 +1,175 @@
+#!/usr/bin/env python3
+"""Writes the demo's report (DEMO/report.md) from what the demo produced: the dataset, the
+training curves, Table I (eval embeddings), Table II (eval scenarios), the unseen terrains and
+the video. It states plainly whether the paper's orderings hold on this data, and by how much.
+
+    scripts/demo_report.py DEMO_FOLDER [--timings FILE]
+"""
+import argparse
+import csv
+import datetime
+import os
+import platform
+import statistics
+import sys
+
+
+def read(path):
+    with open(path, encoding="utf-8") as f:
+        return f.read()
+
+
+def rel(path, base):
+    return os.path.relpath(path, base)
+
+
+def image(md, path, base, caption):
+    if os.path.exists(path):
+        md.append(f"![{caption}]({rel(path, base)})\n")
+    else:
+        md.append(f"*({caption}: not produced: {rel(path, base)} is missing)*\n")
+
+
+def table_ii_ordering(results_csv):
+    """The paper's Table II claim: CROSS-GAiT has the highest success rate and the shortest time
+    to goal in every scenario. Returns Markdown lines saying, per comparison, whether it holds."""
+    rows = list(csv.DictReader(open(results_csv, encoding="utf-8")))
+    by = {}
+    for r in rows:
+        by.setdefault((int(r["scenario"]), r["method"]), []).append(r)
+    scenarios = sorted({s for s, _ in by})
+    rivals = [("pronav", "ProNav-like"), ("amco", "AMCO-like"), ("no_vision", "w/o vision"),
+              ("no_proprio", "w/o proprioception"), ("fixed", "fixed built-in gait")]
+    lines = []
+    for s in scenarios:
+        ours = by.get((s, "cross_gait"))
+        if not ours:
+            lines.append(f"- scenario {s}: CROSS-GAiT was not evaluated.")
+            continue
+        ours_rate = 100.0 * sum(r["success"] == "1" for r in ours) / len(ours)
+        ours_times = [float(r["time_to_goal"]) for r in ours if r["success"] == "1"]
+        for key, name in rivals:
+            theirs = by.get((s, key))
+            if not theirs:
+                continue
+            rate = 100.0 * sum(r["success"] == "1" for r in theirs) / len(theirs)
+            verdict = "holds" if ours_rate >= rate else "does NOT hold"
+            text = (f"- scenario {s}, success rate, CROSS-GAiT {ours_rate:.0f} % vs {name} {rate:.0f} %: "
+                    f"{verdict} ({ours_rate - rate:+.0f} points)")
+            times = [float(r["time_to_goal"]) for r in theirs if r["success"] == "1"]
+            if ours_times and times:
+                a, b = statistics.mean(ours_times), statistics.mean(times)
+                text += (f"; time to goal {a:.1f} s vs {b:.1f} s: "
+                         f"{'holds' if a <= b else 'does NOT hold'} ({a - b:+.1f} s)")
+            lines.append(text)
+    return lines
+
+
+def table_i_ordering(results_csv):
+    """The paper's Table I claim: CROSS-GAiT's embeddings classify terrains best (accuracy and F1)
+    among the variants. The CSV has one row per method, masking and seed."""
+    rows = list(csv.DictReader(open(results_csv, encoding="utf-8")))
+    if not rows:
+        return ["- no Table I rows"]
+    cols = rows[0].keys()
+    method_col = next((c for c in ("method", "model", "variant") if c in cols), None)
+    mask_col = next((c for c in ("masking", "masked", "inference") if c in cols), None)
+    acc_col = next((c for c in ("accuracy", "acc") if c in cols), None)
+    if not method_col or not acc_col:
+        return [f"- Table I results have unexpected columns {list(cols)}"]
+    groups = {}
+    for r in rows:
+        groups.setdefault((r.get(mask_col, "") if mask_col else "", r[method_col]), []).append(float(r[acc_col]))
+    lines = []
+    for mask in sorted({m for m, _ in groups}):
+        ours = groups.get((mask, "cross_gait"))
+        if not ours:
+            continue
+        a = statistics.mean(ours)
+        for (m2, method), accs in sorted(groups.items()):
+            if m2 != mask or method == "cross_gait":
+                continue
+            b = statistics.mean(accs)
+            lines.append(f"- Table I{' (' + mask + ')' if mask else ''}: accuracy CROSS-GAiT {a:.3f} vs {method} "
+                         f"{b:.3f}: {'holds' if a >= b else 'does NOT hold'} ({a - b:+.3f})")
+    return lines
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("demo")
+    p.add_argument("--timings", help="lines 'step seconds' written by the demo script")
+    a = p.parse_args()
+    d = os.path.abspath(a.demo)
+    run = os.path.join(d, "run")
+    md = ["# CROSS-GAiT demo report\n",
+          f"Written {datetime.datetime.now().isoformat(timespec='seconds')} on {platform.node()} "
+          f"({os.cpu_count()} cores). Everything here was produced by `scripts/demo.sh` from simulated data; "
+          "the model is the `small` preset trained with the demo's shortened epochs, so the numbers show the "
+          "pipeline working, not the paper's results.\n"]
+    if a.timings and os.path.exists(a.timings):
+        md.append("## Timings\n\n| step | seconds |\n|---|---|")
+        for line in open(a.timings, encoding="utf-8"):
+            step, _, sec = line.rstrip("\n").rpartition(" ")
+            md.append(f"| {step} | {sec} |")
+        md.append("")
+    if os.path.exists(os.path.join(d, "dataset_info.txt")):
+        md += ["## Dataset\n", "```", read(os.path.join(d, "dataset_info.txt")).rstrip(), "```\n"]
+    md.append("## Gait labels (the paper's Fig. 3)\n")
+    labels = os.path.join(d, "labels")
+    if os.path.isdir(labels):
+        for f in sorted(os.listdir(labels)):
+            if f.endswith(".png"):
+                image(md, os.path.join(labels, f), d, f"gait cost {f[:-4]}")
+    md.append("## Training\n")
+    image(md, os.path.join(run, "plots", "training_curves.png"), d, "training curves")
+    image(md, os.path.join(run, "mae", "reconstructions.png"), d, "MAE reconstructions (Fig. 4)")
+
+    emb = os.path.join(run, "eval", "embeddings")
+    md.append("## Table I: representation quality\n")
+    if os.path.exists(os.path.join(emb, "table.md")):
+        md.append(read(os.path.join(emb, "table.md")))
+        for f in sorted(os.listdir(emb)):
+            if f.startswith("confusion") and f.endswith(".png"):
+                image(md, os.path.join(emb, f), d, f[:-4])
+    else:
+        md.append("*(Table I was not produced)*\n")
+
+    sc = os.path.join(run, "eval", "scenarios")
+    md.append("## Table II: closed loop in the simulator\n")
+    if os.path.exists(os.path.join(sc, "table.md")):
+        md.append(read(os.path.join(sc, "table.md")).split("\n", 2)[2])
+        for f in sorted(os.listdir(sc)):
+            if f.startswith("gaits_scenario") and f.endswith(".png"):
+                image(md, os.path.join(sc, f), d, f"gaits along {f[6:-4]} (Fig. 1, bottom)")
+        traj = os.path.join(sc, "trajectories")
+        if os.path.isdir(traj):
+            md.append("Trajectories (first seed): " + ", ".join(
+                f"[{f[:-4]}]({rel(os.path.join(traj, f), d)})" for f in sorted(os.listdir(traj))) + "\n")
+        videos = os.path.join(sc, "videos")
+        if os.path.isdir(videos):
+            for f in sorted(os.listdir(videos)):
+                md.append(f"Video: [{f}]({rel(os.path.join(videos, f), d)})\n")
+        md.append("## Unseen terrains\n")
+        if os.path.exists(os.path.join(sc, "unseen.md")):
+            md.append(read(os.path.join(sc, "unseen.md")).split("\n", 2)[2])
+    else:
+        md.append("*(Table II was not produced)*\n")
+
+    md.append("## Does the paper's ordering hold on this data?\n")
+    md.append("Computed from the result files above, never tuned to them.\n")
+    if os.path.exists(os.path.join(emb, "results.csv")):
+        md += table_i_ordering(os.path.join(emb, "results.csv"))
+    if os.path.exists(os.path.join(sc, "results.csv")):
+        md += table_ii_ordering(os.path.join(sc, "results.csv"))
+    md.append("")
+    out = os.path.join(d, "report.md")
+    tmp = out + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as f:
+        f.write("\n".join(md) + "\n")
+    os.replace(tmp, out)
+    print(out)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
