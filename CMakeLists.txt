@@ -79,6 +79,7 @@ add_library(crossgait
   crossgait/data/recording.cpp
   crossgait/data/ros1_bag_reader.cpp
   crossgait/data/ros1_bag_writer.cpp
+  crossgait/data/ros1_messages.cpp
   crossgait/data/mcap_reader.cpp
   crossgait/data/manifest.cpp
   crossgait/data/synchroniser.cpp
@@ -113,7 +114,8 @@ target_precompile_headers(crossgait PRIVATE <torch/torch.h> <vector> <string> <m
 set_source_files_properties(
   crossgait/config/config.cpp crossgait/gait/dynamic_window.cpp crossgait/gait/gait_cost.cpp
   crossgait/data/image_crop.cpp crossgait/data/recording.cpp crossgait/data/ros1_bag_reader.cpp
-  crossgait/data/ros1_bag_writer.cpp crossgait/data/mcap_reader.cpp crossgait/data/manifest.cpp
+  crossgait/data/ros1_bag_writer.cpp crossgait/data/ros1_messages.cpp crossgait/data/mcap_reader.cpp
+  crossgait/data/manifest.cpp
   crossgait/data/synchroniser.cpp crossgait/data/dataset.cpp crossgait/data/importer.cpp
   crossgait/util/npy.cpp crossgait/train/metrics_log.cpp
   crossgait/train/training_plot.cpp crossgait/util/line_plot.cpp
@@ -137,6 +139,18 @@ add_library(crossgait::sim ALIAS crossgait_sim)
 target_link_libraries(crossgait_sim PUBLIC crossgait::crossgait PRIVATE mujoco::mujoco OpenGL::EGL OpenGL::OpenGL)
 target_compile_options(crossgait_sim PRIVATE ${CROSSGAIT_WARNINGS})
 
+# The ROS 1 node (crossgait/ros): its own library, so roscpp and what it needs link only into
+# the tool and the tests. Found by name, like the bag libraries above.
+foreach(lib roscpp rosconsole xmlrpcpp topic_tools boost_system boost_thread)
+  find_library(ROSCPP_LIB_${lib} ${lib} REQUIRED)
+  list(APPEND ROSCPP_LIBRARIES ${ROSCPP_LIB_${lib}})
+endforeach()
+add_library(crossgait_ros STATIC crossgait/ros/node.cpp)
+add_library(crossgait::ros ALIAS crossgait_ros)
+target_link_libraries(crossgait_ros PUBLIC crossgait::crossgait ${ROSCPP_LIBRARIES})
+target_compile_options(crossgait_ros PRIVATE ${CROSSGAIT_WARNINGS})
+target_precompile_headers(crossgait_ros REUSE_FROM crossgait)
+
 add_executable(crossgait_cli
   crossgait/cli/main.cpp
   crossgait/cli/info_command.cpp
@@ -146,9 +160,10 @@ add_executable(crossgait_cli
   crossgait/cli/train_command.cpp
   crossgait/cli/plot_command.cpp
   crossgait/cli/sim_command.cpp
+  crossgait/cli/node_command.cpp
 )
 set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
-target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim CLI11::CLI11)
+target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim crossgait::ros CLI11::CLI11)
 target_compile_options(crossgait_cli PRIVATE ${CROSSGAIT_WARNINGS})
 target_precompile_headers(crossgait_cli REUSE_FROM crossgait)
 set_source_files_properties(crossgait/cli/sim_command.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
@@ -181,9 +196,10 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/runtime/engine_test.cpp
     crossgait/runtime/sim_client_test.cpp
     crossgait/sim/sim_test.cpp
+    crossgait/ros/node_test.cpp
   )
   set_source_files_properties(crossgait/sim/sim_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
-  target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim GTest::gtest GTest::gtest_main)
+  target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim crossgait::ros GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})
   target_compile_definitions(crossgait_tests PRIVATE
     CROSSGAIT_SOURCE_DIR="${CMAKE_SOURCE_DIR}"

@@ -273,8 +273,6 @@ class StructureCheck {
   std::ifstream in_;
 };
 
-double to_seconds(const ros::Time& t) { return t.sec + t.nsec * 1e-9; }
-
 }  // namespace
 
 struct Ros1BagReader::Impl {
@@ -376,24 +374,17 @@ struct Ros1BagReader::Impl {
   std::string where(const std::string& topic, const ros::Time& stamp) {
     std::ostringstream s;
     s.precision(17);
-    s << "topic '" << topic << "', message stamped " << to_seconds(stamp) << " s";
+    s << "topic '" << topic << "', message stamped " << ros1::to_seconds(stamp) << " s";
     return s.str();
   }
 
-  cv::Mat decode_image(const ros1::Image& im, const std::string& topic) {
+  // A message as our struct; what cannot be converted fails naming the topic and stamp.
+  template <class Msg>
+  auto convert(const Msg& msg, const std::string& topic) {
     try {
-      return raw_image_to_rgb(ros1::from_ros(im.encoding), im.width, im.height, im.step,
-                              im.data.data(), im.data.size());
+      return ros1::from_ros(msg);
     } catch (const std::invalid_argument& e) {
-      fail(file, where(topic, im.header.stamp) + ": " + e.what());
-    }
-  }
-
-  cv::Mat decode_compressed(const ros1::CompressedImage& im, const std::string& topic) {
-    try {
-      return compressed_image_to_rgb(ros1::from_ros(im.format), im.data.data(), im.data.size());
-    } catch (const std::invalid_argument& e) {
-      fail(file, where(topic, im.header.stamp) + ": " + e.what());
+      fail(file, where(topic, msg.header.stamp) + ": " + e.what());
     }
   }
 };
@@ -434,41 +425,16 @@ void Ros1BagReader::read(const TopicNames& topics, const RecordingVisitor& visit
     // Decoding stays inside the error translation; the callbacks run outside it, so their own
     // exceptions reach the caller unchanged.
     if (topic == topics.camera) {
-      CameraFrame frame;
-      if (m.getDataType() == kImageType) {
-        auto msg = d.instantiate<ros1::Image>(m);
-        frame.stamp = to_seconds(msg->header.stamp);
-        frame.rgb = d.decode_image(*msg, topic);
-      } else {
-        auto msg = d.instantiate<ros1::CompressedImage>(m);
-        frame.stamp = to_seconds(msg->header.stamp);
-        frame.rgb = d.decode_compressed(*msg, topic);
-      }
+      CameraFrame frame = m.getDataType() == kImageType
+                              ? d.convert(*d.instantiate<ros1::Image>(m), topic)
+                              : d.convert(*d.instantiate<ros1::CompressedImage>(m), topic);
       visitor.on_camera(std::move(frame));
     } else if (topic == topics.imu) {
-      auto msg = d.instantiate<ros1::Imu>(m);
-      ImuSample s;
-      s.stamp = to_seconds(msg->header.stamp);
-      const auto& a = msg->linear_acceleration;
-      const auto& w = msg->angular_velocity;
-      s.linear_acceleration = {a.x, a.y, a.z};
-      s.angular_velocity = {w.x, w.y, w.z};
-      visitor.on_imu(s);
+      visitor.on_imu(d.convert(*d.instantiate<ros1::Imu>(m), topic));
     } else if (topic == topics.joints) {
-      auto msg = d.instantiate<ros1::JointState>(m);
-      if (!msg->effort.empty() && msg->effort.size() != msg->name.size()) {
-        fail(d.file, d.where(topic, msg->header.stamp) + ": " + std::to_string(msg->effort.size()) +
-                         " efforts for " + std::to_string(msg->name.size()) + " joint names");
-      }
-      JointStateSample s;
-      s.stamp = to_seconds(msg->header.stamp);
-      s.names.reserve(msg->name.size());
-      for (const auto& n : msg->name) s.names.push_back(ros1::from_ros(n));
-      s.effort.assign(msg->effort.begin(), msg->effort.end());
-      visitor.on_joints(s);
+      visitor.on_joints(d.convert(*d.instantiate<ros1::JointState>(m), topic));
     } else if (topic == topics.gait) {
-      auto msg = d.instantiate<ros1::Vector3Stamped>(m);
-      visitor.on_gait({to_seconds(msg->header.stamp), msg->vector.x, msg->vector.y});
+      visitor.on_gait(d.convert(*d.instantiate<ros1::Vector3Stamped>(m), topic));
     }
     d.guarded("reading topic '" + topic + "'", [&] { ++it; });
   }

@@ -1,5 +1,6 @@
-// ROS 1 message types that compile as C++20 (internal to the ROS 1 bag reader, writer and
-// tests; include it only from .cpp files, it pulls in the ROS headers).
+// ROS 1 message types that compile as C++20, and their conversion into our structs (shared by
+// the ROS 1 bag reader, the writer's tests and the ROS node; include it only from .cpp files,
+// it pulls in the ROS headers).
 //
 // The generated ROS 1 message headers spell every member type as
 // `ContainerAllocator::template rebind<U>::other`, and std::allocator lost `rebind` in C++20, so
@@ -16,9 +17,12 @@
 #include <sensor_msgs/JointState.h>
 
 #include <memory>
+#include <ros/time.h>
 #include <string>
 #include <string_view>
 #include <type_traits>
+
+#include "crossgait/data/recording.h"
 
 namespace crossgait::data::ros1 {
 
@@ -49,5 +53,17 @@ using String = std::basic_string<char, std::char_traits<char>, Allocator<char>>;
 
 inline String to_ros(std::string_view s) { return String(s.data(), s.size()); }
 inline std::string from_ros(const String& s) { return std::string(s.data(), s.size()); }
+
+inline double to_seconds(const ros::Time& t) { return t.sec + t.nsec * 1e-9; }
+
+// Messages as our structs; stamps are header.stamp in seconds. What cannot be converted is a
+// std::invalid_argument saying what is wrong (the caller adds the file or topic and stamp).
+ImuSample from_ros(const Imu& msg);
+// Effort must be empty or one per name.
+JointStateSample from_ros(const JointState& msg);
+// Encodings and formats as raw_image_to_rgb / compressed_image_to_rgb (recording.h) accept.
+CameraFrame from_ros(const Image& msg);
+CameraFrame from_ros(const CompressedImage& msg);
+GaitSample from_ros(const Vector3Stamped& msg);
 
 }  // namespace crossgait::data::ros1

@@ -1,0 +1,60 @@
+// crossgait node: the ROS 1 node around the runtime engine (crossgait/ros/node.h).
+#include <spdlog/spdlog.h>
+
+#include <atomic>
+#include <csignal>
+#include <memory>
+
+#include "crossgait/cli/common.h"
+#include "crossgait/ros/node.h"
+#include "crossgait/train/model_bundle.h"
+
+namespace crossgait::cli {
+namespace {
+
+std::atomic<bool> g_stop{false};
+static_assert(std::atomic<bool>::is_always_lock_free, "set from a signal handler");
+
+extern "C" void request_stop(int /*signal*/) { g_stop.store(true); }
+
+}  // namespace
+
+void add_node_command(CLI::App& app) {
+  struct Args {
+    std::string model, config, tick_log;
+  };
+  auto a = std::make_shared<Args>();
+  auto* node = app.add_subcommand(
+      "node", "Run the ROS 1 node: camera, IMU and joint states in; gait parameters, health and diagnostics out");
+  node->add_option("--model", a->model, "A trained model bundle (RUN/model)")->required();
+  node->add_option("--config", a->config,
+                   "YAML with runtime: and/or ros: sections, overriding the bundle's (the model itself "
+                   "always comes from the bundle)")
+      ->check(CLI::ExistingFile);
+  node->add_option("--tick-log", a->tick_log, "Write a CSV line per control tick (inputs and outputs) to FILE");
+  node->allow_extras();  // ROS remappings (/imu:=/robot/imu, __ns:=robot) go to ros::init
+  node->footer("Stop with Ctrl-C. Needs a ROS master (roscore; ROS_MASTER_URI).");
+  node->callback([a, node] {
+    auto bundle = train::load_model_bundle(a->model);
+    if (!a->config.empty()) {
+      const auto merged = rosnode::with_runtime_overrides(bundle.config, a->config);
+      bundle.config.runtime = merged.runtime;
+      bundle.config.ros = merged.ros;
+    }
+    torch::set_num_threads(bundle.config.runtime.threads);
+    rosnode::init_ros(bundle.config.ros.node_name, node->remaining());
+    struct sigaction action {};
+    action.sa_handler = request_stop;
+    sigemptyset(&action.sa_mask);
+    sigaction(SIGINT, &action, nullptr);
+    sigaction(SIGTERM, &action, nullptr);
+    rosnode::RosNode ros_node(std::move(bundle), {.tick_log = a->tick_log});
+    spdlog::info("crossgait node running ({}; model {}); Ctrl-C stops it", rosnode::master_uri(), a->model);
+    ros_node.spin(g_stop);
+    const auto c = ros_node.counters();
+    spdlog::info("crossgait node stopped: {} camera messages ({} unusable), {} IMU, {} joint states received",
+                 c.camera_messages, c.frames_unusable, c.imu_messages, c.joint_messages);
+  });
+}
+
+}  // namespace crossgait::cli

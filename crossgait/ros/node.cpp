@@ -1,0 +1,350 @@
+#include "crossgait/ros/node.h"
+
+#include <diagnostic_msgs/DiagnosticArray.h>
+#include <ros/callback_queue.h>
+#include <ros/ros.h>
+#include <std_msgs/String.h>
+#include <topic_tools/shape_shifter.h>
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <mutex>
+#include <sstream>
+#include <system_error>
+
+#include "crossgait/data/ros1_messages.h"
+#include "crossgait/runtime/engine.h"
+
+namespace crossgait::rosnode {
+namespace {
+
+namespace fs = std::filesystem;
+namespace ros1 = data::ros1;
+using Alloc = ros1::Allocator<void>;
+using DiagnosticArray = diagnostic_msgs::DiagnosticArray_<Alloc>;
+using DiagnosticStatus = diagnostic_msgs::DiagnosticStatus_<Alloc>;
+using KeyValue = diagnostic_msgs::KeyValue_<Alloc>;
+using StringMsg = std_msgs::String_<Alloc>;
+using runtime::Health;
+
+// Degraded but driving the safe gait is WARN; a model that gives non-finite output is ERROR.
+int8_t diagnostic_level(Health health) {
+  switch (health) {
+    case Health::kNominal: return DiagnosticStatus::OK;
+    case Health::kStarting:
+    case Health::kCameraLost:
+    case Health::kProprioceptionLost: return DiagnosticStatus::WARN;
+    case Health::kFault: return DiagnosticStatus::ERROR;
+  }
+  return DiagnosticStatus::ERROR;
+}
+
+const char* health_sentence(Health health) {
+  switch (health) {
+    case Health::kNominal: return "nominal: the model's gait";
+    case Health::kStarting: return "starting: safe gait until 4 s of IMU/joint history and a first camera frame";
+    case Health::kCameraLost: return "camera lost: no new camera frame within runtime.camera_timeout_s; decaying to the safe gait";
+    case Health::kProprioceptionLost: return "proprioception lost: IMU or joint states stale or gappy; decaying to the safe gait";
+    case Health::kFault: return "fault: the model gave a non-finite output; decaying to the safe gait";
+  }
+  return "?";
+}
+
+KeyValue key_value(const std::string& key, const std::string& value) {
+  KeyValue kv;
+  kv.key = ros1::to_ros(key);
+  kv.value = ros1::to_ros(value);
+  return kv;
+}
+
+std::string number(double x) {
+  std::ostringstream s;
+  s.precision(6);
+  s << x;
+  return s.str();
+}
+
+}  // namespace
+
+void init_ros(const std::string& node_name, const std::vector<std::string>& ros_args) {
+  std::vector<std::string> storage{"crossgait"};
+  storage.insert(storage.end(), ros_args.begin(), ros_args.end());
+  std::vector<char*> argv;
+  for (auto& s : storage) argv.push_back(s.data());
+  int argc = static_cast<int>(argv.size());
+  ros::init(argc, argv.data(), node_name, ros::init_options::NoSigintHandler);
+  if (argc > 1) {  // ros::init removes what it understood (name:=value)
+    throw RosNodeError(std::string("unknown argument '") + argv[1] +
+                       "': ROS arguments are remappings such as /imu:=/robot/imu or __ns:=robot");
+  }
+}
+
+std::string master_uri() { return ros::master::getURI(); }
+
+Config with_runtime_overrides(const Config& base, const fs::path& overrides) {
+  // Parsed alone first, so unknown keys and bad values are reported at their line in the file.
+  (void)load_config(overrides);
+  const YAML::Node file = YAML::LoadFile(overrides.string());
+  YAML::Node merged = YAML::Load(to_yaml(base));
+  if (file.IsMap()) {
+    for (const auto& section : file) {
+      const auto name = section.first.as<std::string>();
+      if (name != "runtime" && name != "ros") {
+        throw ConfigError(overrides.string() + ": section '" + name +
+                          "' cannot be set here: the model's architecture and training come from its "
+                          "bundle; this file may hold only runtime: and ros:");
+      }
+      if (!section.second.IsMap()) continue;
+      for (const auto& item : section.second) merged[name][item.first.as<std::string>()] = item.second;
+    }
+  }
+  return parse_config(YAML::Dump(merged), overrides.string() + " over the bundle's config");
+}
+
+struct RosNode::Impl {
+  Config config;
+  NodeOptions options;
+  std::unique_ptr<runtime::Engine> engine;
+  std::unique_ptr<ros::NodeHandle> nh;
+  ros::CallbackQueue camera_queue;
+  std::unique_ptr<ros::AsyncSpinner> camera_spinner;
+  ros::Subscriber camera_sub, imu_sub, joints_sub;
+  ros::Publisher gait_pub, health_pub, diagnostics_pub;
+  ros::Timer tick_timer, diagnostics_timer;
+  bool running = false;
+
+  // The tick thread's view of what reached the engine (for the tick log).
+  double imu_last = std::numeric_limits<double>::quiet_NaN();
+  double joints_last = std::numeric_limits<double>::quiet_NaN();
+  runtime::TickOutput last;
+  bool ticked = false;
+
+  mutable std::mutex counters_mutex;  // the camera thread counts too
+  NodeCounters counters;
+
+  std::FILE* log = nullptr;
+  fs::path log_partial;
+
+  void on_camera(const boost::shared_ptr<const topic_tools::ShapeShifter>& msg) {
+    {
+      std::lock_guard<std::mutex> lock(counters_mutex);
+      ++counters.camera_messages;
+    }
+    const std::string& type = msg->getDataType();
+    try {
+      data::CameraFrame frame;
+      if (type == "sensor_msgs/Image") {
+        frame = ros1::from_ros(*msg->instantiate<ros1::Image>());
+      } else if (type == "sensor_msgs/CompressedImage") {
+        frame = ros1::from_ros(*msg->instantiate<ros1::CompressedImage>());
+      } else {
+        throw std::invalid_argument("it is a " + type +
+                                    "; the camera topic must carry sensor_msgs/Image or sensor_msgs/CompressedImage");
+      }
+      engine->on_camera(frame);
+    } catch (const std::exception& e) {  // conversion, ShapeShifter and deserialisation errors
+      uint64_t unusable;
+      {
+        std::lock_guard<std::mutex> lock(counters_mutex);
+        unusable = ++counters.frames_unusable;
+      }
+      ROS_WARN_THROTTLE(5.0, "camera topic %s: message not usable (%s); %llu unusable so far",
+                        config.ros.camera_topic.c_str(), e.what(), static_cast<unsigned long long>(unusable));
+    }
+  }
+
+  void on_imu(const boost::shared_ptr<const ros1::Imu>& msg) {
+    const auto sample = ros1::from_ros(*msg);
+    engine->on_imu(sample);
+    imu_last = sample.stamp;
+    std::lock_guard<std::mutex> lock(counters_mutex);
+    ++counters.imu_messages;
+  }
+
+  void on_joints(const boost::shared_ptr<const ros1::JointState>& msg) {
+    try {
+      const auto sample = ros1::from_ros(*msg);
+      engine->on_joints(sample);
+      joints_last = sample.stamp;
+      std::lock_guard<std::mutex> lock(counters_mutex);
+      ++counters.joint_messages;
+    } catch (const std::invalid_argument& e) {
+      uint64_t malformed;
+      {
+        std::lock_guard<std::mutex> lock(counters_mutex);
+        malformed = ++counters.joints_malformed;
+      }
+      ROS_WARN_THROTTLE(5.0, "joint states topic %s: message dropped (%s); %llu so far",
+                        config.ros.joint_states_topic.c_str(), e.what(), static_cast<unsigned long long>(malformed));
+    }
+  }
+
+  void on_tick(const ros::TimerEvent& /*event*/) {
+    const ros::Time now = ros::Time::now();
+    if (now.isZero()) return;  // simulated time before the first /clock message
+    last = engine->tick(now.toSec());
+    ticked = true;
+
+    ros1::Vector3Stamped gait;
+    gait.header.stamp = now;
+    gait.vector.x = last.gait.step_height;
+    gait.vector.y = last.gait.hip_splay;
+    gait.vector.z = 0;
+    gait_pub.publish(gait);
+    StringMsg health;
+    health.data = ros1::to_ros(runtime::health_name(last.health));
+    health_pub.publish(health);
+
+    if (log) {
+      NodeCounters c;
+      {
+        std::lock_guard<std::mutex> lock(counters_mutex);
+        c = counters;
+      }
+      std::fprintf(log, "%.17g,%s,%.17g,%.17g,%.17g,%.17g,%.17g,%llu,%.17g,%llu,%.17g\n", last.stamp,
+                   runtime::health_name(last.health), last.gait.step_height, last.gait.hip_splay,
+                   last.proposal.step_height, last.proposal.hip_splay, last.image_age_s,
+                   static_cast<unsigned long long>(c.imu_messages), imu_last,
+                   static_cast<unsigned long long>(c.joint_messages), joints_last);
+    }
+  }
+
+  void on_diagnostics(const ros::TimerEvent& /*event*/) {
+    const auto stats = engine->stats();
+    NodeCounters c;
+    {
+      std::lock_guard<std::mutex> lock(counters_mutex);
+      c = counters;
+    }
+    DiagnosticStatus status;
+    status.name = ros1::to_ros(ros::this_node::getName() + ": gait adaptation");
+    status.hardware_id = ros1::to_ros(ros::this_node::getName());
+    status.level = ticked ? diagnostic_level(last.health) : static_cast<int8_t>(DiagnosticStatus::STALE);
+    status.message = ros1::to_ros(ticked ? health_sentence(last.health) : "no control tick yet (waiting for ROS time?)");
+    const auto& p = stats.proprioception;
+    const std::pair<const char*, std::string> values[] = {
+        {"health", ticked ? runtime::health_name(last.health) : "none"},
+        {"ticks", std::to_string(stats.ticks)},
+        {"ticks_nominal", std::to_string(stats.ticks_nominal)},
+        {"control_rate_hz", number(config.runtime.control_rate_hz)},
+        {"frames_received", std::to_string(stats.frames_received)},
+        {"frames_encoded", std::to_string(stats.frames_encoded)},
+        {"frames_superseded", std::to_string(stats.frames_superseded)},
+        {"frames_frozen", std::to_string(stats.frames_frozen)},
+        {"frames_rejected", std::to_string(stats.frames_rejected)},
+        {"frames_unusable", std::to_string(c.frames_unusable)},
+        {"image_age_s", ticked ? number(last.image_age_s) : "inf"},
+        {"imu_accepted", std::to_string(p.imu_accepted)},
+        {"joints_accepted", std::to_string(p.joints_accepted)},
+        {"dropped_samples", std::to_string(p.non_finite + p.backwards + p.missing_joints + c.joints_malformed)},
+        {"dropped_non_finite", std::to_string(p.non_finite)},
+        {"dropped_backwards", std::to_string(p.backwards)},
+        {"dropped_missing_joints", std::to_string(p.missing_joints + c.joints_malformed)},
+        {"clock_jumps", std::to_string(p.clock_jumps)},
+        {"step_height_m", ticked ? number(last.gait.step_height) : "nan"},
+        {"hip_splay_m", ticked ? number(last.gait.hip_splay) : "nan"},
+    };
+    for (const auto& [key, value] : values) status.values.push_back(key_value(key, value));
+    DiagnosticArray array;
+    array.header.stamp = ros::Time::now();
+    array.status.push_back(std::move(status));
+    diagnostics_pub.publish(array);
+  }
+
+  void close_log() {
+    if (!log) return;
+    const bool ok = std::fflush(log) == 0;
+    std::fclose(log);
+    log = nullptr;
+    std::error_code ec;
+    if (ok) fs::rename(log_partial, options.tick_log, ec);
+    if (!ok || ec) ROS_ERROR("tick log: could not complete %s (%s)", options.tick_log.c_str(), ec.message().c_str());
+  }
+
+  void shutdown() {
+    if (!running) return;
+    running = false;
+    tick_timer.stop();
+    diagnostics_timer.stop();
+    if (camera_spinner) camera_spinner->stop();  // the camera callback uses the engine
+    camera_sub.shutdown();
+    imu_sub.shutdown();
+    joints_sub.shutdown();
+    gait_pub.shutdown();
+    health_pub.shutdown();
+    diagnostics_pub.shutdown();
+    nh.reset();
+    ros::shutdown();
+    close_log();
+  }
+};
+
+RosNode::RosNode(train::ModelBundle bundle, NodeOptions options) : impl_(std::make_unique<Impl>()) {
+  Impl& d = *impl_;
+  if (!ros::isInitialized()) throw std::logic_error("RosNode: call init_ros first");
+  d.config = bundle.config;
+  d.options = std::move(options);
+  const auto& r = d.config.ros;
+  if (!ros::master::check()) {
+    throw RosNodeError("no ROS master answers at " + master_uri() +
+                       " (ROS_MASTER_URI): start one with `roscore`, or set ROS_MASTER_URI to the robot's "
+                       "master (e.g. export ROS_MASTER_URI=http://robot:11311)");
+  }
+  d.engine = std::make_unique<runtime::Engine>(std::move(bundle));
+  if (!d.options.tick_log.empty()) {
+    d.log_partial = d.options.tick_log;
+    d.log_partial += ".partial";
+    d.log = std::fopen(d.log_partial.c_str(), "w");
+    if (!d.log) {
+      throw RosNodeError(d.log_partial.string() + ": cannot write the tick log (does its folder exist?)");
+    }
+    std::setvbuf(d.log, nullptr, _IOLBF, 0);  // whole lines, so a crash leaves a readable file
+    std::fprintf(d.log,
+                 "stamp,health,step_height,hip_splay,proposal_step_height,proposal_hip_splay,image_age_s,"
+                 "imu_messages,imu_last_stamp,joint_messages,joints_last_stamp\n");
+  }
+  d.running = true;
+  d.nh = std::make_unique<ros::NodeHandle>();
+  const auto hints = ros::TransportHints().tcpNoDelay();
+  // Proprioception: deep queues, so a slow tick never loses samples (they are small).
+  d.imu_sub = d.nh->subscribe(r.imu_topic, 1000, &Impl::on_imu, &d, hints);
+  d.joints_sub = d.nh->subscribe(r.joint_states_topic, 1000, &Impl::on_joints, &d, hints);
+  ros::SubscribeOptions camera;
+  camera.init<topic_tools::ShapeShifter>(
+      r.camera_topic, 2,
+      boost::function<void(const boost::shared_ptr<const topic_tools::ShapeShifter>&)>(
+          [&d](const boost::shared_ptr<const topic_tools::ShapeShifter>& m) { d.on_camera(m); }));
+  camera.callback_queue = &d.camera_queue;
+  camera.transport_hints = hints;
+  d.camera_sub = d.nh->subscribe(camera);
+  d.gait_pub = d.nh->advertise<ros1::Vector3Stamped>(r.gait_topic, 10);
+  d.health_pub = d.nh->advertise<StringMsg>(r.health_topic, 10);
+  d.diagnostics_pub = d.nh->advertise<DiagnosticArray>(r.diagnostics_topic, 10);
+  d.camera_spinner = std::make_unique<ros::AsyncSpinner>(1, &d.camera_queue);
+  d.camera_spinner->start();
+  d.tick_timer = d.nh->createTimer(ros::Duration(1.0 / d.config.runtime.control_rate_hz), &Impl::on_tick, &d);
+  d.diagnostics_timer = d.nh->createTimer(ros::Duration(1.0 / r.diagnostics_rate_hz), &Impl::on_diagnostics, &d);
+  ROS_INFO("crossgait node: %s, %s, %s in; %s at %g Hz, %s, %s out%s", r.camera_topic.c_str(), r.imu_topic.c_str(),
+           r.joint_states_topic.c_str(), r.gait_topic.c_str(), d.config.runtime.control_rate_hz,
+           r.health_topic.c_str(), r.diagnostics_topic.c_str(),
+           ros::Time::isSimTime() ? "; simulated time (/use_sim_time): ticks follow /clock" : "");
+}
+
+RosNode::~RosNode() {
+  impl_->shutdown();
+  impl_->close_log();
+}
+
+void RosNode::spin(const std::atomic<bool>& stop) {
+  while (!stop.load() && ros::ok()) ros::getGlobalCallbackQueue()->callAvailable(ros::WallDuration(0.02));
+  impl_->shutdown();
+}
+
+NodeCounters RosNode::counters() const {
+  std::lock_guard<std::mutex> lock(impl_->counters_mutex);
+  return impl_->counters;
+}
+
+}  // namespace crossgait::rosnode

@@ -1,0 +1,555 @@
+// The ROS 1 node end to end: a real roscore on a free loopback port, the `crossgait node` CLI
+// as a subprocess, a bag (written with our Ros1BagWriter) replayed by `rosbag play --clock`
+// under /use_sim_time, and this process subscribing to what the node publishes.
+//
+// Equality with the offline engine: the node's output depends on timing (which IMU/joint
+// messages had arrived by a tick, which camera frame the vision thread had encoded), so the
+// test does not assume a schedule; it reconstructs each tick's exact inputs instead. The node's
+// --tick-log records per tick the count and newest stamp of the IMU and joint messages it had
+// handed the engine (all on the tick's thread, so exact) and the image age (the frame behind
+// the cached tokens). An offline Engine (vision_thread = false) is then fed the same bag
+// messages -- the same prefix of each stream, the frame with that stamp -- and ticked at the
+// same stamps; every tick's health, proposal and gait must match (1e-6).
+#include "crossgait/ros/node.h"
+
+#include <diagnostic_msgs/DiagnosticArray.h>
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <ros/ros.h>
+#include <signal.h>
+#include <std_msgs/String.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <mutex>
+#include <optional>
+#include <sstream>
+#include <thread>
+
+#include "crossgait/data/ros1_bag_reader.h"
+#include "crossgait/data/ros1_bag_writer.h"
+#include "crossgait/data/ros1_messages.h"
+#include "crossgait/data/synchroniser.h"
+#include "crossgait/models/test_support.h"
+#include "crossgait/runtime/engine.h"
+
+namespace crossgait::rosnode {
+namespace {
+
+namespace fs = std::filesystem;
+namespace ros1 = data::ros1;
+using Alloc = ros1::Allocator<void>;
+using DiagnosticArray = diagnostic_msgs::DiagnosticArray_<Alloc>;
+using StringMsg = std_msgs::String_<Alloc>;
+using Clock = std::chrono::steady_clock;
+
+const char* kTinyConfig = R"(
+vision: {image_size: 32, crop: 64, patch_size: 8, embed_dim: 32, depth: 2, num_heads: 2,
+         decoder_embed_dim: 32, decoder_depth: 1, decoder_num_heads: 2}
+ts: {channels: 8, depth: 2, reduced_size: 16, out_dim: 16}
+fusion: {num_heads: 2, head_dim: 8, ffn_dim: 32, num_self_attention: 1, mlp_hidden: 32,
+         projection_hidden: 16, projection_dim: 8}
+regressor: {hidden: [16]}
+runtime: {camera_timeout_s: 0.5, proprioception_timeout_s: 0.2, safe_step_height: 0.12,
+          safe_hip_splay: 0.13, fallback_time_constant_s: 0.5}
+)";
+
+// The node's settings under test: a non-default control rate, given by --config.
+constexpr double kRateHz = 30;
+const char* kOverrides = "runtime: {control_rate_hz: 30}\nros: {diagnostics_rate_hz: 4}\n";
+
+constexpr double kT0 = 100.0;      // bag start (ROS time has no 0)
+constexpr double kSeconds = 8.0;   // 4 s to fill the window, then nominal ticks
+constexpr double kNaNImuAt = 105.5;  // one IMU sample with a NaN: dropped by the engine
+
+std::vector<std::string> joint_names() {
+  std::vector<std::string> names;
+  for (int j = 0; j < 12; ++j) names.push_back("joint" + std::to_string(j));
+  return names;
+}
+
+// Fresh weights, the regressor's bias set so the model's gait sits inside the bounds (as in
+// engine_test.cpp).
+fs::path make_bundle(const fs::path& dir) {
+  auto b = train::ModelBundle::with_fresh_modules(parse_config(kTinyConfig, "node_test"));
+  b.classes = {"a", "b"};
+  b.channel_names = data::channel_names(joint_names());
+  b.mean.assign(18, 0.0f);
+  b.mean[2] = 9.81f;
+  b.std.assign(18, 2.0f);
+  b.labels = {{"a", {0.03, 0.05}}, {"b", {0.21, 0.17}}};
+  torch::NoGradGuard no_grad;
+  auto params = b.regressor->named_parameters();
+  for (auto& p : params) {
+    if (p.key().find("weight") != std::string::npos) p.value().mul_(0.05);
+  }
+  params[params.size() - 1].value().copy_(torch::tensor({0.22f, 0.18f}));
+  train::save_model_bundle(b, dir / "model");
+  return dir / "model";
+}
+
+cv::Mat picture(int k) {
+  cv::Mat rgb(80, 96, CV_8UC3);
+  for (int y = 0; y < rgb.rows; ++y) {
+    for (int x = 0; x < rgb.cols; ++x) {
+      rgb.at<cv::Vec3b>(y, x) = cv::Vec3b(static_cast<uint8_t>(x * 2 + k * 5), static_cast<uint8_t>(y * 3 + k),
+                                          static_cast<uint8_t>((x + y + 7 * k) % 256));
+    }
+  }
+  return rgb;
+}
+
+// IMU 200 Hz, joints 100 Hz, camera 20 Hz over [kT0, kT0 + kSeconds).
+fs::path write_bag(const fs::path& file) {
+  data::Ros1BagWriter bag(file);
+  const data::TopicNames topics;
+  for (int i = 0; i < static_cast<int>(kSeconds * 200); ++i) {
+    const double t = kT0 + i / 200.0, u = i / 200.0;
+    if (i % 10 == 0) bag.write_camera(topics.camera, {t, picture(i / 10)});
+    data::ImuSample imu{t, {0.3 * std::sin(5 * u), 0.1 * u, 9.81 + std::sin(11 * u)}, {0.2 * std::cos(3 * u), 0.0, 0.05}};
+    if (std::abs(t - kNaNImuAt) < 1e-9) imu.angular_velocity[1] = std::nan("");
+    bag.write_imu(topics.imu, imu);
+    if (i % 2 == 0) {
+      data::JointStateSample s{t, joint_names(), {}};
+      for (int j = 0; j < 12; ++j) s.effort.push_back(5 * std::sin(2 * u + j) + j);
+      bag.write_joints(topics.joints, s);
+    }
+  }
+  bag.close();
+  return file;
+}
+
+int free_port() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  addr.sin_port = 0;
+  socklen_t len = sizeof(addr);
+  if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 ||
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
+    ::close(fd);
+    throw std::runtime_error("no free port");
+  }
+  ::close(fd);
+  return ntohs(addr.sin_port);
+}
+
+fs::path which(const std::string& program) {
+  const auto r = testing::run_command("command -v " + program);
+  std::string path = r.output.substr(0, r.output.find('\n'));
+  if (r.exit_code != 0 || path.empty()) throw std::runtime_error(program + " not found (install ros-core)");
+  return path;
+}
+
+// A subprocess in its own process group (roscore's rosmaster and rosout included), stopped by
+// the destructor: SIGINT, then SIGKILL after a grace period, so nothing outlives a failed test.
+class Child {
+ public:
+  Child(std::vector<std::string> args, const fs::path& log) : log_(log) {
+    std::vector<char*> argv;
+    for (auto& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    const std::string log_name = log.string();
+    pid_ = ::fork();
+    if (pid_ == 0) {  // only async-signal-safe calls until exec
+      ::setpgid(0, 0);
+      const int fd = ::open(log_name.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      if (fd >= 0) {
+        ::dup2(fd, 1);
+        ::dup2(fd, 2);
+      }
+      ::execv(argv[0], argv.data());
+      ::_exit(127);
+    }
+    if (pid_ < 0) throw std::runtime_error("fork failed");
+    ::setpgid(pid_, pid_);
+  }
+  ~Child() { stop(SIGINT, 5.0); }
+  Child(const Child&) = delete;
+  Child& operator=(const Child&) = delete;
+
+  pid_t pid() const { return pid_; }
+  std::string log() const { return fs::exists(log_) ? testing::read_text(log_) : std::string(); }
+
+  // The exit status once the process has exited within the timeout (-signal if killed).
+  std::optional<int> wait_for(double timeout_s) {
+    if (status_) return status_;
+    const auto until = Clock::now() + std::chrono::duration<double>(timeout_s);
+    do {
+      int status = 0;
+      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+        status_ = WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
+        ::kill(-pid_, SIGKILL);  // whatever it left behind in its group
+        return status_;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    } while (Clock::now() < until);
+    return std::nullopt;
+  }
+
+  std::optional<int> stop(int signal, double grace_s) {
+    if (status_ || pid_ <= 0) return status_;
+    ::kill(-pid_, signal);
+    if (auto s = wait_for(grace_s)) return s;
+    ::kill(-pid_, SIGKILL);
+    wait_for(5.0);
+    return std::nullopt;  // did not stop by itself
+  }
+
+  // User + system CPU seconds so far (Linux /proc).
+  double cpu_seconds() const {
+    std::ifstream in("/proc/" + std::to_string(pid_) + "/stat");
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    std::istringstream rest(text.substr(text.rfind(')') + 2));
+    std::string field;
+    double utime = 0, stime = 0;
+    for (int i = 3; i <= 15 && rest >> field; ++i) {
+      if (i == 14) utime = std::stod(field);
+      if (i == 15) stime = std::stod(field);
+    }
+    return (utime + stime) / static_cast<double>(::sysconf(_SC_CLK_TCK));
+  }
+
+ private:
+  pid_t pid_ = -1;
+  fs::path log_;
+  std::optional<int> status_;
+};
+
+bool wait_until(double timeout_s, const std::function<bool()>& done) {
+  const auto until = Clock::now() + std::chrono::duration<double>(timeout_s);
+  while (Clock::now() < until) {
+    if (done()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return done();
+}
+
+// Whether the master lists `node` among `topic`'s subscribers.
+bool subscribes(const std::string& node, const std::string& topic) {
+  XmlRpc::XmlRpcValue args, result, payload;
+  args[0] = ros::this_node::getName();
+  if (!ros::master::execute("getSystemState", args, result, payload, false)) return false;
+  XmlRpc::XmlRpcValue& subscribers = payload[1];
+  for (int i = 0; i < subscribers.size(); ++i) {
+    if (static_cast<std::string>(subscribers[i][0]) != topic) continue;
+    for (int j = 0; j < subscribers[i][1].size(); ++j) {
+      if (static_cast<std::string>(subscribers[i][1][j]) == node) return true;
+    }
+  }
+  return false;
+}
+
+struct TickRow {
+  double stamp;
+  std::string health;
+  double step_height, hip_splay, proposal_step_height, proposal_hip_splay, image_age_s;
+  uint64_t imu_messages;
+  double imu_last;
+  uint64_t joint_messages;
+  double joints_last;
+};
+
+std::vector<TickRow> read_tick_log(const fs::path& file) {
+  std::ifstream in(file);
+  std::string line;
+  std::getline(in, line);  // header
+  std::vector<TickRow> rows;
+  while (std::getline(in, line)) {
+    std::istringstream s(line);
+    std::vector<std::string> f;
+    for (std::string cell; std::getline(s, cell, ',');) f.push_back(cell);
+    if (f.size() != 11) throw std::runtime_error(file.string() + ": bad line: " + line);
+    rows.push_back({std::strtod(f[0].c_str(), nullptr), f[1], std::strtod(f[2].c_str(), nullptr),
+                    std::strtod(f[3].c_str(), nullptr), std::strtod(f[4].c_str(), nullptr),
+                    std::strtod(f[5].c_str(), nullptr), std::strtod(f[6].c_str(), nullptr),
+                    std::stoull(f[7]), std::strtod(f[8].c_str(), nullptr), std::stoull(f[9]),
+                    std::strtod(f[10].c_str(), nullptr)});
+  }
+  return rows;
+}
+
+std::string value_of(const DiagnosticArray& d, const std::string& key) {
+  for (const auto& kv : d.status.at(0).values) {
+    if (ros1::from_ros(kv.key) == key) return ros1::from_ros(kv.value);
+  }
+  return "(missing)";
+}
+
+// The index in `stamps` of the first message the node received: the same for every tick, or
+// the node lost messages in between (then the offline replay would not be exact).
+template <class F>
+std::optional<size_t> first_received(const std::vector<TickRow>& rows, const std::vector<double>& stamps, F field) {
+  std::optional<size_t> first;
+  for (const auto& r : rows) {
+    const auto [count, last] = field(r);
+    if (count == 0) continue;
+    const auto at = std::find(stamps.begin(), stamps.end(), last);
+    if (at == stamps.end()) return std::nullopt;
+    const auto index = static_cast<size_t>(at - stamps.begin());
+    if (index + 1 < count) return std::nullopt;
+    const size_t k = index + 1 - count;
+    if (first && *first != k) return std::nullopt;
+    first = k;
+  }
+  return first;
+}
+
+TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
+  const auto dir = testing::make_temp_dir("ros_node");
+  const auto model = make_bundle(dir);
+  const auto bag = write_bag(dir / "drive.bag");
+  { std::ofstream(dir / "node.yaml") << kOverrides; }
+
+  // The ROS environment of this process and its children: loopback only, logs in the temp dir.
+  const int port = free_port();
+  const std::string master = "http://127.0.0.1:" + std::to_string(port);
+  ::setenv("ROS_MASTER_URI", master.c_str(), 1);
+  ::setenv("ROS_IP", "127.0.0.1", 1);
+  ::unsetenv("ROS_HOSTNAME");
+  ::setenv("ROS_HOME", (dir / "ros_home").c_str(), 1);
+  ::setenv("ROS_LOG_DIR", (dir / "ros_log").c_str(), 1);
+
+  Child roscore({which("roscore").string(), "-p", std::to_string(port)}, dir / "roscore.log");
+  ros::init(ros::M_string{{"__master", master}}, "crossgait_node_test",
+            ros::init_options::NoSigintHandler | ros::init_options::AnonymousName);
+  ASSERT_TRUE(wait_until(20, [] { return ros::master::check(); })) << "roscore did not start:\n" << roscore.log();
+  ros::param::set("/use_sim_time", true);
+
+  // What the node publishes, as it arrives.
+  std::mutex mutex;
+  std::vector<std::pair<double, gait::GaitParameters>> gaits;
+  std::vector<std::string> healths;
+  std::vector<DiagnosticArray> diagnostics;
+  const RosConfig topics;  // the defaults: the override file changes only rates
+  ros::NodeHandle nh;
+  auto gait_sub = nh.subscribe<ros1::Vector3Stamped>(
+      topics.gait_topic, 10000, boost::function<void(const boost::shared_ptr<const ros1::Vector3Stamped>&)>(
+                                    [&](const boost::shared_ptr<const ros1::Vector3Stamped>& m) {
+                                      std::lock_guard<std::mutex> lock(mutex);
+                                      gaits.push_back({m->header.stamp.toSec(), {m->vector.x, m->vector.y}});
+                                    }));
+  auto health_sub = nh.subscribe<StringMsg>(
+      topics.health_topic, 10000,
+      boost::function<void(const boost::shared_ptr<const StringMsg>&)>([&](const boost::shared_ptr<const StringMsg>& m) {
+        std::lock_guard<std::mutex> lock(mutex);
+        healths.push_back(ros1::from_ros(m->data));
+      }));
+  auto diagnostics_sub = nh.subscribe<DiagnosticArray>(
+      topics.diagnostics_topic, 1000,
+      boost::function<void(const boost::shared_ptr<const DiagnosticArray>&)>(
+          [&](const boost::shared_ptr<const DiagnosticArray>& m) {
+            std::lock_guard<std::mutex> lock(mutex);
+            diagnostics.push_back(*m);
+          }));
+  // Camera messages the node cannot use (an encoding it does not read): counted, not fatal.
+  auto bad_camera = nh.advertise<ros1::Image>(topics.camera_topic, 10);
+  ros::AsyncSpinner spinner(1);
+  spinner.start();
+
+  const auto tick_log = dir / "ticks.csv";
+  Child node({testing::cli_path().string(), "node", "--model", model.string(), "--config", (dir / "node.yaml").string(),
+              "--tick-log", tick_log.string()},
+             dir / "node.log");
+  const bool ready = wait_until(30, [&] {
+    return subscribes("/" + topics.node_name, topics.imu_topic) && subscribes("/" + topics.node_name, topics.joint_states_topic) &&
+           subscribes("/" + topics.node_name, topics.camera_topic) && gait_sub.getNumPublishers() > 0 &&
+           health_sub.getNumPublishers() > 0 && diagnostics_sub.getNumPublishers() > 0 && bad_camera.getNumSubscribers() > 0;
+  });
+  ASSERT_TRUE(ready) << "the node did not come up:\n" << node.log();
+
+  const double cpu_before = node.cpu_seconds();
+  const auto wall_before = Clock::now();
+  Child play({which("rosbag").string(), "play", "--clock", "--hz=200", "-d", "1", "-q", bag.string()}, dir / "play.log");
+  for (int k = 0; k < 3; ++k) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    ros1::Image bad;
+    bad.header.stamp = ros::Time(kT0 + 1 + k);
+    bad.encoding = ros1::to_ros("yuv422");
+    bad.width = 96;
+    bad.height = 80;
+    bad.step = 192;
+    bad.data.assign(192 * 80, 7);
+    bad_camera.publish(bad);
+  }
+  const auto played = play.wait_for(kSeconds + 25);
+  ASSERT_TRUE(played.has_value()) << "rosbag play did not finish:\n" << play.log();
+  ASSERT_EQ(*played, 0) << play.log();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the last messages in flight
+  const double cpu_s = node.cpu_seconds() - cpu_before;
+  const double wall_s = std::chrono::duration<double>(Clock::now() - wall_before).count();
+  const auto stopped = node.stop(SIGINT, 10.0);
+  ASSERT_TRUE(stopped.has_value()) << "the node ignored SIGINT:\n" << node.log();
+  EXPECT_EQ(*stopped, 0) << node.log();
+  spinner.stop();
+  ASSERT_TRUE(fs::exists(tick_log)) << "no tick log (renamed at a clean stop):\n" << node.log();
+
+  std::lock_guard<std::mutex> lock(mutex);
+  const auto rows = read_tick_log(tick_log);
+  ASSERT_GT(rows.size(), 100u) << node.log();
+
+  // (a) The rate, on ROS time: ticks are a ros::Timer on the bag's /clock.
+  ASSERT_EQ(gaits.size(), rows.size()) << "every tick's gait reaches a subscriber";
+  const double span = gaits.back().first - gaits.front().first;
+  const double rate = static_cast<double>(gaits.size() - 1) / span;
+  double max_interval = 0;
+  for (size_t i = 1; i < gaits.size(); ++i) max_interval = std::max(max_interval, gaits[i].first - gaits[i - 1].first);
+  std::cout << "[ node     ] " << gaits.size() << " gait messages over " << span << " s of ROS time: " << rate
+            << " Hz (configured " << kRateHz << " Hz), longest interval " << max_interval << " s\n";
+  EXPECT_NEAR(rate, kRateHz, 0.03 * kRateHz);
+  EXPECT_LT(max_interval, 4.0 / kRateHz);
+  EXPECT_GT(span, kSeconds - 1.5);
+
+  // (b) Finite, inside the dynamic window's bounds and rate limits; the topic carries the log's values.
+  const auto bundle_config = with_runtime_overrides(train::load_model_bundle(model).config, dir / "node.yaml");
+  const auto& w = bundle_config.window;
+  for (size_t i = 0; i < gaits.size(); ++i) {
+    const auto& g = gaits[i].second;
+    ASSERT_TRUE(std::isfinite(g.step_height) && std::isfinite(g.hip_splay)) << i;
+    EXPECT_GE(g.step_height, w.step_height_min - 1e-12);
+    EXPECT_LE(g.step_height, w.step_height_max + 1e-12);
+    EXPECT_GE(g.hip_splay, w.hip_splay_min - 1e-12);
+    EXPECT_LE(g.hip_splay, w.hip_splay_max + 1e-12);
+    if (i > 0) {
+      EXPECT_LE(std::abs(g.step_height - gaits[i - 1].second.step_height), w.max_step_height_change + 1e-12);
+      EXPECT_LE(std::abs(g.hip_splay - gaits[i - 1].second.hip_splay), w.max_hip_splay_change + 1e-12);
+    }
+    EXPECT_EQ(gaits[i].first, rows[i].stamp);
+    EXPECT_EQ(g.step_height, rows[i].step_height);
+    EXPECT_EQ(g.hip_splay, rows[i].hip_splay);
+  }
+
+  // (c) Each tick replayed offline on exactly the inputs the node had.
+  std::vector<data::ImuSample> imu;
+  std::vector<data::JointStateSample> joints;
+  std::vector<data::CameraFrame> frames;
+  data::Ros1BagReader reader(bag);
+  reader.read(data::TopicNames{}, {.on_camera = [&](data::CameraFrame&& f) { frames.push_back(std::move(f)); },
+                                  .on_imu = [&](const data::ImuSample& s) { imu.push_back(s); },
+                                  .on_joints = [&](const data::JointStateSample& s) { joints.push_back(s); },
+                                  .on_gait = nullptr});
+  std::vector<double> imu_stamps, joint_stamps;
+  for (const auto& s : imu) imu_stamps.push_back(s.stamp);
+  for (const auto& s : joints) joint_stamps.push_back(s.stamp);
+  const auto imu_first = first_received(rows, imu_stamps, [](const TickRow& r) { return std::pair{r.imu_messages, r.imu_last}; });
+  const auto joints_first =
+      first_received(rows, joint_stamps, [](const TickRow& r) { return std::pair{r.joint_messages, r.joints_last}; });
+  ASSERT_TRUE(imu_first && joints_first) << "the node lost IMU or joint messages mid-stream";
+
+  auto offline_bundle = train::load_model_bundle(model);
+  offline_bundle.config.runtime = bundle_config.runtime;
+  const int threads = torch::get_num_threads();
+  torch::set_num_threads(bundle_config.runtime.threads);  // the node's: the same reduction order
+  runtime::Engine offline(std::move(offline_bundle), {.vision_thread = false});
+  size_t imu_fed = 0, joints_fed = 0, nominal = 0, matched = 0;
+  double last_frame = std::nan(""), max_diff = 0;
+  for (const auto& r : rows) {
+    for (; imu_fed < r.imu_messages; ++imu_fed) offline.on_imu(imu[*imu_first + imu_fed]);
+    for (; joints_fed < r.joint_messages; ++joints_fed) offline.on_joints(joints[*joints_first + joints_fed]);
+    if (std::isfinite(r.image_age_s)) {
+      const double frame_stamp = r.stamp - r.image_age_s;
+      const auto f = std::min_element(frames.begin(), frames.end(), [&](const auto& a, const auto& b) {
+        return std::abs(a.stamp - frame_stamp) < std::abs(b.stamp - frame_stamp);
+      });
+      ASSERT_LT(std::abs(f->stamp - frame_stamp), 1e-6) << "tick " << r.stamp << ": no bag frame at " << frame_stamp;
+      if (f->stamp != last_frame) {
+        offline.on_camera(*f);
+        ASSERT_TRUE(offline.encode_pending_frame());
+        last_frame = f->stamp;
+      }
+    }
+    const auto out = offline.tick(r.stamp);
+    double diff = std::max(std::abs(out.gait.step_height - r.step_height), std::abs(out.gait.hip_splay - r.hip_splay));
+    if (out.health == runtime::Health::kNominal) {
+      ++nominal;
+      diff = std::max({diff, std::abs(out.proposal.step_height - r.proposal_step_height),
+                       std::abs(out.proposal.hip_splay - r.proposal_hip_splay)});
+    }
+    EXPECT_EQ(runtime::health_name(out.health), r.health) << "tick " << r.stamp;
+    EXPECT_LE(diff, 1e-6) << "tick " << r.stamp;
+    if (runtime::health_name(out.health) == r.health && diff <= 1e-6) ++matched;
+    max_diff = std::max(max_diff, diff);
+  }
+  torch::set_num_threads(threads);
+  std::cout << "[ node     ] offline replay: " << matched << " of " << rows.size() << " ticks match (" << nominal
+            << " nominal), max |difference| " << max_diff << "; first IMU/joint message received: #" << *imu_first
+            << "/#" << *joints_first << "\n";
+  EXPECT_GT(nominal, 60u);  // >= 3 s of nominal ticks: the model really ran online
+
+  // (d) Health every tick, diagnostics at their rate, and the counters they report.
+  ASSERT_EQ(healths.size(), rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) EXPECT_EQ(healths[i], rows[i].health) << i;
+  EXPECT_EQ(healths.front(), "starting");
+  EXPECT_EQ(healths.back(), "nominal");
+  std::cout << "[ node     ] " << diagnostics.size() << " diagnostics messages; node CPU " << cpu_s << " s over "
+            << wall_s << " s wall (" << 100 * cpu_s / wall_s << "% of a core)\n";
+  ASSERT_GE(diagnostics.size(), 15u);  // 4 Hz over ~7 s of ticking
+  const auto& d = diagnostics.back();
+  ASSERT_EQ(d.status.size(), 1u);
+  EXPECT_EQ(d.status[0].level, 0) << ros1::from_ros(d.status[0].message);  // OK: nominal
+  EXPECT_EQ(value_of(d, "health"), "nominal");
+  EXPECT_EQ(value_of(d, "frames_unusable"), "3");
+  EXPECT_EQ(value_of(d, "dropped_non_finite"), "1");
+  EXPECT_GE(std::stoi(value_of(d, "frames_received")), 140);
+  EXPECT_GE(std::stoi(value_of(d, "frames_encoded")), 1);
+  EXPECT_GE(std::stoi(value_of(d, "ticks_nominal")), 60);
+  bool warned_while_starting = false;
+  for (const auto& a : diagnostics) {
+    warned_while_starting |= value_of(a, "health") == "starting" && a.status[0].level == 1;
+  }
+  EXPECT_TRUE(warned_while_starting);
+  ros::shutdown();
+}
+
+TEST(RosNode, RuntimeOverridesReplaceOnlyTheKeysGiven) {
+  const auto dir = testing::make_temp_dir("ros_overrides");
+  auto base = parse_config(kTinyConfig, "node_test");
+  base.ros.imu_topic = "/robot/imu";
+  { std::ofstream(dir / "ok.yaml") << "runtime: {control_rate_hz: 30}\nros: {gait_topic: /gait}\n"; }
+  const auto merged = with_runtime_overrides(base, dir / "ok.yaml");
+  EXPECT_EQ(merged.runtime.control_rate_hz, 30);
+  EXPECT_EQ(merged.runtime.safe_step_height, 0.12);  // the bundle's, not the default
+  EXPECT_EQ(merged.runtime.fallback_time_constant_s, 0.5);
+  EXPECT_EQ(merged.ros.gait_topic, "/gait");
+  EXPECT_EQ(merged.ros.imu_topic, "/robot/imu");
+  EXPECT_EQ(merged.vision.embed_dim, 32);  // the architecture stays the bundle's
+
+  { std::ofstream(dir / "arch.yaml") << "runtime: {control_rate_hz: 30}\nvision: {depth: 4}\n"; }
+  try {
+    with_runtime_overrides(base, dir / "arch.yaml");
+    FAIL() << "a vision: section was accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("arch.yaml"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("'vision'"), std::string::npos) << e.what();
+  }
+  { std::ofstream(dir / "typo.yaml") << "runtime: {control_rate: 30}\n"; }
+  EXPECT_THROW(with_runtime_overrides(base, dir / "typo.yaml"), ConfigError);
+}
+
+TEST(RosNode, CliSaysToStartRoscoreWhenNoMasterAnswers) {
+  const auto dir = testing::make_temp_dir("ros_no_master");
+  const auto model = make_bundle(dir);
+  const std::string env = "ROS_HOME=" + (dir / "h").string() + " ROS_LOG_DIR=" + (dir / "l").string() +
+                          " ROS_IP=127.0.0.1 ROS_MASTER_URI=http://127.0.0.1:" + std::to_string(free_port()) + " ";
+  const auto r = testing::run_command("timeout 60 env " + env + testing::cli_path().string() + " node --model " + model.string());
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("roscore"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("ROS_MASTER_URI"), std::string::npos) << r.output;
+
+  const auto missing = testing::run_command("timeout 60 env " + env + testing::cli_path().string() + " node --model " +
+                                            (dir / "no_such_model").string());
+  EXPECT_EQ(missing.exit_code, 1) << missing.output;
+  EXPECT_NE(missing.output.find("no_such_model"), std::string::npos) << missing.output;
+}
+
+}  // namespace
+}  // namespace crossgait::rosnode
