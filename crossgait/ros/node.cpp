@@ -135,7 +135,8 @@ struct RosNode::Impl {
     const std::string& type = msg->getDataType();
     try {
       data::CameraFrame frame;
-      if (type == "sensor_msgs/Image") {
+      const bool raw = type == "sensor_msgs/Image";
+      if (raw) {
         frame = ros1::from_ros(*msg->instantiate<ros1::Image>());
       } else if (type == "sensor_msgs/CompressedImage") {
         frame = ros1::from_ros(*msg->instantiate<ros1::CompressedImage>());
@@ -144,6 +145,8 @@ struct RosNode::Impl {
                                     "; the camera topic must carry sensor_msgs/Image or sensor_msgs/CompressedImage");
       }
       engine->on_camera(frame);
+      std::lock_guard<std::mutex> lock(counters_mutex);
+      ++(raw ? counters.raw_images : counters.compressed_images);
     } catch (const std::exception& e) {  // conversion, ShapeShifter and deserialisation errors
       uint64_t unusable;
       {
@@ -235,6 +238,8 @@ struct RosNode::Impl {
         {"frames_frozen", std::to_string(stats.frames_frozen)},
         {"frames_rejected", std::to_string(stats.frames_rejected)},
         {"frames_unusable", std::to_string(c.frames_unusable)},
+        {"camera_raw_images", std::to_string(c.raw_images)},
+        {"camera_compressed_images", std::to_string(c.compressed_images)},
         {"image_age_s", ticked ? number(last.image_age_s) : "inf"},
         {"imu_accepted", std::to_string(p.imu_accepted)},
         {"joints_accepted", std::to_string(p.joints_accepted)},

@@ -46,6 +46,7 @@ struct NodeOptions {
 // What the node counted itself, beside the engine's EngineStats.
 struct NodeCounters {
   uint64_t camera_messages = 0;
+  uint64_t raw_images = 0, compressed_images = 0;  // converted and handed to the engine
   uint64_t frames_unusable = 0;   // camera messages that could not be converted to RGB
   uint64_t imu_messages = 0, joint_messages = 0;
   uint64_t joints_malformed = 0;  // effort count differs from the name count: dropped

@@ -16,6 +16,7 @@
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <opencv2/imgproc.hpp>
 #include <ros/ros.h>
 #include <signal.h>
 #include <std_msgs/String.h>
@@ -107,13 +108,14 @@ cv::Mat picture(int k) {
   return rgb;
 }
 
-// IMU 200 Hz, joints 100 Hz, camera 20 Hz over [kT0, kT0 + kSeconds).
-fs::path write_bag(const fs::path& file) {
+// IMU 200 Hz, joints 100 Hz, camera 20 Hz (rgb8 Image, or PNG CompressedImage) over
+// [kT0, kT0 + seconds).
+fs::path write_bag(const fs::path& file, double seconds, const std::string& camera_topic, bool compressed) {
   data::Ros1BagWriter bag(file);
   const data::TopicNames topics;
-  for (int i = 0; i < static_cast<int>(kSeconds * 200); ++i) {
+  for (int i = 0; i < static_cast<int>(seconds * 200); ++i) {
     const double t = kT0 + i / 200.0, u = i / 200.0;
-    if (i % 10 == 0) bag.write_camera(topics.camera, {t, picture(i / 10)});
+    if (i % 10 == 0) bag.write_camera(camera_topic, {t, picture(i / 10)}, compressed);
     data::ImuSample imu{t, {0.3 * std::sin(5 * u), 0.1 * u, 9.81 + std::sin(11 * u)}, {0.2 * std::cos(3 * u), 0.0, 0.05}};
     if (std::abs(t - kNaNImuAt) < 1e-9) imu.angular_velocity[1] = std::nan("");
     bag.write_imu(topics.imu, imu);
@@ -307,7 +309,7 @@ std::optional<size_t> first_received(const std::vector<TickRow>& rows, const std
 TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   const auto dir = testing::make_temp_dir("ros_node");
   const auto model = make_bundle(dir);
-  const auto bag = write_bag(dir / "drive.bag");
+  const auto bag = write_bag(dir / "drive.bag", kSeconds, RosConfig{}.camera_topic, false);
   { std::ofstream(dir / "node.yaml") << kOverrides; }
 
   // The ROS environment of this process and its children: loopback only, logs in the temp dir.
@@ -351,7 +353,8 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
             std::lock_guard<std::mutex> lock(mutex);
             diagnostics.push_back(*m);
           }));
-  // Camera messages the node cannot use (an encoding it does not read): counted, not fatal.
+  // More camera messages: three in an encoding the node does not read (counted, not fatal) and
+  // one good bgr8 frame.
   auto bad_camera = nh.advertise<ros1::Image>(topics.camera_topic, 10);
   ros::AsyncSpinner spinner(1);
   spinner.start();
@@ -381,6 +384,25 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
     bad.data.assign(192 * 80, 7);
     bad_camera.publish(bad);
   }
+  // Good bgr8 frames in the nominal phase, stamped now (this process is on the bag's clock too):
+  // they compete with the bag's frames like any frame, and the replay below includes them.
+  std::vector<data::CameraFrame> raw_frames;
+  for (int k = 0; k < 5 && wait_until(kSeconds + 10, [&] { return ros::Time::now().toSec() > kT0 + 4.5 + 0.4 * k; }); ++k) {
+    data::CameraFrame frame{ros::Time::now().toSec() - 0.0012, picture(500 + k)};
+    ros1::Image good;
+    good.header.stamp = ros::Time(frame.stamp);
+    frame.stamp = ros1::to_seconds(good.header.stamp);  // as the node will read it
+    cv::Mat bgr;
+    cv::cvtColor(frame.rgb, bgr, cv::COLOR_RGB2BGR);
+    good.encoding = ros1::to_ros("bgr8");
+    good.width = bgr.cols;
+    good.height = bgr.rows;
+    good.step = bgr.cols * 3;
+    good.data.assign(bgr.data, bgr.data + bgr.total() * 3);
+    bad_camera.publish(good);
+    raw_frames.push_back(std::move(frame));
+  }
+  ASSERT_EQ(raw_frames.size(), 5u) << "the bag's clock did not reach " << kT0 + 6.1 << " s:\n" << play.log();
   const auto played = play.wait_for(kSeconds + 25);
   ASSERT_TRUE(played.has_value()) << "rosbag play did not finish:\n" << play.log();
   ASSERT_EQ(*played, 0) << play.log();
@@ -390,8 +412,52 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   const auto stopped = node.stop(SIGINT, 10.0);
   ASSERT_TRUE(stopped.has_value()) << "the node ignored SIGINT:\n" << node.log();
   EXPECT_EQ(*stopped, 0) << node.log();
-  spinner.stop();
   ASSERT_TRUE(fs::exists(tick_log)) << "no tick log (renamed at a clean stop):\n" << node.log();
+
+  // The CompressedImage path: a second node on image_transport's compressed topic, a short bag.
+  std::vector<std::pair<double, gait::GaitParameters>> main_gaits;
+  std::vector<std::string> main_healths;
+  std::vector<DiagnosticArray> main_diagnostics, compressed_diagnostics;
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    main_gaits.swap(gaits);
+    main_healths.swap(healths);
+    main_diagnostics.swap(diagnostics);
+  }
+  {
+    const std::string topic = topics.camera_topic + "/compressed";
+    {
+      std::ofstream(dir / "compressed.yaml") << "runtime: {control_rate_hz: 30}\nros: {diagnostics_rate_hz: 4, camera_topic: "
+                                             << topic << "}\n";
+    }
+    const auto short_bag = write_bag(dir / "compressed.bag", 1.5, topic, true);
+    Child second({testing::cli_path().string(), "node", "--model", model.string(), "--config",
+                  (dir / "compressed.yaml").string()},
+                 dir / "node_compressed.log");
+    ASSERT_TRUE(wait_until(30, [&] {
+      return subscribes("/" + topics.node_name, topic) && subscribes("/" + topics.node_name, topics.imu_topic) &&
+             diagnostics_sub.getNumPublishers() > 0 && gait_sub.getNumPublishers() > 0;
+    })) << second.log();
+    Child replay({which("rosbag").string(), "play", "--clock", "--hz=200", "-d", "1", "-q", short_bag.string()},
+                 dir / "play_compressed.log");
+    ASSERT_TRUE(replay.wait_for(25).has_value()) << replay.log();
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    EXPECT_EQ(second.stop(SIGINT, 10.0), std::optional<int>(0)) << second.log();
+    std::lock_guard<std::mutex> lock(mutex);
+    compressed_diagnostics.swap(diagnostics);
+    EXPECT_GT(gaits.size(), 30u);
+    std::cout << "[ node     ] CompressedImage run: " << gaits.size() << " ticks, "
+              << (compressed_diagnostics.empty() ? "(no diagnostics)" : value_of(compressed_diagnostics.back(), "camera_compressed_images"))
+              << " PNG frames converted\n";
+    gaits.swap(main_gaits);
+    healths.swap(main_healths);
+    diagnostics.swap(main_diagnostics);
+  }
+  spinner.stop();
+  ASSERT_FALSE(compressed_diagnostics.empty());
+  EXPECT_GE(std::stoi(value_of(compressed_diagnostics.back(), "camera_compressed_images")), 20);
+  EXPECT_EQ(value_of(compressed_diagnostics.back(), "frames_unusable"), "0");
+  EXPECT_EQ(value_of(compressed_diagnostics.back(), "camera_raw_images"), "0");
 
   std::lock_guard<std::mutex> lock(mutex);
   const auto rows = read_tick_log(tick_log);
@@ -437,6 +503,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
                                   .on_imu = [&](const data::ImuSample& s) { imu.push_back(s); },
                                   .on_joints = [&](const data::JointStateSample& s) { joints.push_back(s); },
                                   .on_gait = nullptr});
+  frames.insert(frames.end(), raw_frames.begin(), raw_frames.end());
   std::vector<double> imu_stamps, joint_stamps;
   for (const auto& s : imu) imu_stamps.push_back(s.stamp);
   for (const auto& s : joints) joint_stamps.push_back(s.stamp);
@@ -450,7 +517,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   const int threads = torch::get_num_threads();
   torch::set_num_threads(bundle_config.runtime.threads);  // the node's: the same reduction order
   runtime::Engine offline(std::move(offline_bundle), {.vision_thread = false});
-  size_t imu_fed = 0, joints_fed = 0, nominal = 0, matched = 0;
+  size_t imu_fed = 0, joints_fed = 0, nominal = 0, matched = 0, on_raw_frame = 0;
   double last_frame = std::nan(""), max_diff = 0;
   for (const auto& r : rows) {
     for (; imu_fed < r.imu_messages; ++imu_fed) offline.on_imu(imu[*imu_first + imu_fed]);
@@ -461,6 +528,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
         return std::abs(a.stamp - frame_stamp) < std::abs(b.stamp - frame_stamp);
       });
       ASSERT_LT(std::abs(f->stamp - frame_stamp), 1e-6) << "tick " << r.stamp << ": no bag frame at " << frame_stamp;
+      on_raw_frame += f - frames.begin() >= static_cast<std::ptrdiff_t>(frames.size() - raw_frames.size());
       if (f->stamp != last_frame) {
         offline.on_camera(*f);
         ASSERT_TRUE(offline.encode_pending_frame());
@@ -482,7 +550,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   torch::set_num_threads(threads);
   std::cout << "[ node     ] offline replay: " << matched << " of " << rows.size() << " ticks match (" << nominal
             << " nominal), max |difference| " << max_diff << "; first IMU/joint message received: #" << *imu_first
-            << "/#" << *joints_first << "\n";
+            << "/#" << *joints_first << "; " << on_raw_frame << " ticks on the test's bgr8 frames\n";
   EXPECT_GT(nominal, 60u);  // >= 3 s of nominal ticks: the model really ran online
 
   // (d) Health every tick, diagnostics at their rate, and the counters they report.
@@ -498,8 +566,11 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   EXPECT_EQ(d.status[0].level, 0) << ros1::from_ros(d.status[0].message);  // OK: nominal
   EXPECT_EQ(value_of(d, "health"), "nominal");
   EXPECT_EQ(value_of(d, "frames_unusable"), "3");
+  EXPECT_GE(std::stoi(value_of(d, "camera_raw_images")), 140);  // the bag's and the test's bgr8 one
+  EXPECT_EQ(value_of(d, "camera_compressed_images"), "0");
   EXPECT_EQ(value_of(d, "dropped_non_finite"), "1");
-  EXPECT_GE(std::stoi(value_of(d, "frames_received")), 140);
+  EXPECT_EQ(std::stoi(value_of(d, "frames_received")), std::stoi(value_of(d, "camera_raw_images")) +
+                                                          std::stoi(value_of(d, "camera_compressed_images")));
   EXPECT_GE(std::stoi(value_of(d, "frames_encoded")), 1);
   EXPECT_GE(std::stoi(value_of(d, "ticks_nominal")), 60);
   bool warned_while_starting = false;
