@@ -119,6 +119,7 @@ struct RosNode::Impl {
   double imu_last = std::numeric_limits<double>::quiet_NaN();
   double joints_last = std::numeric_limits<double>::quiet_NaN();
   runtime::TickOutput last;
+  ros::Time last_now;
   bool ticked = false;
 
   mutable std::mutex counters_mutex;  // the camera thread counts too
@@ -187,6 +188,10 @@ struct RosNode::Impl {
   void on_tick(const ros::TimerEvent& /*event*/) {
     const ros::Time now = ros::Time::now();
     if (now.isZero()) return;  // simulated time before the first /clock message
+    // The timer can fire twice on one /clock value (at the first one, after a jump): one output
+    // per instant. Time going backwards (a bag replayed again) does tick: the engine restarts.
+    if (ticked && now == last_now) return;
+    last_now = now;
     last = engine->tick(now.toSec());
     ticked = true;
 

@@ -468,11 +468,16 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   const double span = gaits.back().first - gaits.front().first;
   const double rate = static_cast<double>(gaits.size() - 1) / span;
   double max_interval = 0;
-  for (size_t i = 1; i < gaits.size(); ++i) max_interval = std::max(max_interval, gaits[i].first - gaits[i - 1].first);
+  double min_interval = 1;
+  for (size_t i = 1; i < gaits.size(); ++i) {
+    max_interval = std::max(max_interval, gaits[i].first - gaits[i - 1].first);
+    min_interval = std::min(min_interval, gaits[i].first - gaits[i - 1].first);
+  }
   std::cout << "[ node     ] " << gaits.size() << " gait messages over " << span << " s of ROS time: " << rate
-            << " Hz (configured " << kRateHz << " Hz), longest interval " << max_interval << " s\n";
+            << " Hz (configured " << kRateHz << " Hz), intervals " << min_interval << " to " << max_interval << " s\n";
   EXPECT_NEAR(rate, kRateHz, 0.03 * kRateHz);
   EXPECT_LT(max_interval, 4.0 / kRateHz);
+  EXPECT_GT(min_interval, 0);  // one output per instant
   EXPECT_GT(span, kSeconds - 1.5);
 
   // (b) Finite, inside the dynamic window's bounds and rate limits; the topic carries the log's values.
