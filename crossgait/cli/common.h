@@ -31,5 +31,6 @@ void add_sim_commands(CLI::App& app);
 void add_eval_commands(CLI::App& app);  // eval embeddings (Table I), ...
 // `eval scenarios` (Table II) inside the `eval` group.
 void add_eval_scenarios_command(CLI::App& eval);
+void add_node_command(CLI::App& app);
 
 }  // namespace crossgait::cli
