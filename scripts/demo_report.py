@@ -114,7 +114,20 @@ def main():
             md.append(f"| {step} | {sec} |")
         md.append("")
     if os.path.exists(os.path.join(d, "dataset_info.txt")):
-        md += ["## Dataset\n", "```", read(os.path.join(d, "dataset_info.txt")).rstrip(), "```\n"]
+        # The summary and the labels; the per-recording list is in dataset_info.txt.
+        lines = read(os.path.join(d, "dataset_info.txt")).rstrip().split("\n")
+        keep, skipping = [], False
+        for line in lines:
+            if line.strip() == "recordings:":
+                skipping = True
+                keep.append(f"  recordings: {sum(1 for l in lines if '.bag' in l or '.mcap' in l)} "
+                            "(listed in dataset_info.txt)")
+                continue
+            if skipping and line.startswith("    "):
+                continue
+            skipping = False
+            keep.append(line)
+        md += ["## Dataset\n", "```", "\n".join(keep), "```\n"]
     md.append("## Gait labels (the paper's Fig. 3)\n")
     labels = os.path.join(d, "labels")
     if os.path.isdir(labels):
@@ -128,7 +141,7 @@ def main():
     emb = os.path.join(run, "eval", "embeddings")
     md.append("## Table I: representation quality\n")
     if os.path.exists(os.path.join(emb, "table.md")):
-        md.append(read(os.path.join(emb, "table.md")))
+        md.append(read(os.path.join(emb, "table.md")).split("\n", 1)[1].replace("\n## ", "\n### "))
         for f in sorted(os.listdir(emb)):
             if f.startswith("confusion") and f.endswith(".png"):
                 image(md, os.path.join(emb, f), d, f[:-4])
@@ -158,10 +171,16 @@ def main():
 
     md.append("## Does the paper's ordering hold on this data?\n")
     md.append("Computed from the result files above, never tuned to them.\n")
+    verdicts = []
     if os.path.exists(os.path.join(emb, "results.csv")):
-        md += table_i_ordering(os.path.join(emb, "results.csv"))
+        verdicts += table_i_ordering(os.path.join(emb, "results.csv"))
     if os.path.exists(os.path.join(sc, "results.csv")):
-        md += table_ii_ordering(os.path.join(sc, "results.csv"))
+        verdicts += table_ii_ordering(os.path.join(sc, "results.csv"))
+    held = sum("holds" in v and "does NOT hold" not in v for v in verdicts)
+    md.append(f"**{held} of {len(verdicts)} comparisons hold.** The demo's model is trained for minutes "
+              "on a few simulated terrains; the paper's orderings are not expected to hold at this size, "
+              "and where they do not this says by how much.\n")
+    md += verdicts
     md.append("")
     out = os.path.join(d, "report.md")
     tmp = out + ".tmp"
