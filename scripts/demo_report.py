@@ -155,6 +155,8 @@ def main():
         for f in sorted(os.listdir(sc)):
             if f.startswith("gaits_scenario") and f.endswith(".png"):
                 image(md, os.path.join(sc, f), d, f"gaits along {f[6:-4]} (Fig. 1, bottom)")
+                over_time = os.path.join(sc, "gait_over_time_" + f[6:])
+                image(md, over_time, d, f"CROSS-GAiT's gait over time in {f[6:-4]}")
         traj = os.path.join(sc, "trajectories")
         if os.path.isdir(traj):
             md.append("Trajectories (first seed): " + ", ".join(

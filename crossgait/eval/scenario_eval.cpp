@@ -254,8 +254,9 @@ cv::Scalar terrain_colour(const std::string& name) {
 }
 
 // One panel of the gaits plot with the course's terrains as a band along the bottom.
-cv::Mat gait_panel(const sim::Scenario& scenario, const std::map<std::string, std::vector<sim::TracePoint>>& traces,
-                   bool step_height) {
+using Traces = std::vector<std::pair<std::string, std::vector<sim::TracePoint>>>;  // in the table's order
+
+cv::Mat gait_panel(const sim::Scenario& scenario, const Traces& traces, bool step_height) {
   util::LinePlot plot;
   plot.title = "scenario " + std::to_string(scenario.id) + " (" + scenario.description + "): " +
                (step_height ? "step height" : "hip splay") + " along the course, first seed";
@@ -293,6 +294,48 @@ cv::Mat gait_panel(const sim::Scenario& scenario, const std::map<std::string, st
   const int xg = static_cast<int>(axes.to_pixel(scenario.goal_x, 0).x);
   cv::line(img, {xg, axes.area.y}, {xg, y0}, {0, 0, 0}, 1, cv::LINE_AA);
   cv::putText(img, "goal", {xg + 3, y0 - 6}, cv::FONT_HERSHEY_SIMPLEX, 0.4, {0, 0, 0}, 1, cv::LINE_AA);
+  return img;
+}
+
+// One method's gait over time with the terrain under the torso as a band (the paper's Fig. 1,
+// bottom, for one run).
+cv::Mat time_panel(const sim::Scenario& scenario, const std::string& method, const std::vector<sim::TracePoint>& trace) {
+  util::LinePlot plot;
+  plot.title = "scenario " + std::to_string(scenario.id) + ": " + label_of(method) + " over time, first seed";
+  plot.x_label = "time (s); band: terrain under the torso";
+  plot.y_label = "m";
+  util::Series step, splay;
+  step.label = "step height";
+  splay.label = "hip splay";
+  step.thickness = splay.thickness = 2;
+  for (const auto& p : trace) {
+    step.x.push_back(p.time);
+    step.y.push_back(p.gait.step_height);
+    splay.x.push_back(p.time);
+    splay.y.push_back(p.gait.hip_splay);
+  }
+  util::Series frame;
+  frame.line = false;
+  frame.x = {0.0, trace.empty() ? 1.0 : trace.back().time};
+  frame.y = {0.0, 0.32};
+  frame.colour = cv::Scalar(255, 255, 255);
+  plot.series = {step, splay, frame};
+  const int w = 1000, h = 380;
+  cv::Mat img = util::render_line_plot(plot, w, h);
+  const auto axes = util::layout_axes(plot, w, h);
+  const int y1 = axes.area.y + axes.area.height, y0 = y1 - 16;
+  for (size_t i = 0; i < trace.size();) {
+    size_t j = i;
+    while (j + 1 < trace.size() && trace[j + 1].terrain == trace[i].terrain) ++j;
+    const double t_end = j + 1 < trace.size() ? trace[j + 1].time : trace[j].time;
+    const int xa = static_cast<int>(axes.to_pixel(trace[i].time, 0).x);
+    const int xb = static_cast<int>(axes.to_pixel(t_end, 0).x);
+    cv::rectangle(img, cv::Point(xa, y0), cv::Point(std::max(xb, xa + 1), y1), terrain_colour(trace[i].terrain), cv::FILLED);
+    if (xb - xa > 40) {
+      cv::putText(img, trace[i].terrain, {xa + 3, y1 - 4}, cv::FONT_HERSHEY_SIMPLEX, 0.38, {255, 255, 255}, 1, cv::LINE_AA);
+    }
+    i = j + 1;
+  }
   return img;
 }
 
@@ -472,7 +515,7 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
   result.files.push_back(o.out / "table.md");
 
   for (const auto* s : scenarios) {
-    std::map<std::string, std::vector<sim::TracePoint>> traces;
+    Traces traces;
     for (const auto& method : methods) {
       sim::RunMetrics m;
       m.trace = read_trace(trace_path(o.out, s->id, method, 0));
@@ -488,12 +531,24 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
       const auto png = o.out / "trajectories" / ("scenario" + std::to_string(s->id) + "_" + method + ".png");
       sim::plot_trajectory(*s, m, png);
       result.files.push_back(png);
-      traces[method] = std::move(m.trace);
+      traces.emplace_back(method, std::move(m.trace));
     }
     if (traces.empty()) continue;
     const auto png = o.out / ("gaits_scenario" + std::to_string(s->id) + ".png");
     util::write_png_atomic(util::render_grid({gait_panel(*s, traces, true), gait_panel(*s, traces, false)}, 1), png);
     result.files.push_back(png);
+    // Over time for CROSS-GAiT (else the first learned method, else the oracle).
+    const Traces::value_type* chosen = nullptr;
+    for (const auto* key : {"cross_gait", "no_proprio", "no_vision", "oracle"}) {
+      for (const auto& t : traces) {
+        if (!chosen && t.first == key) chosen = &t;
+      }
+    }
+    if (chosen) {
+      const auto time_png = o.out / ("gait_over_time_scenario" + std::to_string(s->id) + ".png");
+      util::write_png_atomic(time_panel(*s, chosen->first, chosen->second), time_png);
+      result.files.push_back(time_png);
+    }
   }
   result.unseen_markdown = unseen_markdown(result.trials, o.out, labels, methods);
   write_atomic(o.out / "unseen.md", "# Unseen terrains\n\n" + result.unseen_markdown);

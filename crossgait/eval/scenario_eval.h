@@ -12,6 +12,7 @@
 //   table.md          Table II (mean ± std over the successful trials; success rate over all)
 //   gaits_scenario<N>.png        step height and hip splay along the course per method, with the
 //                                terrain underneath (the paper's Fig. 1, bottom)
+//   gait_over_time_scenario<N>.png  CROSS-GAiT's gait over time, terrain under the torso
 //   trajectories/scenario<N>_<method>.png   top-down paths (first seed)
 //   unseen.md         the learned models' gaits on terrains the training never saw
 //   videos/           optional: the first CROSS-GAiT trial of each scenario

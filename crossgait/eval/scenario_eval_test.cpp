@@ -177,6 +177,7 @@ TEST(EvaluateScenarios, WritesTheTableTracesAndPlotsAndContinuesWhereItStopped) 
   cv::meanStdDev(gaits, mean, sd);
   EXPECT_GT(sd[0], 10) << "the plot is blank";
   EXPECT_TRUE(std::filesystem::exists(o.out / "trajectories" / "scenario2_cross_gait.png"));
+  EXPECT_TRUE(std::filesystem::exists(o.out / "gait_over_time_scenario2.png"));
   EXPECT_TRUE(std::filesystem::exists(o.out / "traces" / "scenario2_cross_gait_seed1.csv"));
   // The learned model's gaits are reported per terrain, concrete (hard) was seen in training.
   EXPECT_NE(r.unseen_markdown.find("| CROSS-GAiT | hard | yes |"), std::string::npos) << r.unseen_markdown;
