@@ -35,7 +35,7 @@ $cli info
 
 case "$size" in
   full)  terrains=(hard grass vegetation sand pebbles); seconds=6; epochs_mae=3; epochs_fusion=15
-         epochs_regressor=40; seeds=3; scenarios=1,2,3,4; trials=3 ;;
+         epochs_regressor=40; seeds=3; scenarios=1,2,3,4; trials=2 ;;
   quick) terrains=(hard vegetation sand pebbles); seconds=5; epochs_mae=1; epochs_fusion=5
          epochs_regressor=20; seeds=2; scenarios=1,2,3,4; trials=1 ;;
   ci)    terrains=(hard vegetation sand); seconds=5; epochs_mae=1; epochs_fusion=5
