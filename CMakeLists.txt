@@ -57,6 +57,7 @@ foreach(preset IN LISTS CROSSGAIT_PRESETS)
 endforeach()
 configure_file(cmake/presets_data.cpp.in "${PRESET_SOURCE}" @ONLY)
 configure_file(cmake/version.h.in "${CMAKE_BINARY_DIR}/generated/crossgait/version.h" @ONLY)
+configure_file(cmake/source_dir.h.in "${CMAKE_BINARY_DIR}/generated/crossgait/source_dir.h" @ONLY)
 
 add_library(crossgait
   crossgait/config/config.cpp
@@ -97,6 +98,9 @@ add_library(crossgait
   crossgait/runtime/proprioception_buffer.cpp
   crossgait/runtime/engine.cpp
   crossgait/runtime/sim_client.cpp
+  crossgait/runtime/vision_inference.cpp
+  crossgait/runtime/caching_allocator.cpp
+  crossgait/runtime/runtime_bench.cpp
 )
 add_library(crossgait::crossgait ALIAS crossgait)
 target_include_directories(crossgait PUBLIC
@@ -117,7 +121,7 @@ set_source_files_properties(
   crossgait/data/synchroniser.cpp crossgait/data/dataset.cpp crossgait/data/importer.cpp
   crossgait/util/npy.cpp crossgait/train/metrics_log.cpp
   crossgait/train/training_plot.cpp crossgait/util/line_plot.cpp
-  crossgait/runtime/proprioception_buffer.cpp
+  crossgait/runtime/proprioception_buffer.cpp crossgait/runtime/caching_allocator.cpp
   PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 # The MuJoCo simulator (crossgait/sim): its own library, so MuJoCo's and EGL's headers and
@@ -146,12 +150,14 @@ add_executable(crossgait_cli
   crossgait/cli/train_command.cpp
   crossgait/cli/plot_command.cpp
   crossgait/cli/sim_command.cpp
+  crossgait/cli/bench_command.cpp
 )
 set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
 target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim CLI11::CLI11)
 target_compile_options(crossgait_cli PRIVATE ${CROSSGAIT_WARNINGS})
 target_precompile_headers(crossgait_cli REUSE_FROM crossgait)
-set_source_files_properties(crossgait/cli/sim_command.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+set_source_files_properties(crossgait/cli/sim_command.cpp crossgait/cli/bench_command.cpp
+  PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 if(CROSSGAIT_BUILD_TESTS)
   enable_testing()
@@ -180,9 +186,13 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/train/trainer_test.cpp
     crossgait/runtime/engine_test.cpp
     crossgait/runtime/sim_client_test.cpp
+    crossgait/runtime/vision_inference_test.cpp
+    # Interposes malloc in the test binary (counts allocations in the engine's tick).
+    crossgait/runtime/malloc_counter.cpp
     crossgait/sim/sim_test.cpp
   )
-  set_source_files_properties(crossgait/sim/sim_test.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+  set_source_files_properties(crossgait/sim/sim_test.cpp crossgait/runtime/malloc_counter.cpp
+    PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
   target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})
   target_compile_definitions(crossgait_tests PRIVATE

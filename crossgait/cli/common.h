@@ -28,5 +28,6 @@ void add_mae_command(CLI::App& app);
 void add_train_commands(CLI::App& app);
 void add_plot_command(CLI::App& app);
 void add_sim_commands(CLI::App& app);
+void add_bench_commands(CLI::App& app);
 
 }  // namespace crossgait::cli

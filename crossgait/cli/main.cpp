@@ -33,6 +33,7 @@ int main(int argc, char** argv) {
   crossgait::cli::add_train_commands(app);
   crossgait::cli::add_plot_command(app);
   crossgait::cli::add_sim_commands(app);
+  crossgait::cli::add_bench_commands(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

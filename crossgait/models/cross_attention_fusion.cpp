@@ -34,6 +34,10 @@ torch::Tensor MultiHeadAttentionImpl::forward(const torch::Tensor& query, const 
   return out_proj_(out.transpose(1, 2).reshape({b, nq, num_heads_ * head_dim_}));
 }
 
+torch::Tensor MultiHeadAttentionImpl::forward_single_token(const torch::Tensor& x) {
+  return out_proj_(v_proj_(x));
+}
+
 AttentionBlockImpl::AttentionBlockImpl(int dim, int kv_dim, const FusionConfig& config) {
   const auto ln = nn::LayerNormOptions({dim}).eps(config.layer_norm_eps);
   attn_ = register_module("attn", MultiHeadAttention(dim, kv_dim, config.num_heads, config.head_dim));
@@ -46,6 +50,12 @@ AttentionBlockImpl::AttentionBlockImpl(int dim, int kv_dim, const FusionConfig& 
 
 torch::Tensor AttentionBlockImpl::forward(const torch::Tensor& x, const KeyValue& kv) {
   auto y = norm1_(x + dropout_(attn_(x, kv)));
+  auto ffn = ffn2_(dropout_(torch::relu(ffn1_(y))));
+  return norm2_(y + dropout_(ffn));
+}
+
+torch::Tensor AttentionBlockImpl::forward_single_token(const torch::Tensor& x) {
+  auto y = norm1_(x + dropout_(attn_->forward_single_token(x)));
   auto ffn = ffn2_(dropout_(torch::relu(ffn1_(y))));
   return norm2_(y + dropout_(ffn));
 }
@@ -67,9 +77,13 @@ KeyValue CrossAttentionFusionImpl::image_kv(const torch::Tensor& z_img) {
 torch::Tensor CrossAttentionFusionImpl::forward_cached(const torch::Tensor& z_ts,
                                                        const KeyValue& image_kv) {
   auto x = cross_->forward(z_ts.unsqueeze(1), image_kv);  // [B, 1, d_m]
+  // Without gradients (inference) the single-token shortcut; training keeps the full attention
+  // so that every projection gets its (zero) gradient as in PyTorch.
+  const bool shortcut = !torch::GradMode::is_enabled();
   for (const auto& module : *self_blocks_) {
     auto* block = module->as<AttentionBlock>();
-    x = block->forward(x, block->attention()->project_kv(x));  // chained self-attention
+    x = shortcut ? block->forward_single_token(x)
+                 : block->forward(x, block->attention()->project_kv(x));  // chained self-attention
   }
   return x.squeeze(1);
 }

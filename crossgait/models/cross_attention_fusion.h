@@ -23,6 +23,9 @@ class MultiHeadAttentionImpl : public torch::nn::Module {
   MultiHeadAttentionImpl(int query_dim, int kv_dim, int num_heads, int head_dim);
   KeyValue project_kv(const torch::Tensor& tokens);  // [B, N, kv_dim]
   torch::Tensor forward(const torch::Tensor& query, const KeyValue& kv);  // [B, Nq, query_dim]
+  // Self-attention of a single token: the softmax over one key is exactly 1, so the output is
+  // out_proj(v_proj(x)) and the query/key projections can be skipped (same result).
+  torch::Tensor forward_single_token(const torch::Tensor& x);  // [B, 1, query_dim]
 
  private:
   int num_heads_, head_dim_;
@@ -35,6 +38,8 @@ class AttentionBlockImpl : public torch::nn::Module {
  public:
   AttentionBlockImpl(int dim, int kv_dim, const FusionConfig& config);
   torch::Tensor forward(const torch::Tensor& x, const KeyValue& kv);
+  // Self-attention block on one token [B, 1, dim] (MultiHeadAttentionImpl::forward_single_token).
+  torch::Tensor forward_single_token(const torch::Tensor& x);
   MultiHeadAttention& attention() { return attn_; }
 
  private:

@@ -6,6 +6,7 @@
 
 #include "crossgait/data/image_crop.h"
 #include "crossgait/data/image_preprocess.h"
+#include "crossgait/runtime/caching_allocator.h"
 
 namespace crossgait::runtime {
 
@@ -58,6 +59,13 @@ Engine::Engine(train::ModelBundle bundle, EngineOptions options)
                       /*max_gap_s=*/0.25, bundle_.config.runtime.clock_jump_s),
       window_(bundle_.config.window) {
   bundle_.to(torch::kCPU);
+  bundle_.ts->fold_weight_norm();  // the weights are fixed from here on
+  if (options.caching_allocator) install_caching_cpu_allocator();
+  at::set_num_threads(runtime_.threads);  // process-wide (see engine.h)
+  if (bundle_.fusion->uses_image()) {
+    // Throws, naming runtime.vision_precision, when the precision cannot run here.
+    vision_encoder_ = std::make_unique<VisionEncoder>(bundle_.vision, parse_vision_precision(runtime_.vision_precision));
+  }
   cross_ = dynamic_cast<models::CrossAttentionFusionImpl*>(bundle_.fusion.get());
   const auto& ts = bundle_.config.ts;
   if (proprioception_.channels() != ts.input_channels) {
@@ -120,7 +128,7 @@ std::shared_ptr<const Engine::VisionResult> Engine::encode(const cv::Mat& rgb, d
   const auto noise = models::masking_noise(1, v.num_patches(), frame_seed(stamp));
   auto result = std::make_shared<VisionResult>();
   result->stamp = stamp;
-  result->tokens = bundle_.vision->encode(input, ratio, noise).tokens;
+  result->tokens = vision_encoder_->encode(input, ratio, noise);
   if (cross_) result->image_kv = cross_->image_kv(result->tokens);
   return result;
 }

@@ -17,6 +17,14 @@
 //     the last one (runtime.clock_jump_s: a restarted clock) restarts the history;
 //   - the model's output not finite: treated like a lost sensor for that tick (health kFault).
 // Health returns to kNominal on the first tick at which the data is good again.
+//
+// Speed (README "Runtime benchmark"): the vision encoder runs in runtime.vision_precision
+// (vision_inference.h); runtime.threads sets LibTorch's intra-op thread count at construction,
+// which is process-wide (at::set_num_threads): the last engine constructed decides it for the
+// tick, the vision thread and anything else in the process. Tensor storage in the tick comes
+// from the caching CPU allocator (caching_allocator.h, installed process-wide by the engine
+// unless EngineOptions says otherwise), so after warm-up a tick calls malloc only for LibTorch's
+// small per-op objects (tensor headers), not for tensor data.
 #pragma once
 
 #include <torch/torch.h>
@@ -32,6 +40,7 @@
 #include "crossgait/gait/dynamic_window.h"
 #include "crossgait/models/cross_attention_fusion.h"
 #include "crossgait/runtime/proprioception_buffer.h"
+#include "crossgait/runtime/vision_inference.h"
 #include "crossgait/train/model_bundle.h"
 
 namespace crossgait::runtime {
@@ -64,6 +73,7 @@ struct EngineStats {
 
 struct EngineOptions {
   bool vision_thread = true;  // false: frames are encoded by encode_pending_frame() (tests, offline)
+  bool caching_allocator = true;  // install the caching CPU allocator (process-wide, permanent)
 };
 
 class Engine {
@@ -106,6 +116,7 @@ class Engine {
   train::ModelBundle bundle_;
   RuntimeConfig runtime_;
   models::CrossAttentionFusionImpl* cross_ = nullptr;  // the fusion when it is cross-attention
+  std::unique_ptr<VisionEncoder> vision_encoder_;     // the encoder in runtime.vision_precision
   ProprioceptionBuffer proprioception_;
   gait::DynamicWindow window_;
   std::vector<float> raw_window_;

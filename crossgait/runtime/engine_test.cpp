@@ -6,10 +6,13 @@
 
 #include <cmath>
 #include <functional>
+#include <iostream>
 
 #include "crossgait/data/image_preprocess.h"
 #include "crossgait/data/synchroniser.h"
 #include "crossgait/models/test_support.h"
+#include "crossgait/runtime/caching_allocator.h"
+#include "crossgait/runtime/malloc_counter.h"
 
 namespace crossgait::runtime {
 namespace {
@@ -241,6 +244,117 @@ TEST(Engine, TheVisionThreadEncodesFramesOffTheTick) {
   const auto out = engine.tick(0.46);
   EXPECT_NEAR(out.image_age_s, 0.01, 1e-9);  // the newest frame (0.45 s) was encoded
   EXPECT_EQ(out.health, Health::kStarting);  // no proprioception yet
+}
+
+// Feeds the sensors for one control period before the tick at t (IMU 200 Hz, joints 100 Hz,
+// a new camera frame encoded every third tick); none of it is inside the measured tick.
+void feed_until(Engine& engine, double t, int tick_index) {
+  const int64_t last = std::llround(t * 1200);
+  for (int64_t i = last - 19; i <= last; ++i) {
+    if (i % 6 == 0) engine.on_imu(imu_at(i / 1200.0));
+    if (i % 12 == 0) engine.on_joints(joints_at(i / 1200.0));
+  }
+  if (tick_index % 3 == 0) {
+    engine.on_camera({t, picture(tick_index)});
+    engine.encode_pending_frame();
+  }
+}
+
+TEST(EngineAllocation, TheTickAllocatesNoTensorStorageAfterWarmUp) {
+  if (!testing::malloc_counter_active()) GTEST_SKIP() << "malloc is not interposed (sanitizer build)";
+  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  ASSERT_TRUE(caching_cpu_allocator_installed());
+  Drive d;
+  run(engine, d, 0.0, 5.0, engine.bundle().config.window);  // history and warm-up
+  auto measure = [&](int first, int ticks) {
+    testing::MallocCounts total;
+    uint64_t system = 0;
+    for (int k = first; k < first + ticks; ++k) {
+      const double t = k / 60.0;
+      feed_until(engine, t, k);
+      const auto before = caching_cpu_allocator_stats().system_allocations;
+      testing::start_counting_mallocs();
+      const auto out = engine.tick(t);
+      const auto counts = testing::stop_counting_mallocs();
+      system += caching_cpu_allocator_stats().system_allocations - before;
+      EXPECT_EQ(out.health, Health::kNominal) << t;  // the model ran
+      total.malloc += counts.malloc;
+      total.aligned += counts.aligned;
+    }
+    return std::make_pair(total, system);
+  };
+  // Control: with the cache bypassed, every tensor of the tick is a fresh posix_memalign, which
+  // the counter sees (so the zero below means something).
+  set_caching_cpu_allocator_enabled(false);
+  const auto [bypassed, bypassed_system] = measure(301, 20);
+  set_caching_cpu_allocator_enabled(true);
+  EXPECT_GT(bypassed.aligned, 20u * 20u);
+  EXPECT_EQ(bypassed_system, bypassed.aligned);
+  measure(321, 30);  // the cache refills
+  const int ticks = 200;
+  const auto [cached, system] = measure(351, ticks);
+  EXPECT_EQ(cached.aligned, 0u) << "tensor storage was allocated inside the tick";
+  EXPECT_EQ(system, 0u);
+  // What remains: LibTorch's per-op objects (TensorImpl, StorageImpl) from operator new.
+  const double per_tick = static_cast<double>(cached.malloc) / ticks;
+  std::cout << "[ per tick ] storage allocations " << static_cast<double>(cached.aligned) / ticks
+            << ", other mallocs " << per_tick << " (cache bypassed: storage "
+            << static_cast<double>(bypassed.aligned) / 20 << ", other " << static_cast<double>(bypassed.malloc) / 20
+            << ")\n";
+  RecordProperty("mallocs_per_tick", std::to_string(per_tick));
+}
+
+TEST(EngineVisionPrecision, Bf16KeepsTheOutputFiniteBoundedAndNearFp32) {
+  if (const auto why = vision_precision_unavailable(VisionPrecision::kBf16); !why.empty()) GTEST_SKIP() << why;
+  auto fp32_bundle = train::load_model_bundle(make_bundle());
+  auto bf16_bundle = train::load_model_bundle(make_bundle());
+  bf16_bundle.config.runtime.vision_precision = "bf16";
+  Engine fp32(std::move(fp32_bundle), {.vision_thread = false});
+  Engine bf16(std::move(bf16_bundle), {.vision_thread = false});
+  Drive a, b;
+  run(fp32, a, 0.0, 6.0, fp32.bundle().config.window);  // run() checks finite, bounds, rate limit
+  run(bf16, b, 0.0, 6.0, bf16.bundle().config.window);
+  ASSERT_EQ(a.ticks.size(), b.ticks.size());
+  int nominal = 0;
+  for (size_t i = 0; i < a.ticks.size(); ++i) {
+    ASSERT_EQ(a.ticks[i].health, b.ticks[i].health) << i;
+    if (a.ticks[i].health != Health::kNominal) continue;
+    ++nominal;
+    // The proposal moves by far less than the dynamic window's per-tick limit (0.01 m).
+    EXPECT_NEAR(a.ticks[i].proposal.step_height, b.ticks[i].proposal.step_height, 1e-3) << i;
+    EXPECT_NEAR(a.ticks[i].proposal.hip_splay, b.ticks[i].proposal.hip_splay, 1e-3) << i;
+  }
+  EXPECT_GT(nominal, 60);
+}
+
+TEST(EngineVisionPrecision, AnUnusablePrecisionIsAnErrorAtConstruction) {
+  for (const char* name : {"bf16", "int8"}) {
+    auto bundle = train::load_model_bundle(make_bundle());
+    bundle.config.runtime.vision_precision = name;
+    const auto why = vision_precision_unavailable(parse_vision_precision(name));
+    if (why.empty()) {
+      EXPECT_NO_THROW({ Engine engine(std::move(bundle), {.vision_thread = false}); }) << name;
+    } else {
+      try {
+        Engine engine(std::move(bundle), {.vision_thread = false});
+        ADD_FAILURE() << name << " was accepted although: " << why;
+      } catch (const std::invalid_argument& e) {
+        EXPECT_NE(std::string(e.what()).find("runtime.vision_precision"), std::string::npos) << e.what();
+      }
+    }
+  }
+  EXPECT_THROW(parse_vision_precision("fp16"), std::invalid_argument);
+}
+
+TEST(EngineThreads, TheEngineSetsLibTorchsThreadCount) {
+  auto bundle = train::load_model_bundle(make_bundle());
+  bundle.config.runtime.threads = 1;
+  { Engine engine(std::move(bundle), {.vision_thread = false}); }
+  EXPECT_EQ(at::get_num_threads(), 1);
+  auto two = train::load_model_bundle(make_bundle());
+  two.config.runtime.threads = 2;
+  { Engine engine(std::move(two), {.vision_thread = false}); }
+  EXPECT_EQ(at::get_num_threads(), 2);
 }
 
 }  // namespace

@@ -1,0 +1,367 @@
+#include "crossgait/runtime/runtime_bench.h"
+
+#include <opencv2/core.hpp>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <fstream>
+#include <iomanip>
+#include <map>
+#include <optional>
+#include <sstream>
+#include <stdexcept>
+
+#include <unistd.h>
+
+#include "crossgait/data/synchroniser.h"
+#include "crossgait/runtime/engine.h"
+#include "crossgait/source_dir.h"
+
+namespace crossgait::runtime {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double ms_since(Clock::time_point start) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+}
+
+// Nearest-rank percentile of a sample.
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  const auto rank = static_cast<size_t>(std::ceil(q / 100.0 * static_cast<double>(v.size())));
+  return v[std::clamp<size_t>(rank, 1, v.size()) - 1];
+}
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+double status_mib(const char* key) {  // VmRSS / VmHWM of this process
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind(key, 0) == 0) return std::atof(line.c_str() + std::strlen(key)) / 1024.0;
+  }
+  return std::nan("");
+}
+
+std::vector<std::string> joint_names() {
+  std::vector<std::string> names;
+  for (int j = 0; j < 12; ++j) names.push_back("joint" + std::to_string(j));
+  return names;
+}
+
+// A robot's sensors: IMU 200 Hz, joint states 100 Hz (smooth signals), fed up to a time.
+struct Sensors {
+  double imu_t = 0, joints_t = 0;
+  std::vector<std::string> names = joint_names();
+  void feed(Engine& engine, double until) {
+    for (; imu_t <= until; imu_t += 1.0 / 200) {
+      const double t = imu_t;
+      engine.on_imu({t, {0.3 * std::sin(5 * t), 0.1 * std::cos(t), 9.81 + std::sin(11 * t)},
+                     {0.2 * std::cos(3 * t), 0.0, 0.05}});
+    }
+    for (; joints_t <= until; joints_t += 1.0 / 100) {
+      data::JointStateSample s{joints_t, names, {}};
+      for (int j = 0; j < 12; ++j) s.effort.push_back(5 * std::sin(2 * joints_t + j) + j);
+      engine.on_joints(s);
+    }
+  }
+};
+
+RuntimeFigures median_of(const std::vector<RuntimeFigures>& runs) {
+  auto m = [&](double RuntimeFigures::*field) {
+    std::vector<double> v;
+    for (const auto& r : runs) v.push_back(r.*field);
+    return median(v);
+  };
+  RuntimeFigures f;
+  for (auto field : {&RuntimeFigures::cached_p50, &RuntimeFigures::cached_p99, &RuntimeFigures::cached_max,
+                     &RuntimeFigures::fresh_p50, &RuntimeFigures::fresh_p99, &RuntimeFigures::fresh_max,
+                     &RuntimeFigures::vision_p50}) {
+    f.*field = m(field);
+  }
+  return f;
+}
+
+const std::pair<const char*, double RuntimeFigures::*> kKeys[] = {
+    {"cached_p50", &RuntimeFigures::cached_p50}, {"cached_p99", &RuntimeFigures::cached_p99},
+    {"cached_max", &RuntimeFigures::cached_max}, {"fresh_p50", &RuntimeFigures::fresh_p50},
+    {"fresh_p99", &RuntimeFigures::fresh_p99},   {"fresh_max", &RuntimeFigures::fresh_max},
+    {"vision_p50", &RuntimeFigures::vision_p50}, {"rss_mib", &RuntimeFigures::rss_mib},
+    {"peak_rss_mib", &RuntimeFigures::peak_rss_mib},
+};
+
+std::string quote(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+// Runs a command and parses its "key value" lines; nullopt (and why, in `error`) on failure.
+std::optional<RuntimeFigures> run_side(const std::string& command, std::string& error) {
+  FILE* pipe = popen(command.c_str(), "r");
+  if (!pipe) {
+    error = "cannot start: " + command;
+    return std::nullopt;
+  }
+  std::string text;
+  char buffer[4096];
+  while (size_t n = std::fread(buffer, 1, sizeof buffer, pipe)) text.append(buffer, n);
+  const int status = pclose(pipe);
+  if (status != 0) {
+    error = "exit status " + std::to_string(status) + " from: " + command;
+    return std::nullopt;
+  }
+  std::map<std::string, double> values;
+  std::istringstream in(text);
+  std::string key;
+  double value;
+  while (in >> key >> value) values[key] = value;
+  RuntimeFigures f;
+  for (const auto& [name, field] : kKeys) {
+    if (!values.count(name)) {
+      error = std::string("no ") + name + " in the output of: " + command;
+      return std::nullopt;
+    }
+    f.*field = values[name];
+  }
+  return f;
+}
+
+std::string load_average() {
+  std::ifstream in("/proc/loadavg");
+  double a = 0, b = 0, c = 0;
+  in >> a >> b >> c;
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(2) << a << " " << b << " " << c;
+  return s.str();
+}
+
+}  // namespace
+
+RuntimeFigures measure_engine(const Config& base, int threads, const std::string& precision, int ticks,
+                              int fresh_ticks, int repeats) {
+  Config c = base;
+  c.runtime.vision_precision = precision;
+  c.runtime.threads = threads;
+  c.runtime.camera_timeout_s = 1e6;  // the cached frame stays valid however long the run takes
+  torch::manual_seed(0);
+  auto bundle = train::ModelBundle::with_fresh_modules(c);
+  bundle.classes = {"a", "b"};
+  bundle.channel_names = data::channel_names(joint_names());
+  bundle.mean.assign(static_cast<size_t>(c.ts.input_channels), 0.0f);
+  bundle.mean[2] = 9.81f;
+  bundle.std.assign(static_cast<size_t>(c.ts.input_channels), 2.0f);
+  bundle.labels = {{"a", {0.03, 0.05}}, {"b", {0.21, 0.17}}};
+  Engine engine(std::move(bundle), {.vision_thread = false, .caching_allocator = true});
+  if (!engine.bundle().fusion->uses_image()) throw std::invalid_argument("bench runtime: the fusion uses no image");
+
+  // Camera frames as a robot's camera sends them (640 x 480 RGB), all different.
+  std::vector<cv::Mat> frames(8);
+  cv::RNG rng(1);
+  for (auto& f : frames) {
+    f.create(480, 640, CV_8UC3);
+    rng.fill(f, cv::RNG::UNIFORM, 0, 256);
+  }
+  Sensors sensors;
+  double t = c.ts.window / c.ts.sample_rate_hz + 0.5;
+  size_t frame_index = 0;
+  sensors.feed(engine, t);
+  engine.on_camera({t, frames[frame_index++ % frames.size()]});
+  engine.encode_pending_frame();
+  const double period = 1.0 / c.runtime.control_rate_hz;
+  auto cached_tick = [&] {
+    t += period;
+    sensors.feed(engine, t);
+    const auto start = Clock::now();
+    const auto out = engine.tick(t);
+    const double ms = ms_since(start);
+    if (out.health != Health::kNominal) throw std::runtime_error("bench runtime: a tick did not run the model");
+    return ms;
+  };
+  auto fresh_tick = [&](double& vision_ms) {
+    t += period;
+    sensors.feed(engine, t);
+    const auto start = Clock::now();
+    engine.on_camera({t, frames[frame_index++ % frames.size()]});
+    engine.encode_pending_frame();
+    vision_ms = ms_since(start);
+    const auto out = engine.tick(t);
+    const double ms = ms_since(start);
+    if (out.health != Health::kNominal || out.image_age_s != 0) {
+      throw std::runtime_error("bench runtime: a fresh-frame tick did not use its frame");
+    }
+    return ms;
+  };
+  // Warm-up: LibTorch's first calls, oneDNN's kernels, the allocator's cache.
+  double vision_ms = 0;
+  for (int k = 0; k < 50; ++k) cached_tick();
+  for (int k = 0; k < 3; ++k) fresh_tick(vision_ms);
+  std::vector<RuntimeFigures> runs;
+  for (int r = 0; r < repeats; ++r) {
+    std::vector<double> cached, fresh, vision;
+    for (int k = 0; k < ticks; ++k) cached.push_back(cached_tick());
+    for (int k = 0; k < fresh_ticks; ++k) {
+      fresh.push_back(fresh_tick(vision_ms));
+      vision.push_back(vision_ms);
+    }
+    RuntimeFigures f;
+    f.cached_p50 = percentile(cached, 50);
+    f.cached_p99 = percentile(cached, 99);
+    f.cached_max = percentile(cached, 100);
+    f.fresh_p50 = percentile(fresh, 50);
+    f.fresh_p99 = percentile(fresh, 99);
+    f.fresh_max = percentile(fresh, 100);
+    f.vision_p50 = percentile(vision, 50);
+    runs.push_back(f);
+  }
+  auto figures = median_of(runs);
+  figures.rss_mib = status_mib("VmRSS:");
+  figures.peak_rss_mib = status_mib("VmHWM:");
+  return figures;
+}
+
+void print_figures(const RuntimeFigures& figures, std::ostream& out) {
+  for (const auto& [name, field] : kKeys) out << name << " " << figures.*field << "\n";
+}
+
+fs::path find_runtime_bench_script() {
+  std::vector<fs::path> candidates;
+  if (const char* dir = std::getenv("CROSSGAIT_SOURCE_DIR")) candidates.push_back(fs::path(dir) / "bench");
+  candidates.push_back(fs::path(CROSSGAIT_SOURCE_TREE) / "bench");
+  std::error_code ec;
+  const auto exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) candidates.push_back(exe.parent_path().parent_path() / "share" / "crossgait");
+  for (const auto& dir : candidates) {
+    if (fs::exists(dir / "runtime_bench.py")) return dir / "runtime_bench.py";
+  }
+  return {};
+}
+
+bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const std::string& self_exe,
+                       std::ostream& out) {
+  const auto dir = fs::temp_directory_path() / ("crossgait_bench_runtime_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const auto config_file = dir / "config.yaml";
+  save_config(config, config_file);
+  const auto script = o.script.empty() ? find_runtime_bench_script() : o.script;
+  if (o.python && (script.empty() || !fs::exists(script))) {
+    fs::remove_all(dir);
+    throw std::invalid_argument("bench runtime: bench/runtime_bench.py not found: pass --script PATH, set "
+                                "CROSSGAIT_SOURCE_DIR to the source tree, or use --no-python");
+  }
+  const auto common = " --ticks " + std::to_string(o.ticks) + " --fresh-ticks " + std::to_string(o.fresh_ticks) +
+                      " --repeats " + std::to_string(o.repeats);
+  out << "# crossgait bench runtime, preset " << o.preset_name << ": " << o.ticks << " cached-vision ticks and "
+      << o.fresh_ticks << " fresh-frame ticks per repetition, median of " << o.repeats << " repetitions\n"
+      << "# each configuration in its own process (C++, then PyTorch eager); load average at start "
+      << load_average() << "\n";
+  out << std::fixed;
+  struct Row {
+    int threads;
+    std::string precision;
+    std::optional<RuntimeFigures> cpp, py;
+  };
+  std::vector<Row> rows;
+  for (int threads : o.threads) {
+    for (const auto& precision : o.precisions) {
+      Row row{threads, precision, {}, {}};
+      const auto args = " --threads " + std::to_string(threads) + " --precision " + precision + common;
+      std::string error;
+      row.cpp = run_side(quote(self_exe) + " bench runtime --measure-one --config " + quote(config_file.string()) + args,
+                         error);
+      if (!row.cpp) out << "# C++ " << threads << " thread(s) " << precision << ": failed: " << error << "\n";
+      if (o.python) {
+        row.py = run_side(quote(o.python_exe) + " " + quote(script.string()) + " --config " +
+                              quote(config_file.string()) + args,
+                          error);
+        if (!row.py) out << "# PyTorch " << threads << " thread(s) " << precision << ": failed: " << error << "\n";
+      }
+      const std::string load = load_average();
+      auto line = [&](const char* what, double RuntimeFigures::*field, int digits) {
+        out << "  " << std::left << std::setw(28) << what << std::right;
+        auto cell = [&](const std::optional<RuntimeFigures>& f) {
+          if (f) {
+            out << std::setw(12) << std::setprecision(digits) << (*f).*field;
+          } else {
+            out << std::setw(12) << "-";
+          }
+        };
+        cell(row.cpp);
+        cell(row.py);
+        if (row.cpp && row.py) {
+          out << std::setw(12) << std::setprecision(2) << (*row.py).*field / (*row.cpp).*field;
+        }
+        out << "\n";
+      };
+      out << "\n" << threads << " thread" << (threads == 1 ? "" : "s") << ", vision " << precision
+          << "  (load average after: " << load << ")\n"
+          << "  " << std::left << std::setw(28) << "" << std::right << std::setw(12) << "C++" << std::setw(12)
+          << "PyTorch" << std::setw(12) << "PyTorch/C++" << "\n";
+      line("tick, cached vision p50 ms", &RuntimeFigures::cached_p50, 3);
+      line("                    p99 ms", &RuntimeFigures::cached_p99, 3);
+      line("                    max ms", &RuntimeFigures::cached_max, 3);
+      line("fresh frame each tick p50 ms", &RuntimeFigures::fresh_p50, 2);
+      line("                    p99 ms", &RuntimeFigures::fresh_p99, 2);
+      line("                    max ms", &RuntimeFigures::fresh_max, 2);
+      line("vision encoder p50 ms", &RuntimeFigures::vision_p50, 2);
+      line("RSS MiB", &RuntimeFigures::rss_mib, 0);
+      line("peak RSS MiB", &RuntimeFigures::peak_rss_mib, 0);
+      if (row.cpp) {
+        out << "  " << std::left << std::setw(28) << "fresh frame rate Hz (1/p50)" << std::right << std::setw(12)
+            << std::setprecision(1) << 1000.0 / row.cpp->fresh_p50;
+        if (row.py) out << std::setw(12) << 1000.0 / row.py->fresh_p50;
+        out << "\n";
+      }
+      out.flush();
+      rows.push_back(row);
+    }
+  }
+  fs::remove_all(dir);
+
+  // Targets (issue 6, for the paper preset): fresh frame >= 60 Hz, cached p99 <= 2 ms, and
+  // >= 1.5x faster than PyTorch eager.
+  out << "\nTargets" << (o.preset_name == "paper" ? "" : " (set for the paper preset; shown for reference)") << ":\n";
+  bool all = true;
+  auto verdict = [&](bool met) {
+    all = all && met;
+    return met ? "met" : "NOT met";
+  };
+  const Row* best = nullptr;
+  for (const auto& r : rows) {
+    if (r.cpp && (!best || r.cpp->fresh_p50 < best->cpp->fresh_p50)) best = &r;
+  }
+  if (best) {
+    const double hz = 1000.0 / best->cpp->fresh_p50;
+    out << "  fresh frame every tick >= 60 Hz: best " << std::setprecision(1) << hz << " Hz (" << best->threads
+        << " thread(s), " << best->precision << "): " << verdict(hz >= 60) << "\n";
+  }
+  for (const auto& r : rows) {
+    if (!r.cpp) continue;
+    out << "  " << r.threads << " thread(s) " << std::left << std::setw(5) << r.precision << std::right
+        << " cached tick p99 <= 2 ms: " << std::setprecision(3) << r.cpp->cached_p99 << " ms "
+        << verdict(r.cpp->cached_p99 <= 2.0);
+    if (r.py) {
+      const double cached = r.py->cached_p50 / r.cpp->cached_p50, fresh = r.py->fresh_p50 / r.cpp->fresh_p50;
+      out << "; >= 1.5x PyTorch eager: cached " << std::setprecision(2) << cached << "x "
+          << verdict(cached >= 1.5) << ", fresh frame " << fresh << "x " << verdict(fresh >= 1.5);
+    }
+    out << "\n";
+  }
+  out << "# load average at end " << load_average() << "\n";
+  return all;
+}
+
+}  // namespace crossgait::runtime

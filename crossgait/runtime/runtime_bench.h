@@ -1,0 +1,53 @@
+// `crossgait bench runtime`: the engine's latency per control tick, C++ against the same
+// pipeline in PyTorch eager (bench/runtime_bench.py, run by /usr/bin/python3 in the same run),
+// for each thread count and vision precision. See README "Runtime benchmark".
+#pragma once
+
+#include <filesystem>
+#include <iosfwd>
+#include <string>
+#include <vector>
+
+#include "crossgait/config/config.h"
+
+namespace crossgait::runtime {
+
+struct RuntimeBenchOptions {
+  std::string preset_name = "paper";  // for the report and the targets (they are the paper's)
+  std::vector<int> threads = {1, 2};
+  std::vector<std::string> precisions = {"fp32", "bf16", "int8"};
+  int ticks = 500;        // ticks with cached vision, per repetition
+  int fresh_ticks = 40;   // ticks with a fresh frame each, per repetition
+  int repeats = 3;        // repetitions; every figure is the median over them
+  bool python = true;     // also run the PyTorch eager pipeline
+  std::string python_exe = "/usr/bin/python3";
+  std::filesystem::path script;  // bench/runtime_bench.py
+};
+
+// One side's figures for one (threads, precision), in milliseconds and MiB; each the median
+// over the repetitions of that repetition's percentile.
+struct RuntimeFigures {
+  double cached_p50 = 0, cached_p99 = 0, cached_max = 0;  // tick with cached vision
+  double fresh_p50 = 0, fresh_p99 = 0, fresh_max = 0;     // frame in, encode, tick
+  double vision_p50 = 0;                                  // frame in and encode only
+  double rss_mib = 0, peak_rss_mib = 0;                   // the measuring process's
+};
+
+// Measures the engine in this process (fresh random weights; the vision encoder run on the
+// calling thread right before the tick, so that a fresh frame's whole cost is in the tick).
+RuntimeFigures measure_engine(const Config& config, int threads, const std::string& precision, int ticks,
+                              int fresh_ticks, int repeats);
+// "key value" lines, as bench/runtime_bench.py prints them.
+void print_figures(const RuntimeFigures& figures, std::ostream& out);
+
+// The whole benchmark: each (threads, precision) measured in a child process of its own
+// (`self_exe bench runtime --measure-one`, so that memory is per configuration), then the PyTorch
+// side in another, alternating; prints the report. Returns false if a target was missed.
+bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& options, const std::string& self_exe,
+                       std::ostream& out);
+
+// Where bench/runtime_bench.py is: $CROSSGAIT_SOURCE_DIR/bench, the source tree this binary was
+// built from, or <prefix>/share/crossgait beside an installed binary; empty if none has it.
+std::filesystem::path find_runtime_bench_script();
+
+}  // namespace crossgait::runtime
