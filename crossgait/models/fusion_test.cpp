@@ -87,6 +87,17 @@ TEST(CrossAttentionFusion, CachedImageKeysValuesGiveTheSameOutput) {
   }
 }
 
+TEST(CrossAttentionFusion, TheSingleTokenShortcutWithoutGradientsIsTheFullAttention) {
+  torch::manual_seed(2);
+  CrossAttentionFusion fusion(12, 20, tiny_fusion());
+  fusion->eval();
+  const auto z_ts = torch::randn({3, 12}), z_img = torch::randn({3, 7, 20});
+  const auto full = fusion->forward(z_ts, z_img).detach();  // gradients on: the full attention
+  torch::NoGradGuard no_grad;
+  const auto shortcut = fusion->forward(z_ts, z_img);
+  EXPECT_LT((full - shortcut).abs().max().item<double>(), 1e-6);
+}
+
 TEST(CrossAttentionFusion, PaperSizes) {
   Config paper;
   auto fusion = make_fusion(paper);

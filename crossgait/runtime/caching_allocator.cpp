@@ -40,10 +40,11 @@ class CachingCpuAllocator final : public c10::Allocator {
       *static_cast<size_t*>(base) = size;
     }
     void* data = static_cast<char*>(base) + kHeader;
-    return {data, base, &free_block, c10::Device(c10::DeviceType::CPU)};
+    // Context = data, as raw_allocate (oneDNN's scratch buffers) requires.
+    return {data, data, &free_block, c10::Device(c10::DeviceType::CPU)};
   }
 
-  c10::DeleterFnPtr raw_deleter() const override { return nullptr; }  // needs the context
+  c10::DeleterFnPtr raw_deleter() const override { return &free_block; }
 
   CpuAllocatorStats stats() const {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -52,7 +53,7 @@ class CachingCpuAllocator final : public c10::Allocator {
   void set_enabled(bool enabled) { enabled_.store(enabled); }
 
  private:
-  static void free_block(void* base);
+  static void free_block(void* data);
   void release(void* base) {
     const size_t size = *static_cast<size_t*>(base);
     if (enabled_.load(std::memory_order_relaxed) && size <= kMaxCachedBlock) {
@@ -79,8 +80,8 @@ CachingCpuAllocator& instance() {
   return *allocator;
 }
 
-void CachingCpuAllocator::free_block(void* base) {
-  if (base) instance().release(base);
+void CachingCpuAllocator::free_block(void* data) {
+  if (data) instance().release(static_cast<char*>(data) - kHeader);
 }
 
 std::once_flag g_installed_once;
