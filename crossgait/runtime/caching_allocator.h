@@ -19,8 +19,8 @@ struct CpuAllocatorStats {
   uint64_t cached_bytes = 0;        // free blocks held for reuse now
 };
 
-constexpr size_t kMaxCachedBlock = size_t{1} << 20;   // larger blocks (weights) are not kept
-constexpr size_t kMaxCachedBytes = size_t{64} << 20;   // cap on the free blocks held
+constexpr size_t kMaxCachedBlock = size_t{32} << 20;  // larger blocks are not kept
+constexpr size_t kMaxCachedBytes = size_t{256} << 20;  // cap on the free blocks held
 
 // Installs the caching allocator as LibTorch's CPU allocator (idempotent, thread-safe).
 void install_caching_cpu_allocator();

@@ -18,6 +18,7 @@
 #include <unistd.h>
 
 #include "crossgait/data/synchroniser.h"
+#include "crossgait/runtime/caching_allocator.h"
 #include "crossgait/runtime/engine.h"
 #include "crossgait/source_dir.h"
 
@@ -212,7 +213,14 @@ RuntimeFigures measure_engine(const Config& base, int threads, const std::string
   std::vector<RuntimeFigures> runs;
   for (int r = 0; r < repeats; ++r) {
     std::vector<double> cached, fresh, vision;
+    const auto before = caching_cpu_allocator_stats();
     for (int k = 0; k < ticks; ++k) cached.push_back(cached_tick());
+    const auto after = caching_cpu_allocator_stats();
+    // Tensor storage per cached tick: asked of the allocator, and new from the system.
+    std::fprintf(stderr, "storage per tick: %.1f allocations, %.2f from the system; %.1f MiB cached\n",
+                 static_cast<double>(after.allocations - before.allocations) / ticks,
+                 static_cast<double>(after.system_allocations - before.system_allocations) / ticks,
+                 static_cast<double>(after.cached_bytes) / (1 << 20));
     for (int k = 0; k < fresh_ticks; ++k) {
       fresh.push_back(fresh_tick(vision_ms));
       vision.push_back(vision_ms);
