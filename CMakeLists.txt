@@ -60,6 +60,7 @@ foreach(preset IN LISTS CROSSGAIT_PRESETS)
 endforeach()
 configure_file(cmake/presets_data.cpp.in "${PRESET_SOURCE}" @ONLY)
 configure_file(cmake/version.h.in "${CMAKE_BINARY_DIR}/generated/crossgait/version.h" @ONLY)
+configure_file(cmake/source_dir.h.in "${CMAKE_BINARY_DIR}/generated/crossgait/source_dir.h" @ONLY)
 
 add_library(crossgait
   crossgait/config/config.cpp
@@ -106,6 +107,9 @@ add_library(crossgait
   crossgait/eval/confusion_plot.cpp
   crossgait/eval/embedding_report.cpp
   crossgait/eval/embedding_eval.cpp
+  crossgait/runtime/vision_inference.cpp
+  crossgait/runtime/caching_allocator.cpp
+  crossgait/runtime/runtime_bench.cpp
 )
 add_library(crossgait::crossgait ALIAS crossgait)
 target_include_directories(crossgait PUBLIC
@@ -129,7 +133,7 @@ set_source_files_properties(
   crossgait/data/synchroniser.cpp crossgait/data/dataset.cpp crossgait/data/importer.cpp
   crossgait/util/npy.cpp crossgait/train/metrics_log.cpp
   crossgait/train/training_plot.cpp crossgait/util/line_plot.cpp
-  crossgait/runtime/proprioception_buffer.cpp
+  crossgait/runtime/proprioception_buffer.cpp crossgait/runtime/caching_allocator.cpp
   crossgait/eval/svc.cpp crossgait/eval/metrics.cpp crossgait/eval/confusion_plot.cpp
   crossgait/eval/embedding_report.cpp
   PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
@@ -178,6 +182,7 @@ add_executable(crossgait_cli
   crossgait/cli/eval_scenarios_command.cpp
   crossgait/cli/eval_command.cpp
   crossgait/cli/node_command.cpp
+  crossgait/cli/bench_command.cpp
 )
 set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
 target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim crossgait::ros CLI11::CLI11)
@@ -185,6 +190,7 @@ target_compile_options(crossgait_cli PRIVATE ${CROSSGAIT_WARNINGS})
 target_precompile_headers(crossgait_cli REUSE_FROM crossgait)
 set_source_files_properties(crossgait/cli/sim_command.cpp crossgait/cli/eval_scenarios_command.cpp
   crossgait/cli/eval_command.cpp
+  crossgait/cli/bench_command.cpp
   PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 if(CROSSGAIT_BUILD_TESTS)
@@ -220,12 +226,15 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/runtime/engine_test.cpp
     crossgait/runtime/sim_client_test.cpp
     crossgait/runtime/test_bundle.cpp
+    crossgait/runtime/vision_inference_test.cpp
+    # Interposes malloc in the test binary (counts allocations in the engine's tick).
+    crossgait/runtime/malloc_counter.cpp
     crossgait/sim/sim_test.cpp
     crossgait/eval/scenario_eval_test.cpp
     crossgait/ros/node_test.cpp
   )
   set_source_files_properties(crossgait/sim/sim_test.cpp crossgait/train/test_fixture.cpp
-    crossgait/eval/confusion_plot_test.cpp
+    crossgait/eval/confusion_plot_test.cpp crossgait/runtime/malloc_counter.cpp
     PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
   target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim crossgait::ros GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})
