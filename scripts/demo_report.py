@@ -53,14 +53,14 @@ def table_ii_ordering(results_csv):
             if not theirs:
                 continue
             rate = 100.0 * sum(r["success"] == "1" for r in theirs) / len(theirs)
-            verdict = "holds" if ours_rate >= rate else "does NOT hold"
+            verdict = "holds" if ours_rate > rate else "tie (not shown)" if ours_rate == rate else "does NOT hold"
             text = (f"- scenario {s}, success rate, CROSS-GAiT {ours_rate:.0f} % vs {name} {rate:.0f} %: "
                     f"{verdict} ({ours_rate - rate:+.0f} points)")
             times = [float(r["time_to_goal"]) for r in theirs if r["success"] == "1"]
             if ours_times and times:
                 a, b = statistics.mean(ours_times), statistics.mean(times)
                 text += (f"; time to goal {a:.1f} s vs {b:.1f} s: "
-                         f"{'holds' if a <= b else 'does NOT hold'} ({a - b:+.1f} s)")
+                         f"{'holds' if a < b else 'does NOT hold'} ({a - b:+.1f} s)")
             lines.append(text)
     return lines
 
@@ -91,7 +91,7 @@ def table_i_ordering(results_csv):
                 continue
             b = statistics.mean(accs)
             lines.append(f"- Table I{' (' + mask + ')' if mask else ''}: accuracy CROSS-GAiT {a:.3f} vs {method} "
-                         f"{b:.3f}: {'holds' if a >= b else 'does NOT hold'} ({a - b:+.3f})")
+                         f"{b:.3f}: {'holds' if a > b else 'does NOT hold'} ({a - b:+.3f})")
     return lines
 
 
@@ -178,10 +178,13 @@ def main():
         verdicts += table_i_ordering(os.path.join(emb, "results.csv"))
     if os.path.exists(os.path.join(sc, "results.csv")):
         verdicts += table_ii_ordering(os.path.join(sc, "results.csv"))
-    held = sum("holds" in v and "does NOT hold" not in v for v in verdicts)
-    md.append(f"**{held} of {len(verdicts)} comparisons hold.** The demo's model is trained for minutes "
-              "on a few simulated terrains; the paper's orderings are not expected to hold at this size, "
-              "and where they do not this says by how much.\n")
+    held = sum(": holds" in v.split(";")[0] for v in verdicts)
+    ties = sum("tie (not shown)" in v for v in verdicts)
+    md.append(f"**The paper's ordering holds in {held} of {len(verdicts)} comparisons; {ties} are ties (e.g. "
+              "both methods failing every trial), which show nothing; the rest do not hold, by the margin "
+              "given.** (Success rate first; time to goal where both succeeded at least once.) The demo's "
+              "model is trained for minutes on a few simulated terrains with few trials, so this is a check "
+              "of the pipeline, not of the paper.\n")
     md += verdicts
     md.append("")
     out = os.path.join(d, "report.md")
