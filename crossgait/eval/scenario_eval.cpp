@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <fstream>
 #include <iomanip>
 #include <functional>
@@ -116,6 +117,63 @@ void write_atomic(const fs::path& file, const std::string& text) {
     if (!out) throw ScenarioEvalError(file.string() + ": cannot write (is the folder writable?)");
   }
   fs::rename(tmp, file);
+}
+
+// What stored trials depend on, one "key value" line each: a re-run with another model or other
+// settings must not mix its trials with the old ones.
+std::map<std::string, std::string> settings_of(const ScenarioEvalOptions& o, const std::vector<std::string>& methods) {
+  std::map<std::string, std::string> s;
+  auto text = [](auto... v) {
+    std::ostringstream t;
+    t << std::setprecision(10);
+    ((t << v << " "), ...);
+    std::string r = t.str();
+    r.pop_back();
+    return r;
+  };
+  s["forward_speed"] = text(o.forward_speed);
+  s["time_limit_s"] = text(o.time_limit_s);
+  if (std::find(methods.begin(), methods.end(), "fixed") != methods.end()) {
+    s["fixed_gait"] = text(o.fixed_gait.step_height, o.fixed_gait.hip_splay);
+  }
+  for (const auto& m : methods) {
+    if (!is_learned(m)) continue;
+    // The weights' content (re-running a finished training rewrites the same bytes).
+    std::ifstream in(model_of(o, m) / "weights.pth", std::ios::binary);
+    uint64_t hash = 1469598103934665603ull;  // FNV-1a
+    std::vector<char> buffer(1 << 20);
+    while (in.read(buffer.data(), static_cast<std::streamsize>(buffer.size())) || in.gcount() > 0) {
+      for (std::streamsize i = 0; i < in.gcount(); ++i) {
+        hash = (hash ^ static_cast<unsigned char>(buffer[static_cast<size_t>(i)])) * 1099511628211ull;
+      }
+    }
+    std::ostringstream hex;
+    hex << std::hex << hash;
+    s["model." + m] = text(fs::absolute(model_of(o, m)).lexically_normal().string(), "weights", hex.str());
+  }
+  return s;
+}
+
+// Refuses a folder whose trials were made with other settings; records the settings otherwise.
+void check_settings(const fs::path& file, const std::map<std::string, std::string>& now) {
+  std::map<std::string, std::string> all;
+  std::ifstream in(file);
+  for (std::string line; std::getline(in, line);) {
+    const auto space = line.find(' ');
+    if (space != std::string::npos) all[line.substr(0, space)] = line.substr(space + 1);
+  }
+  for (const auto& [key, value] : now) {
+    const auto old = all.find(key);
+    if (old != all.end() && old->second != value) {
+      throw ScenarioEvalError(file.parent_path().string() + " holds trials made with " + key + " = " + old->second +
+                              ", not " + value + " (a retrained model or other settings): choose another --out, " +
+                              "or delete the folder to start again");
+    }
+    all[key] = value;
+  }
+  std::ostringstream t;
+  for (const auto& [key, value] : all) t << key << " " << value << "\n";
+  write_atomic(file, t.str());
 }
 
 fs::path trace_path(const fs::path& out, int scenario, const std::string& method, unsigned seed) {
@@ -421,6 +479,7 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
   if (methods.empty()) throw ScenarioEvalError("no method to evaluate");
 
   fs::create_directories(o.out);
+  check_settings(o.out / "settings.txt", settings_of(o, methods));
   const fs::path csv = o.out / "results.csv";
   std::vector<TrialResult> done = read_results(csv);
   std::set<std::string> have;

@@ -8,6 +8,8 @@
 // An output folder holds
 //   results.csv       one row per trial, appended as each trial ends (a re-run skips the trials
 //                     already there, so an interrupted evaluation continues)
+//   settings.txt      what the trials depend on (models, speed, fixed gait): a re-run with
+//                     others is refused rather than mixed in
 //   traces/           each trial's gait and position over time (CSV)
 //   table.md          Table II (mean ± std over the successful trials; success rate over all)
 //   gaits_scenario<N>.png        step height and hip splay along the course per method, with the

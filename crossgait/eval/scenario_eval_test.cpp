@@ -163,6 +163,15 @@ TEST(EvaluateScenarios, WritesTheTableTracesAndPlotsAndContinuesWhereItStopped) 
     EXPECT_GT(t.distance, 1.5);  // about 0.5 m/s once walking
     EXPECT_GT(t.cumulative_joint_effort, 0);
   }
+  // Other settings (a retrained model, another fixed gait) are refused in the same folder.
+  auto other = o;
+  other.fixed_gait = {0.21, 0.20};
+  try {
+    evaluate_scenarios(other);
+    FAIL() << "other settings were accepted";
+  } catch (const ScenarioEvalError& e) {
+    EXPECT_NE(std::string(e.what()).find("fixed_gait"), std::string::npos) << e.what();
+  }
   // Same seed, same fixed gait, another folder: the simulation is deterministic.
   auto again = first;
   again.out = run / "again";
