@@ -20,6 +20,10 @@ find_package(yaml-cpp REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C CXX)
+# oneDNN, the copy LibTorch itself links (Debian's libdnnl): the vision encoder's bf16/int8 path.
+find_package(dnnl CONFIG REQUIRED)
+# libgomp (LibTorch's OpenMP): the engine sets each of its threads' team size.
+find_package(OpenMP REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
@@ -108,6 +112,7 @@ add_library(crossgait
   crossgait/eval/embedding_report.cpp
   crossgait/eval/embedding_eval.cpp
   crossgait/runtime/vision_inference.cpp
+  crossgait/runtime/tick_network.cpp
   crossgait/runtime/caching_allocator.cpp
   crossgait/runtime/runtime_bench.cpp
 )
@@ -117,7 +122,7 @@ target_include_directories(crossgait PUBLIC
   "$<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/generated>")
 target_link_libraries(crossgait PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} yaml-cpp spdlog::spdlog
   ${HDF5_LIBRARIES} PkgConfig::ZSTD PkgConfig::LZ4 ${ROS1_LIBRARIES} ${CMAKE_DL_LIBS})
-target_link_libraries(crossgait PRIVATE ${LIBSVM_LIBRARY})
+target_link_libraries(crossgait PRIVATE ${LIBSVM_LIBRARY} DNNL::dnnl ${OpenMP_CXX_LIBRARIES})
 target_include_directories(crossgait SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS}
   ${ROS1_INCLUDE_DIRS})
 target_include_directories(crossgait SYSTEM PRIVATE ${LIBSVM_INCLUDE_DIR})
@@ -227,6 +232,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/runtime/sim_client_test.cpp
     crossgait/runtime/test_bundle.cpp
     crossgait/runtime/vision_inference_test.cpp
+    crossgait/runtime/tick_network_test.cpp
     # Interposes malloc in the test binary (counts allocations in the engine's tick).
     crossgait/runtime/malloc_counter.cpp
     crossgait/sim/sim_test.cpp

@@ -1,5 +1,7 @@
 #include "crossgait/runtime/engine.h"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -11,6 +13,14 @@
 namespace crossgait::runtime {
 
 namespace {
+
+// The calling thread's OpenMP team size, which LibTorch's ops, OpenBLAS and oneDNN all follow.
+// Not at::set_num_threads: that also resizes LibTorch's process-wide thread pool, which the tick
+// and the vision thread would then resize back and forth.
+void use_threads_on_this_thread(int threads) {
+  at::get_num_threads();  // LibTorch's per-thread first-use initialisation, before we set ours
+  omp_set_num_threads(threads);
+}
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
@@ -59,7 +69,6 @@ Engine::Engine(train::ModelBundle bundle, EngineOptions options)
                       /*max_gap_s=*/0.25, bundle_.config.runtime.clock_jump_s),
       window_(bundle_.config.window) {
   bundle_.to(torch::kCPU);
-  bundle_.ts->fold_weight_norm();  // the weights are fixed from here on
   if (options.caching_allocator) install_caching_cpu_allocator();
   at::set_num_threads(runtime_.threads);  // process-wide (see engine.h)
   if (bundle_.fusion->uses_image()) {
@@ -68,6 +77,8 @@ Engine::Engine(train::ModelBundle bundle, EngineOptions options)
   }
   cross_ = dynamic_cast<models::CrossAttentionFusionImpl*>(bundle_.fusion.get());
   const auto& ts = bundle_.config.ts;
+  if (bundle_.fusion->uses_time_series()) tick_cnn_ = std::make_unique<TickCausalCnn>(bundle_.ts, ts);
+  if (cross_) tick_fusion_ = std::make_unique<TickFusionRegressor>(*cross_, bundle_.regressor, bundle_.config.fusion);
   if (proprioception_.channels() != ts.input_channels) {
     throw std::invalid_argument("model bundle: " + std::to_string(proprioception_.channels()) +
                                 " channels named, the config has ts.input_channels = " +
@@ -122,6 +133,7 @@ void Engine::on_joints(const data::JointStateSample& sample) { proprioception_.a
 
 std::shared_ptr<const Engine::VisionResult> Engine::encode(const cv::Mat& rgb, double stamp) {
   c10::InferenceMode inference;
+  use_threads_on_this_thread(runtime_.threads);
   const auto& v = bundle_.config.vision;
   const auto input = data::to_encoder_input(data::bottom_centre_crop(rgb, v.crop, "camera"), v.image_size).unsqueeze(0);
   const double ratio = v.mask_at_inference == "none" ? 0.0 : v.mask_ratio;
@@ -193,6 +205,7 @@ gait::GaitParameters Engine::fallback(double dt) const {
 
 TickOutput Engine::tick(double now) {
   c10::InferenceMode inference;
+  use_threads_on_this_thread(1);  // the tick's ops are too small to split
   TickOutput out;
   out.stamp = now;
   out.proposal = {kNaN, kNaN};
@@ -230,11 +243,16 @@ TickOutput Engine::tick(double now) {
           x[at] = (raw_window_[at] - m) * inv;
         }
       }
-      z_ts = bundle_.ts->forward(series_);
+      z_ts = tick_cnn_->forward(series_[0]);
     }
-    const auto z = cross_ ? cross_->forward_cached(z_ts, vision->image_kv)
-                          : bundle_.fusion->forward(z_ts, vision ? vision->tokens : torch::Tensor());
-    const auto g = bundle_.regressor->forward(z);
+    torch::Tensor g;
+    if (tick_fusion_) {
+      g = tick_fusion_->forward(z_ts, vision->image_kv);
+    } else {  // the Table I variants: their modules as trained
+      const auto z = bundle_.fusion->forward(z_ts.defined() ? z_ts.unsqueeze(0) : z_ts,
+                                             vision ? vision->tokens : torch::Tensor());
+      g = bundle_.regressor->forward(z);
+    }
     const float* p = g.data_ptr<float>();
     out.proposal = {p[0], p[1]};
     if (std::isfinite(out.proposal.step_height) && std::isfinite(out.proposal.hip_splay)) {

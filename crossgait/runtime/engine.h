@@ -19,12 +19,13 @@
 // Health returns to kNominal on the first tick at which the data is good again.
 //
 // Speed (README "Runtime benchmark"): the vision encoder runs in runtime.vision_precision
-// (vision_inference.h); runtime.threads sets LibTorch's intra-op thread count at construction,
-// which is process-wide (at::set_num_threads): the last engine constructed decides it for the
-// tick, the vision thread and anything else in the process. Tensor storage in the tick comes
-// from the caching CPU allocator (caching_allocator.h, installed process-wide by the engine
-// unless EngineOptions says otherwise), so after warm-up a tick calls malloc only for LibTorch's
-// small per-op objects (tensor headers), not for tensor data.
+// (vision_inference.h) with runtime.threads intra-op threads; the tick runs single-threaded
+// (tick_network.h: its ops are too small to split, and two threads made its p99 twice as long).
+// Both are set per calling thread (its OpenMP team size); runtime.threads is also LibTorch's
+// process-wide default, set at construction. Tensor storage in the tick comes from the
+// caching CPU allocator (caching_allocator.h, installed process-wide by the engine unless
+// EngineOptions says otherwise), so after warm-up a tick calls malloc only for LibTorch's small
+// per-op objects (tensor headers), not for tensor data.
 #pragma once
 
 #include <torch/torch.h>
@@ -40,6 +41,7 @@
 #include "crossgait/gait/dynamic_window.h"
 #include "crossgait/models/cross_attention_fusion.h"
 #include "crossgait/runtime/proprioception_buffer.h"
+#include "crossgait/runtime/tick_network.h"
 #include "crossgait/runtime/vision_inference.h"
 #include "crossgait/train/model_bundle.h"
 
@@ -117,6 +119,8 @@ class Engine {
   RuntimeConfig runtime_;
   models::CrossAttentionFusionImpl* cross_ = nullptr;  // the fusion when it is cross-attention
   std::unique_ptr<VisionEncoder> vision_encoder_;     // the encoder in runtime.vision_precision
+  std::unique_ptr<TickCausalCnn> tick_cnn_;           // every variant that reads proprioception
+  std::unique_ptr<TickFusionRegressor> tick_fusion_;  // cross-attention fusion + regressor
   ProprioceptionBuffer proprioception_;
   gait::DynamicWindow window_;
   std::vector<float> raw_window_;

@@ -1,25 +1,138 @@
 #include "crossgait/runtime/vision_inference.h"
 
-#include <ATen/core/dispatch/Dispatcher.h>
+#include <dnnl.hpp>
 
 #include <algorithm>
 #include <cmath>
+#include <map>
+#include <mutex>
 #include <stdexcept>
 
 namespace crossgait::runtime {
 
 namespace {
 
-bool has_engine(at::QEngine engine) {
-  const auto& engines = at::globalContext().supportedQEngines();
-  return std::find(engines.begin(), engines.end(), engine) != engines.end();
-}
-
-c10::OperatorHandle op(const char* name) {
-  return c10::Dispatcher::singleton().findSchemaOrThrow(name, "");
+const dnnl::engine& cpu_engine() {
+  static const dnnl::engine engine(dnnl::engine::kind::cpu, 0);
+  return engine;
 }
 
 }  // namespace
+
+// y = x W^T + b through oneDNN's matmul. The weights are reordered once into the layout the
+// kernel asks for (format_tag::any); a primitive is made per row count M (batch x tokens) and
+// kept. int8: y = s_x * s_w[n] * (q(x) . q(w)) + b, s_w per output channel fixed here (the
+// matmul's output scales), s_x per call (a binary-multiply post-op, so that the primitive stays
+// the same across calls and oneDNN keeps its fast brgemm kernel: runtime output scales would
+// drop it to the reference one).
+class DnnlLinear {
+ public:
+  enum class Epilogue { kNone, kGelu, kAccumulate };
+
+  DnnlLinear(const torch::Tensor& weight, const torch::Tensor& bias, VisionPrecision precision, Epilogue epilogue)
+      : int8_(precision == VisionPrecision::kInt8),
+        epilogue_(epilogue),
+        n_(weight.size(0)),
+        k_(weight.size(1)),
+        bias_(bias.detach().to(torch::kFloat).contiguous().view({1, weight.size(0)})) {
+    const auto w = weight.detach().to(torch::kFloat).contiguous();
+    if (int8_) {
+      const auto scales = std::get<0>(w.abs().max(1)).clamp_min(1e-12) / 127.0;
+      plain_ = (w / scales.unsqueeze(1)).round().clamp(-127, 127).to(torch::kChar).contiguous();
+      weight_scales_.assign(scales.data_ptr<float>(), scales.data_ptr<float>() + n_);
+    } else {
+      plain_ = w.to(torch::kBFloat16).contiguous();
+    }
+  }
+
+  // x [M, K] fp32. kNone / kGelu: returns [M, N] fp32; kAccumulate: out += x W^T + b (out
+  // [M, N] fp32, contiguous) and returns out.
+  torch::Tensor run(const torch::Tensor& x, torch::Tensor out = {}) const {
+    TORCH_CHECK(x.dim() == 2 && x.size(1) == k_, "linear expects [M, ", k_, "], got ", x.sizes());
+    const int64_t m = x.size(0);
+    const auto& prim = primitive(m);
+    torch::Tensor source, scale;
+    if (int8_) {
+      // LibTorch's quantize_per_tensor is scalar code here; these four ops are vectorised.
+      const auto [lo, hi] = at::aminmax(x);
+      const float s = std::max({-lo.item<float>(), hi.item<float>(), 1e-30f}) / 127.0f;
+      source = (x * (1.0f / s)).round_().clamp_(-127, 127).to(torch::kChar).contiguous();
+      scale = torch::full({1, 1}, s);
+    } else {
+      source = x.to(torch::kBFloat16).contiguous();
+    }
+    if (epilogue_ == Epilogue::kAccumulate) {
+      TORCH_CHECK(out.defined() && out.is_contiguous() && out.size(0) == m && out.size(1) == n_, "bad accumulator");
+    } else {
+      out = torch::empty({m, n_});
+    }
+    using dt = dnnl::memory::data_type;
+    using tag = dnnl::memory::format_tag;
+    const auto& engine = cpu_engine();
+    dnnl::memory src({{m, k_}, int8_ ? dt::s8 : dt::bf16, tag::ab}, engine, source.data_ptr());
+    dnnl::memory dst({{m, n_}, dt::f32, tag::ab}, engine, out.data_ptr());
+    dnnl::memory bias({{1, n_}, dt::f32, tag::ab}, engine, bias_.data_ptr());
+    std::unordered_map<int, dnnl::memory> args{{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, *prim.weights}, {DNNL_ARG_DST, dst}};
+    int post = 0;
+    if (int8_) {
+      args.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(post++) | DNNL_ARG_SRC_1,
+                   dnnl::memory({{1, 1}, dt::f32, tag::ab}, engine, scale.data_ptr()));
+    }
+    args.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(post) | DNNL_ARG_SRC_1, bias);
+    dnnl::stream stream(engine);
+    prim.matmul.execute(stream, args);
+    stream.wait();
+    return out;
+  }
+
+ private:
+  struct Primitive {
+    dnnl::matmul matmul;
+    std::shared_ptr<dnnl::memory> weights;  // in the primitive's layout
+  };
+
+  const Primitive& primitive(int64_t m) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (auto it = primitives_.find(m); it != primitives_.end()) return it->second;
+    using dt = dnnl::memory::data_type;
+    using tag = dnnl::memory::format_tag;
+    const auto& engine = cpu_engine();
+    const dt wdt = int8_ ? dt::s8 : dt::bf16;
+    dnnl::post_ops ops;
+    if (int8_) ops.append_binary(dnnl::algorithm::binary_mul, {{1, 1}, dt::f32, tag::ab});
+    ops.append_binary(dnnl::algorithm::binary_add, {{1, n_}, dt::f32, tag::ab});
+    if (epilogue_ == Epilogue::kGelu) ops.append_eltwise(1.0f, dnnl::algorithm::eltwise_gelu_erf, 0.f, 0.f);
+    if (epilogue_ == Epilogue::kAccumulate) ops.append_sum(1.0f);
+    dnnl::primitive_attr attr;
+    attr.set_post_ops(ops);
+    if (int8_) attr.set_output_scales(/*mask: per N*/ 2, weight_scales_);
+    const dnnl::matmul::primitive_desc pd(
+        dnnl::matmul::desc({{m, k_}, wdt, tag::ab}, {{k_, n_}, wdt, tag::any}, {{m, n_}, dt::f32, tag::ab}), attr,
+        engine);
+    Primitive prim{dnnl::matmul(pd), nullptr};
+    for (const auto& [other_m, other] : primitives_) {
+      if (other.weights->get_desc() == pd.weights_desc()) prim.weights = other.weights;  // the usual case
+    }
+    if (!prim.weights) {
+      // The plain weights are [N, K] row-major: the K x N matrix in "ba" order.
+      dnnl::memory plain({{k_, n_}, wdt, tag::ba}, engine, plain_.data_ptr());
+      prim.weights = std::make_shared<dnnl::memory>(pd.weights_desc(), engine);
+      dnnl::stream stream(engine);
+      dnnl::reorder(plain, *prim.weights).execute(stream, plain, *prim.weights);
+      stream.wait();
+    }
+    return primitives_.emplace(m, std::move(prim)).first->second;
+  }
+
+  bool int8_;
+  Epilogue epilogue_;
+  int64_t n_, k_;
+  torch::Tensor bias_;              // [1, N] fp32
+  torch::Tensor plain_;             // [N, K] bf16 or int8, for reorders into a new layout
+  std::vector<float> weight_scales_;  // int8: per output channel
+  mutable std::mutex mutex_;
+  mutable std::map<int64_t, Primitive> primitives_;
+};
 
 VisionPrecision parse_vision_precision(const std::string& name) {
   if (name == "fp32") return VisionPrecision::kFp32;
@@ -42,32 +155,21 @@ std::string vision_precision_unavailable(VisionPrecision precision) {
     case VisionPrecision::kFp32:
       return "";
     case VisionPrecision::kBf16:
-      if (!at::hasMKLDNN()) return "bf16 needs LibTorch built with oneDNN (MKLDNN), and this one is not";
-      if (!at::globalContext().userEnabledMkldnn()) return "bf16 needs oneDNN, which is disabled in this process";
       // Without AVX-512 BF16 oneDNN emulates bf16 and it is slower than fp32.
       if (!__builtin_cpu_supports("avx512bf16")) return "bf16 needs a CPU with AVX-512 BF16, and this one has none";
       return "";
     case VisionPrecision::kInt8:
-      if (!has_engine(at::QEngine::FBGEMM) && !(has_engine(at::QEngine::ONEDNN) && at::hasMKLDNN())) {
-        return "int8 needs LibTorch's FBGEMM or oneDNN quantised engine, and this one has neither";
-      }
-      return "";
+      return "";  // oneDNN has int8 kernels for every x86-64 CPU (VNNI ones where the CPU has it)
   }
   return "unknown precision";
 }
 
 VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPrecision precision)
-    : config_(model->config()),
-      precision_(precision),
-      dtype_(precision == VisionPrecision::kBf16 ? torch::kBFloat16 : torch::kFloat) {
+    : config_(model->config()), precision_(precision) {
   if (const auto why = vision_precision_unavailable(precision); !why.empty()) {
     throw std::invalid_argument(std::string("runtime.vision_precision: ") + vision_precision_name(precision) +
                                 " cannot run here: " + why + ". Set runtime.vision_precision to fp32" +
-                                (precision == VisionPrecision::kInt8 ? " or bf16." : "."));
-  }
-  if (precision == VisionPrecision::kInt8) {
-    // Process-wide: LibTorch has one quantised engine.
-    at::globalContext().setQEngine(has_engine(at::QEngine::FBGEMM) ? at::QEngine::FBGEMM : at::QEngine::ONEDNN);
+                                (precision == VisionPrecision::kBf16 ? " or int8." : "."));
   }
   torch::NoGradGuard no_grad;
   const auto params = model->named_parameters();
@@ -76,43 +178,33 @@ VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPr
     TORCH_CHECK(t, "vision encoder has no parameter ", name);
     return t->detach();
   };
-  auto linear_of = [&](const std::string& prefix) { return prepare_linear(get(prefix + ".weight"), get(prefix + ".bias")); };
-  auto norm_of = [&](const std::string& prefix) { return Norm{prepare(get(prefix + ".weight")), prepare(get(prefix + ".bias"))}; };
-  patch_weight_ = prepare(get("patch_embed.proj.weight"));
-  patch_bias_ = prepare(get("patch_embed.proj.bias"));
-  cls_token_ = prepare(get("cls_token"));
-  pos_embed_ = prepare(get("pos_embed"));
+  const bool dnnl = precision != VisionPrecision::kFp32;
+  using Epilogue = DnnlLinear::Epilogue;
+  auto linear_of = [&](const std::string& prefix, Epilogue epilogue) {
+    Linear layer{get(prefix + ".weight"), get(prefix + ".bias"), nullptr};
+    if (dnnl) layer.dnnl = std::make_shared<DnnlLinear>(layer.weight, layer.bias, precision, epilogue);
+    return layer;
+  };
+  auto norm_of = [&](const std::string& prefix) { return Norm{get(prefix + ".weight"), get(prefix + ".bias")}; };
+  patch_weight_ = get("patch_embed.proj.weight");
+  patch_bias_ = get("patch_embed.proj.bias");
+  if (dnnl) {
+    // Conv2d with stride = kernel over a patch flattened as (channel, row, column).
+    patch_ = {patch_weight_.flatten(1), patch_bias_, nullptr};
+    patch_.dnnl = std::make_shared<DnnlLinear>(patch_.weight, patch_.bias, precision, Epilogue::kNone);
+  }
+  cls_token_ = get("cls_token");
+  pos_embed_ = get("pos_embed");
   for (int i = 0; i < config_.depth; ++i) {
     const auto b = "blocks." + std::to_string(i) + ".";
-    blocks_.push_back({norm_of(b + "norm1"), norm_of(b + "norm2"), linear_of(b + "attn.qkv"), linear_of(b + "attn.proj"),
-                       linear_of(b + "mlp.fc1"), linear_of(b + "mlp.fc2")});
+    blocks_.push_back({norm_of(b + "norm1"), norm_of(b + "norm2"), linear_of(b + "attn.qkv", Epilogue::kNone),
+                       linear_of(b + "attn.proj", Epilogue::kAccumulate), linear_of(b + "mlp.fc1", Epilogue::kGelu),
+                       linear_of(b + "mlp.fc2", Epilogue::kAccumulate)});
   }
   norm_ = norm_of("norm");
 }
 
-torch::Tensor VisionEncoder::prepare(const torch::Tensor& t) const {
-  return dtype_ == torch::kFloat ? t : t.to(dtype_).contiguous();
-}
-
-VisionEncoder::Linear VisionEncoder::prepare_linear(const torch::Tensor& weight, const torch::Tensor& bias) const {
-  if (precision_ != VisionPrecision::kInt8) return {prepare(weight), prepare(bias), {}};
-  // Symmetric per-output-channel int8 weights: scale = max |w| / 127 per row.
-  const auto w = weight.contiguous();
-  const auto scales = (std::get<0>(w.abs().max(1)).clamp_min(1e-12) / 127.0).to(torch::kDouble);
-  const auto zero_points = torch::zeros({w.size(0)}, torch::kLong);
-  const auto q = at::quantize_per_channel(w, scales, zero_points, 0, at::kQInt8);
-  torch::jit::Stack stack{q, bias.contiguous()};
-  op("quantized::linear_prepack").callBoxed(&stack);
-  return {{}, {}, stack.at(0)};
-}
-
-torch::Tensor VisionEncoder::linear(const Linear& layer, const torch::Tensor& x) const {
-  if (precision_ != VisionPrecision::kInt8) return torch::linear(x, layer.weight, layer.bias);
-  static const auto dynamic = op("quantized::linear_dynamic");
-  torch::jit::Stack stack{x.contiguous(), layer.packed, false};
-  dynamic.callBoxed(&stack);
-  return stack.at(0).toTensor();
-}
+VisionEncoder::~VisionEncoder() = default;
 
 torch::Tensor VisionEncoder::norm(const Norm& n, const torch::Tensor& x) const {
   return torch::layer_norm(x, {x.size(-1)}, n.weight, n.bias, config_.layer_norm_eps);
@@ -124,14 +216,21 @@ torch::Tensor VisionEncoder::encode(const torch::Tensor& images, double mask_rat
               "vision encoder expects images [N, 3, ", config_.image_size, ", ", config_.image_size, "], got ",
               images.sizes());
   c10::InferenceMode inference;
+  return precision_ == VisionPrecision::kFp32 ? encode_fp32(images, mask_ratio, noise)
+                                              : encode_dnnl(images, mask_ratio, noise);
+}
+
+torch::Tensor VisionEncoder::encode_fp32(const torch::Tensor& images, double mask_ratio,
+                                         const torch::Tensor& noise) const {
   const int p = config_.patch_size;
-  auto x = torch::conv2d(images.to(dtype_), patch_weight_, patch_bias_, {p, p}).flatten(2).transpose(1, 2);
+  auto x = torch::conv2d(images, patch_weight_, patch_bias_, {p, p}).flatten(2).transpose(1, 2);
   x = x + pos_embed_.slice(1, 1);
   const auto n = x.size(0);
   if (mask_ratio > 0) x = models::random_masking(x, mask_ratio, noise).kept;
   x = torch::cat({(cls_token_ + pos_embed_.slice(1, 0, 1)).expand({n, -1, -1}), x}, 1);
   const int64_t tokens = x.size(1), dim = x.size(2), heads = config_.num_heads, head_dim = dim / heads;
   const double scale = 1.0 / std::sqrt(static_cast<double>(head_dim));
+  auto linear = [](const Linear& l, const torch::Tensor& in) { return torch::linear(in, l.weight, l.bias); };
   for (const auto& b : blocks_) {
     // timm's Attention and Mlp, as models::TransformerBlock computes them.
     auto qkv = linear(b.qkv, norm(b.norm1, x)).reshape({n, tokens, 3, heads, head_dim}).permute({2, 0, 3, 1, 4});
@@ -139,7 +238,39 @@ torch::Tensor VisionEncoder::encode(const torch::Tensor& images, double mask_rat
     x = x + linear(b.proj, torch::matmul(attn, qkv[2]).transpose(1, 2).reshape({n, tokens, dim}));
     x = x + linear(b.fc2, torch::gelu(linear(b.fc1, norm(b.norm2, x))));
   }
-  return norm(norm_, x).to(torch::kFloat);
+  return norm(norm_, x);
+}
+
+torch::Tensor VisionEncoder::encode_dnnl(const torch::Tensor& images, double mask_ratio,
+                                         const torch::Tensor& noise) const {
+  const int64_t p = config_.patch_size, side = config_.image_size / p, n = images.size(0);
+  // [N, L, 3 p p], each patch flattened as the convolution's weight is.
+  auto patches = images.to(torch::kFloat)
+                     .reshape({n, 3, side, p, side, p})
+                     .permute({0, 2, 4, 1, 3, 5})
+                     .reshape({n, side * side, 3 * p * p});
+  auto pos = pos_embed_.slice(1, 1).expand({n, -1, -1});
+  if (mask_ratio > 0) {
+    // Embedding is per patch, so masking first and embedding the kept ones is the same maths.
+    const auto ids = models::random_masking(patches, mask_ratio, noise).ids_keep;
+    patches = patches.gather(1, ids.unsqueeze(-1).expand({-1, -1, patches.size(2)}));
+    pos = pos.gather(1, ids.unsqueeze(-1).expand({-1, -1, pos.size(2)}));
+  }
+  const int64_t kept = patches.size(1), dim = config_.embed_dim;
+  auto embedded = patch_.dnnl->run(patches.reshape({n * kept, -1})).view({n, kept, dim}) + pos;
+  const int64_t tokens = kept + 1, heads = config_.num_heads, head_dim = dim / heads;
+  // The residual stream, [N * tokens, dim] fp32, updated in place by the fused residual adds.
+  auto x = torch::cat({(cls_token_ + pos_embed_.slice(1, 0, 1)).expand({n, -1, -1}), embedded}, 1)
+               .reshape({n * tokens, dim})
+               .contiguous();
+  const double scale = 1.0 / std::sqrt(static_cast<double>(head_dim));
+  for (const auto& b : blocks_) {
+    auto qkv = b.qkv.dnnl->run(norm(b.norm1, x)).view({n, tokens, 3, heads, head_dim}).permute({2, 0, 3, 1, 4});
+    auto attn = (torch::matmul(qkv[0], qkv[1].transpose(-2, -1)) * scale).softmax(-1);
+    b.proj.dnnl->run(torch::matmul(attn, qkv[2]).transpose(1, 2).reshape({n * tokens, dim}), x);
+    b.fc2.dnnl->run(b.fc1.dnnl->run(norm(b.norm2, x)), x);
+  }
+  return norm(norm_, x).view({n, tokens, dim});
 }
 
 }  // namespace crossgait::runtime

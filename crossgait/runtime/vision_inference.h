@@ -1,9 +1,14 @@
 // The vision encoder at inference, in the arithmetic runtime.vision_precision names:
 //   fp32  the weights as trained;
-//   bf16  weights and activations in bfloat16 (oneDNN kernels; AVX-512 BF16 on this CPU);
-//   int8  every Linear dynamically quantised (int8 weights per output channel, activations
-//         quantised per call), through LibTorch's quantized::linear_dynamic on the oneDNN
-//         (or FBGEMM) engine; patch embedding, attention products and norms stay fp32.
+//   bf16  every Linear (patch embedding included) with bfloat16 weights and inputs, fp32
+//         accumulation and outputs;
+//   int8  every Linear with int8 weights (symmetric, per output channel) and int8 inputs
+//         quantised per call (symmetric, per tensor: max |x| / 127), int32 accumulation.
+// bf16 and int8 call oneDNN's matmul directly (Debian's libdnnl, the library LibTorch itself
+// links) with the weights reordered once into the kernel's blocked layout and the bias, GELU and
+// residual add fused into the matmul: LibTorch's own bf16 / dynamic-int8 Linear re-packs the
+// weights on every call, which cost 3-4x here. Norms, softmax and the attention products stay
+// fp32 (LibTorch). Only the tokens that survive the masking are embedded (the same maths).
 // The forward is the MAE encoder's (models/vit_mae.h, encode) written once over prepared
 // weights; tokens come back in fp32 whatever the precision. The evaluation uses the same class
 // to measure a precision's accuracy.
@@ -11,6 +16,7 @@
 
 #include <torch/torch.h>
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -26,12 +32,17 @@ const char* vision_precision_name(VisionPrecision precision);
 // Empty when the precision runs on this LibTorch and CPU, else why not (and the fix).
 std::string vision_precision_unavailable(VisionPrecision precision);
 
+class DnnlLinear;  // vision_inference.cpp: a oneDNN matmul with prepacked weights
+
 class VisionEncoder {
  public:
   // Copies (bf16) or quantises (int8) the encoder's weights; fp32 shares them. Throws
   // std::invalid_argument naming runtime.vision_precision when the precision cannot run here.
   // int8 selects LibTorch's quantised engine, which is process-wide.
   VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPrecision precision);
+  ~VisionEncoder();
+  VisionEncoder(const VisionEncoder&) = delete;
+  VisionEncoder& operator=(const VisionEncoder&) = delete;
 
   // As MaskedAutoencoderViTImpl::encode(images, mask_ratio, noise).tokens: [N, 1 + L_keep, d_e]
   // fp32; images fp32 [N, 3, S, S].
@@ -41,8 +52,8 @@ class VisionEncoder {
 
  private:
   struct Linear {
-    torch::Tensor weight, bias;  // fp32 or bf16
-    c10::IValue packed;          // int8: the prepacked quantised weight
+    torch::Tensor weight, bias;        // fp32 (the model's own tensors)
+    std::shared_ptr<DnnlLinear> dnnl;  // bf16 / int8
   };
   struct Norm {
     torch::Tensor weight, bias;
@@ -51,15 +62,14 @@ class VisionEncoder {
     Norm norm1, norm2;
     Linear qkv, proj, fc1, fc2;
   };
-  torch::Tensor linear(const Linear& layer, const torch::Tensor& x) const;
+  torch::Tensor encode_fp32(const torch::Tensor& images, double mask_ratio, const torch::Tensor& noise) const;
+  torch::Tensor encode_dnnl(const torch::Tensor& images, double mask_ratio, const torch::Tensor& noise) const;
   torch::Tensor norm(const Norm& n, const torch::Tensor& x) const;
-  Linear prepare_linear(const torch::Tensor& weight, const torch::Tensor& bias) const;
-  torch::Tensor prepare(const torch::Tensor& t) const;
 
   VisionConfig config_;
   VisionPrecision precision_;
-  torch::ScalarType dtype_;  // of the activations: kFloat or kBFloat16
   torch::Tensor patch_weight_, patch_bias_, cls_token_, pos_embed_;
+  Linear patch_;  // the patch embedding as a Linear over flattened patches (bf16 / int8)
   std::vector<Block> blocks_;
   Norm norm_;
 };

@@ -1,0 +1,87 @@
+// The control tick's networks at batch 1, prepared once from a trained bundle: the causal CNN,
+// the cross-attention fusion on the frame's cached keys/values, and the regressor. The same
+// maths as the modules (models/), arranged for one 4 s window per call:
+//   - the weight norm is folded once;
+//   - a convolution tap that only ever reads the causal padding (its offset (k-1-j) * dilation
+//     reaches past the window's start) is dropped: with a 100-sample window, dilations 128 and
+//     up keep only their last tap, so the CNN's deep blocks become 1x1 convolutions;
+//   - each convolution is one GEMM over its shifted inputs (im2col of the kept taps), into
+//     buffers made once, so the tick allocates no tensor storage for the CNN;
+//   - a self-attention block on its single token is out_proj(v_proj(x)) (the softmax over one
+//     key is 1), and the two projections are multiplied into one matrix once;
+//   - every matrix-vector product is a GEMV (at::addmv), not an M = 1 GEMM (which repacks the
+//     weights on every call).
+// Only the tick thread may call forward (the buffers are the network's own).
+#pragma once
+
+#include <torch/torch.h>
+
+#include <vector>
+
+#include "crossgait/models/cross_attention_fusion.h"
+#include "crossgait/train/model_bundle.h"
+
+namespace crossgait::runtime {
+
+// The causal CNN on one window [C, T] (T fixed at construction) -> Z_ts [d_m].
+class TickCausalCnn {
+ public:
+  TickCausalCnn(models::CausalCnnEncoder& cnn, const TimeSeriesConfig& config);
+  torch::Tensor forward(const torch::Tensor& window);  // [C, T] fp32 contiguous -> [d_m]
+  int taps_kept() const { return taps_kept_; }        // over all convolutions (for the tests)
+
+ private:
+  struct Conv {
+    torch::Tensor weight;  // [C_out, kept taps * C_in]: tap j's C_in columns, last tap last
+    torch::Tensor bias;    // [C_out, 1]
+    std::vector<int64_t> offsets;  // per kept tap: how far back it reads
+  };
+  struct Block {
+    Conv conv1, conv2;
+    torch::Tensor residual_weight, residual_bias;  // [C_out, C_in], [C_out, 1]; undefined: identity
+    torch::Tensor padded1, padded2;  // [C_in, pad + T] inputs with their zero causal padding
+    torch::Tensor columns1, columns2;  // [kept taps * C_in, T]
+    torch::Tensor hidden, out;         // [C_out, T]
+    int64_t pad = 0;
+  };
+  void convolve(const Conv& conv, const torch::Tensor& padded, int64_t pad, torch::Tensor& columns,
+                torch::Tensor& out) const;
+
+  int64_t window_;
+  double slope_;
+  std::vector<Block> blocks_;
+  torch::Tensor linear_weight_, linear_bias_;
+  int taps_kept_ = 0;
+};
+
+// Cross-attention on the cached image keys/values, the chained single-token self-attention
+// blocks, and the regressor: Z_ts [d_m] -> gait [2].
+class TickFusionRegressor {
+ public:
+  TickFusionRegressor(models::CrossAttentionFusionImpl& fusion, models::GaitRegressor& regressor,
+                      const FusionConfig& config);
+  torch::Tensor forward(const torch::Tensor& z_ts, const models::KeyValue& image_kv);
+
+ private:
+  struct Norm {
+    torch::Tensor weight, bias;
+  };
+  struct Linear {
+    torch::Tensor weight, bias;  // [out, in], [out]
+  };
+  struct SelfBlock {
+    Linear value_out;  // out_proj . v_proj
+    Norm norm1, norm2;
+    Linear ffn1, ffn2;
+  };
+  torch::Tensor norm(const Norm& n, const torch::Tensor& x) const;
+
+  int heads_, head_dim_;
+  double eps_;
+  Linear q_proj_, out_proj_, cross_ffn1_, cross_ffn2_;
+  Norm cross_norm1_, cross_norm2_;
+  std::vector<SelfBlock> blocks_;
+  std::vector<Linear> regressor_;
+};
+
+}  // namespace crossgait::runtime
