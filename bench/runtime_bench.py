@@ -19,13 +19,19 @@ masking noise, the ViT encoder and the cross-attention K/V. Modules (an efficien
 implementation of the same architecture): reference_modules.MAE's encoder with timm's batched
 Attention (train_bench.TimmAttention), modules_bench.LeftPaddedCNN over
 reference_modules.CausalCNNEncoder, modules_bench.Fusion's batched-heads blocks,
-reference_modules.RefRegressor; with the engine's two inference shortcuts (the same maths): the
-weight norm folded once (FoldedCNN) and the chained self-attention on its single token computed
-as out_proj(v_proj(x)) (a softmax over one key is exactly 1). Precisions as the C++ engine: bf16 = the encoder and its input in
-bfloat16; int8 = torch.ao dynamic quantisation of the encoder's Linear layers with per-channel
-int8 weights (per_channel_dynamic_qconfig) on the FBGEMM engine if present, else oneDNN.
+reference_modules.RefRegressor; with the engine's inference shortcuts (the same maths): the
+weight norm folded once and the convolution taps that only read the causal padding dropped
+(FoldedCNN); the chained self-attention on its single token computed as one Linear,
+out_proj . v_proj (a softmax over one key is exactly 1); only the kept patches embedded (as a
+Linear over flattened patches). Threads as the engine: the encoder (and the image K/V) on
+--threads, the tick on one (the calling thread's OpenMP team, as omp_set_num_threads).
+Precisions as the C++ engine: bf16 = the encoder's Linear layers, the patch embedding and the
+image K/V projection, and their inputs, in bfloat16; int8 = torch.ao dynamic quantisation of
+those Linear layers with per-channel int8 weights (per_channel_dynamic_qconfig) on the FBGEMM
+engine if present, else oneDNN.
 """
 import argparse
+import ctypes
 import math
 import os
 import statistics
@@ -74,28 +80,53 @@ class Ring:
 
 
 class FoldedCNN(nn.Module):
-    """modules_bench.LeftPaddedCNN with each weight norm computed once, as the engine does."""
+    """modules_bench.LeftPaddedCNN with each weight norm computed once and the taps whose offset
+    (k - 1 - j) * dilation reaches past the window's start dropped, as the engine does."""
 
-    def __init__(self, ref_cnn):
+    def __init__(self, ref_cnn, window):
         super().__init__()
         self.ref = ref_cnn
-        self.weights = [[torch._weight_norm(c.weight_v, c.weight_g, 0).detach() for c in (b.conv1, b.conv2)]
-                        for b in ref_cnn.blocks]
+        self.convs = []  # per block: (weight, bias, dilation, left padding) for conv1, conv2
+        for b in ref_cnn.blocks:
+            convs = []
+            for c in (b.conv1, b.conv2):
+                w = torch._weight_norm(c.weight_v, c.weight_g, 0).detach()
+                d, k = c.dilation[0], c.kernel_size[0]
+                first = next(j for j in range(k) if (k - 1 - j) * d < window)
+                convs.append((w[:, :, first:].contiguous(), c.bias, d, (k - 1 - first) * d))
+            self.convs.append(convs)
 
     def forward(self, x):
-        for b, weights in zip(self.ref.blocks, self.weights):
+        for b, convs in zip(self.ref.blocks, self.convs):
             y = x
-            for conv, w in zip((b.conv1, b.conv2), weights):
-                d, k = conv.dilation[0], conv.kernel_size[0]
-                y = F.leaky_relu(F.conv1d(F.pad(y, ((k - 1) * d, 0)), w, conv.bias, dilation=d), b.slope)
+            for w, bias, d, pad in convs:
+                y = F.leaky_relu(F.conv1d(F.pad(y, (pad, 0)) if pad else y, w, bias, dilation=d), b.slope)
             x = y + (x if b.residual is None else b.residual(x))
         return self.ref.linear(torch.amax(x, 2))
 
 
-def single_token_block(blk, x):
-    """modules_bench.FusionBlock on one token attending to itself: out_proj(v_proj(x))."""
-    x = blk.n1(x + blk.attn.o(blk.attn.v(x)))
+def fold_single_token(blk):
+    """modules_bench.FusionBlock on one token attending to itself: out_proj(v_proj(x)) as one Linear."""
+    o, v = blk.attn.o, blk.attn.v
+    value_out = nn.Linear(v.in_features, o.out_features)
+    with torch.no_grad():
+        value_out.weight.copy_(o.weight @ v.weight)
+        value_out.bias.copy_(o.weight @ v.bias + o.bias)
+    return value_out
+
+
+def single_token_block(blk, value_out, x):
+    x = blk.n1(x + value_out(x))
     return blk.n2(x + blk.f2(F.relu(blk.f1(x))))
+
+
+def with_precision(module, precision):
+    if precision == "bf16":
+        return module.to(torch.bfloat16)
+    if precision == "int8":
+        return torch.ao.quantization.quantize_dynamic(
+            module, {nn.Linear: torch.ao.quantization.per_channel_dynamic_qconfig}, dtype=torch.qint8)
+    return module
 
 
 class Pipeline:
@@ -108,22 +139,30 @@ class Pipeline:
         for blk in mae.blocks:
             blk.attn = TimmAttention(blk.attn.qkv.in_features, blk.attn.heads)
         mae.eval()
-        self.dtype = torch.float32
-        if precision == "bf16":
-            mae = mae.to(torch.bfloat16)
-            self.dtype = torch.bfloat16
-        elif precision == "int8":
+        p = v["patch_size"]
+        patch = nn.Linear(3 * p * p, v["embed_dim"])
+        with torch.no_grad():
+            patch.weight.copy_(mae.patch_embed.proj.weight.flatten(1))
+            patch.bias.copy_(mae.patch_embed.proj.bias)
+        self.fusion = Fusion(ts["out_dim"], v["embed_dim"], f).eval()
+        a = self.fusion.cross.attn
+        kv = nn.Linear(v["embed_dim"], 2 * a.h * a.hd)
+        with torch.no_grad():
+            kv.weight.copy_(torch.cat([a.k.weight, a.v.weight]))
+            kv.bias.copy_(torch.cat([a.k.bias, a.v.bias]))
+        self.dtype = torch.bfloat16 if precision == "bf16" else torch.float32
+        if precision == "int8":
             engines = torch.backends.quantized.supported_engines
             torch.backends.quantized.engine = "fbgemm" if "fbgemm" in engines else "onednn"
-            mae = torch.ao.quantization.quantize_dynamic(
-                mae, {nn.Linear: torch.ao.quantization.per_channel_dynamic_qconfig}, dtype=torch.qint8)
-        self.mae = mae
+        self.mae = with_precision(mae, precision)
+        self.patch = with_precision(patch, precision)
+        self.kv_proj = with_precision(kv, precision)
+        self.value_out = [fold_single_token(b) for b in self.fusion.blocks]
         self.ratio = 0.0 if v["mask_at_inference"] == "none" else float(v["mask_ratio"])
         self.patches = (v["image_size"] // v["patch_size"]) ** 2
         self.cnn = FoldedCNN(ref.CausalCNNEncoder(
             ts["input_channels"], ts["channels"], ts["depth"], ts["reduced_size"], ts["out_dim"],
-            ts["kernel_size"], ts["dilation_base"], ts["leaky_relu_slope"])).eval()
-        self.fusion = Fusion(ts["out_dim"], v["embed_dim"], f).eval()
+            ts["kernel_size"], ts["dilation_base"], ts["leaky_relu_slope"]), ts["window"]).eval()
         self.regressor = ref.RefRegressor(ts["out_dim"], c["regressor"]["hidden"]).eval()
         C, T = ts["input_channels"], ts["window"]
         self.mean = np.zeros((C, 1), dtype=np.float32)
@@ -146,11 +185,22 @@ class Pipeline:
         x = ((x - MEAN) / STD).unsqueeze(0).to(self.dtype)
         g = torch.Generator().manual_seed(int(round(stamp * 1e9)))
         noise = torch.rand(1, self.patches, generator=g)
-        tokens = self.mae.forward_encoder(x, self.ratio, noise)[0].float()
+        mae, p, side = self.mae, v["patch_size"], v["image_size"] // v["patch_size"]
+        patches = x.reshape(1, 3, side, p, side, p).permute(0, 2, 4, 1, 3, 5).reshape(1, side * side, 3 * p * p)
+        pos = mae.pos_embed[:, 1:, :]
+        if self.ratio > 0:  # embedding is per patch: mask first, embed the kept ones
+            keep = torch.argsort(noise, dim=1)[:, :int(self.patches * (1 - self.ratio))]
+            patches = torch.gather(patches, 1, keep.unsqueeze(-1).expand(-1, -1, patches.shape[2]))
+            pos = torch.gather(pos, 1, keep.unsqueeze(-1).expand(-1, -1, pos.shape[2]))
+        z = self.patch(patches) + pos
+        z = torch.cat(((mae.cls_token + mae.pos_embed[:, :1, :]), z), dim=1)
+        for blk in mae.blocks:
+            z = blk(z)
+        tokens = mae.norm(z)
         a = self.fusion.cross.attn
         m = tokens.shape[1]
-        self.kv = (a.k(tokens).view(1, m, a.h, a.hd).transpose(1, 2),
-                   a.v(tokens).view(1, m, a.h, a.hd).transpose(1, 2))
+        k, vv = self.kv_proj(tokens).float().view(1, m, 2, a.h, a.hd).permute(2, 0, 3, 1, 4)
+        self.kv = (k, vv)
 
     def cross_cached(self, x):
         blk = self.fusion.cross
@@ -167,8 +217,8 @@ class Pipeline:
         self.joints.window(grid, self.raw[6:])
         x = torch.from_numpy(((self.raw - self.mean) * self.inv_std).astype(np.float32)).unsqueeze(0)
         z = self.cross_cached(self.cnn(x).unsqueeze(1))
-        for b in self.fusion.blocks:
-            z = single_token_block(b, z)
+        for b, value_out in zip(self.fusion.blocks, self.value_out):
+            z = single_token_block(b, value_out, z)
         g = self.regressor(z.squeeze(1))[0].tolist()
         w = self.window_cfg
         lo = (w["step_height_min"], w["hip_splay_min"])
@@ -196,6 +246,14 @@ class Sensors:  # IMU 200 Hz, joints 100 Hz, the signals of runtime_bench.cpp
             t = self.joints_i / 100
             p.joints.push(t, [5 * math.sin(2 * t + j) + j for j in range(p.joints.v.shape[1])])
             self.joints_i += 1
+
+
+GOMP = ctypes.CDLL("libgomp.so.1")
+
+
+def use_threads(n):  # the calling thread's OpenMP team, as the engine sets it
+    torch.get_num_threads()
+    GOMP.omp_set_num_threads(n)
 
 
 def percentile(v, q):  # nearest rank, as runtime_bench.cpp
@@ -232,6 +290,7 @@ def main():
         t = c["ts"]["window"] / c["ts"]["sample_rate_hz"] + 0.5
         sensors.feed(p, t)
         frame_index = 0
+        use_threads(a.threads)
         p.encode(frames[0], t)
         frame_index += 1
         period = 1.0 / c["runtime"]["control_rate_hz"]
@@ -241,6 +300,7 @@ def main():
             t += period
             sensors.feed(p, t)
             start = time.perf_counter()
+            use_threads(1)
             p.tick(t)
             return (time.perf_counter() - start) * 1e3
 
@@ -249,9 +309,11 @@ def main():
             t += period
             sensors.feed(p, t)
             start = time.perf_counter()
+            use_threads(a.threads)
             p.encode(frames[frame_index % len(frames)], t)
             frame_index += 1
             vision = (time.perf_counter() - start) * 1e3
+            use_threads(1)
             p.tick(t)
             return (time.perf_counter() - start) * 1e3, vision
 

@@ -22,6 +22,7 @@ struct EmbeddingsOptions {
   int64_t max_windows = 0;
   int threads = 0;
   std::string masking = "both";
+  std::string vision_precision = "fp32";
 };
 
 void run_embeddings(const EmbeddingsOptions& o) {
@@ -31,6 +32,7 @@ void run_embeddings(const EmbeddingsOptions& o) {
   options.seeds = o.seeds;
   options.max_windows = o.max_windows;
   options.threads = o.threads;
+  options.vision_precision = o.vision_precision;
   options.masked = o.masking != "none";
   options.unmasked = o.masking != "paper";
   const bool tty = ::isatty(STDERR_FILENO) != 0;
@@ -80,6 +82,9 @@ void add_embeddings_command(CLI::App& eval) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_option("--masking", o->masking, "paper (mask at inference), none, or both")
       ->check(CLI::IsMember({"paper", "none", "both"}));
+  cmd->add_option("--vision-precision", o->vision_precision,
+                  "Vision encoder arithmetic: fp32 (as trained), or the runtime's bf16 / int8 (their accuracy cost)")
+      ->check(CLI::IsMember({"fp32", "bf16", "int8"}));
   cmd->add_option("--threads", o->threads, "LibTorch intra-op threads (default: the model's train.threads)")
       ->check(CLI::Range(1, 256));
   cmd->callback([o] { run_embeddings(*o); });

@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <limits>
 
+#include "crossgait/runtime/vision_inference.h"
 #include "crossgait/train/model_bundle.h"
 #include "crossgait/train/trainer.h"
 #include "crossgait/train/training_data.h"
@@ -165,6 +166,16 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
   e.data = o.data;
   e.classes = data->info().classes;
   e.mask_ratio = first.config.vision.mask_ratio;
+  e.vision_precision = o.vision_precision;
+  runtime::VisionPrecision precision;
+  try {
+    precision = runtime::parse_vision_precision(o.vision_precision);
+  } catch (const std::invalid_argument& err) {
+    throw EvalError(std::string("--vision-precision: ") + err.what());
+  }
+  if (const auto why = runtime::vision_precision_unavailable(precision); !why.empty()) {
+    throw EvalError("--vision-precision " + o.vision_precision + " cannot run here: " + why);
+  }
   e.train_windows = static_cast<int64_t>(train_refs.size());
   for (const auto& r : test_refs) e.test.push_back({r.cls, r.index});
   torch::set_num_threads(o.threads > 0 ? o.threads : std::max(1, first.config.train.threads));
@@ -179,6 +190,14 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
     auto bundle = method.name == given_method ? std::move(first) : load(dir);
     check_dataset(bundle, dir, *data);
     const bool images = bundle.fusion->uses_image();
+    std::unique_ptr<runtime::VisionEncoder> encoder;
+    train::ImageEncoder encode_images;
+    if (images && precision != runtime::VisionPrecision::kFp32) {
+      encoder = std::make_unique<runtime::VisionEncoder>(bundle.vision, precision);
+      encode_images = [&](const torch::Tensor& x, double ratio, const torch::Tensor& noise) {
+        return encoder->encode(x, ratio, noise);
+      };
+    }
     for (bool masked : {true, false}) {
       if ((masked && !o.masked) || (!masked && !o.unmasked)) continue;
       bundle.config.vision.mask_at_inference = masked ? "paper" : "none";
@@ -193,9 +212,12 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
         const auto t0 = std::chrono::steady_clock::now();
         if (seeded || s == 1) {
           auto embed = [&](const std::vector<train::SampleRef>& refs, const char* split) {
-            return to_matrix(train::fused_embeddings(bundle, *data, refs, seed, [&](int64_t done, int64_t total) {
-              if (o.on_progress) o.on_progress({method.name, masked, seed, split, done, total});
-            }));
+            return to_matrix(train::fused_embeddings(
+                bundle, *data, refs, seed,
+                [&](int64_t done, int64_t total) {
+                  if (o.on_progress) o.on_progress({method.name, masked, seed, split, done, total});
+                },
+                encode_images));
           };
           z_train = embed(train_refs, "train");
           z_test = embed(test_refs, "test");

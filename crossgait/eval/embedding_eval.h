@@ -32,6 +32,9 @@ struct EmbeddingEvalOptions {
   int64_t max_windows = 0;       // > 0: at most this many windows per split, spread over classes
   bool masked = true, unmasked = true;
   int threads = 0;               // LibTorch intra-op threads (0: the model's train.threads)
+  // The vision encoder's arithmetic (runtime/vision_inference.h): fp32 as trained, or the
+  // runtime's bf16 / int8, to measure what a faster precision costs in accuracy.
+  std::string vision_precision = "fp32";
   SvcSearchOptions svc = {};     // its seed is replaced by each run's seed
   std::function<void(const EmbeddingEvalProgress&)> on_progress = nullptr;
   std::function<void(const std::string&)> on_message = nullptr;  // one line per fit, warnings

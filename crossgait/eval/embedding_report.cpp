@@ -129,7 +129,9 @@ std::string format_report(const EmbeddingEvaluation& e) {
       << (folds > 0 ? "C by " + std::to_string(folds) + "-fold CV" : std::string("C = 1, too few windows for CV"))
       << ") fitted on "
       << e.train_windows << " training windows, scored on " << e.test.size() << " test windows; mean ± std over "
-      << seeds << " seed" << (seeds == 1 ? "" : "s") << " (masking and CV folds).\n\n";
+      << seeds << " seed" << (seeds == 1 ? "" : "s") << " (masking and CV folds).  \nVision encoder arithmetic: "
+      << e.vision_precision << (e.vision_precision == "fp32" ? " (as trained)" : " (runtime.vision_precision)")
+      << ".\n\n";
   for (bool masked : {true, false}) {
     const auto table = format_table(e, masked);
     if (table.empty()) continue;

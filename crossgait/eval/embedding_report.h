@@ -46,6 +46,7 @@ struct EmbeddingEvaluation {
   std::filesystem::path model, data;
   std::vector<std::string> classes;
   double mask_ratio = 0.75;
+  std::string vision_precision = "fp32";
   int64_t train_windows = 0;
   std::vector<WindowRef> test;            // the scored windows, in order
   std::vector<MethodRun> runs;            // every method found, masked then unmasked

@@ -78,7 +78,10 @@ Engine::Engine(train::ModelBundle bundle, EngineOptions options)
   cross_ = dynamic_cast<models::CrossAttentionFusionImpl*>(bundle_.fusion.get());
   const auto& ts = bundle_.config.ts;
   if (bundle_.fusion->uses_time_series()) tick_cnn_ = std::make_unique<TickCausalCnn>(bundle_.ts, ts);
-  if (cross_) tick_fusion_ = std::make_unique<TickFusionRegressor>(*cross_, bundle_.regressor, bundle_.config.fusion);
+  if (cross_) {
+    tick_fusion_ = std::make_unique<TickFusionRegressor>(*cross_, bundle_.regressor, bundle_.config.fusion,
+                                                         parse_vision_precision(runtime_.vision_precision));
+  }
   if (proprioception_.channels() != ts.input_channels) {
     throw std::invalid_argument("model bundle: " + std::to_string(proprioception_.channels()) +
                                 " channels named, the config has ts.input_channels = " +
@@ -141,7 +144,7 @@ std::shared_ptr<const Engine::VisionResult> Engine::encode(const cv::Mat& rgb, d
   auto result = std::make_shared<VisionResult>();
   result->stamp = stamp;
   result->tokens = vision_encoder_->encode(input, ratio, noise);
-  if (cross_) result->image_kv = cross_->image_kv(result->tokens);
+  if (tick_fusion_) result->image_kv = tick_fusion_->image_kv(result->tokens);
   return result;
 }
 

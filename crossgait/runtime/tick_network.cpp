@@ -94,8 +94,13 @@ torch::Tensor TickCausalCnn::forward(const torch::Tensor& window) {
 }
 
 TickFusionRegressor::TickFusionRegressor(models::CrossAttentionFusionImpl& fusion, models::GaitRegressor& regressor,
-                                         const FusionConfig& config)
-    : heads_(config.num_heads), head_dim_(config.head_dim), eps_(config.layer_norm_eps) {
+                                         const FusionConfig& config, VisionPrecision kv_precision)
+    : heads_(config.num_heads),
+      head_dim_(config.head_dim),
+      eps_(config.layer_norm_eps),
+      kv_proj_(torch::cat({parameter(fusion, "cross.attn.k_proj.weight"), parameter(fusion, "cross.attn.v_proj.weight")}),
+               torch::cat({parameter(fusion, "cross.attn.k_proj.bias"), parameter(fusion, "cross.attn.v_proj.bias")}),
+               kv_precision) {
   torch::NoGradGuard no_grad;
   auto linear = [&](const std::string& name) {
     return Linear{parameter(fusion, name + ".weight"), parameter(fusion, name + ".bias")};
@@ -125,6 +130,16 @@ TickFusionRegressor::TickFusionRegressor(models::CrossAttentionFusionImpl& fusio
     const std::string name = "layers." + std::to_string(i);
     regressor_.push_back({parameter(*regressor, name + ".weight"), parameter(*regressor, name + ".bias")});
   }
+}
+
+models::KeyValue TickFusionRegressor::image_kv(const torch::Tensor& tokens) const {
+  TORCH_CHECK(tokens.dim() == 3 && tokens.size(0) == 1, "image tokens [1, N, d_e] expected, got ", tokens.sizes());
+  const int64_t n = tokens.size(1), inner = static_cast<int64_t>(heads_) * head_dim_;
+  const auto kv = kv_proj_(tokens[0]);  // [N, 2 inner]
+  auto split = [&](int64_t part) {
+    return kv.narrow(1, part * inner, inner).reshape({1, n, heads_, head_dim_}).transpose(1, 2).contiguous();
+  };
+  return {split(0), split(1)};
 }
 
 torch::Tensor TickFusionRegressor::norm(const Norm& n, const torch::Tensor& x) const {

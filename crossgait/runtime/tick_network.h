@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "crossgait/models/cross_attention_fusion.h"
+#include "crossgait/runtime/vision_inference.h"
 #include "crossgait/train/model_bundle.h"
 
 namespace crossgait::runtime {
@@ -55,11 +56,14 @@ class TickCausalCnn {
 };
 
 // Cross-attention on the cached image keys/values, the chained single-token self-attention
-// blocks, and the regressor: Z_ts [d_m] -> gait [2].
+// blocks, and the regressor: Z_ts [d_m] -> gait [2]. The image's keys/values (once per frame, on
+// the vision thread) are projected in the vision precision, as one [2 n_h d_k, d_e] matrix.
 class TickFusionRegressor {
  public:
   TickFusionRegressor(models::CrossAttentionFusionImpl& fusion, models::GaitRegressor& regressor,
-                      const FusionConfig& config);
+                      const FusionConfig& config, VisionPrecision kv_precision);
+  // tokens [1, N, d_e] -> keys and values [1, n_h, N, d_k] each. Thread-safe.
+  models::KeyValue image_kv(const torch::Tensor& tokens) const;
   torch::Tensor forward(const torch::Tensor& z_ts, const models::KeyValue& image_kv);
 
  private:
@@ -78,6 +82,7 @@ class TickFusionRegressor {
 
   int heads_, head_dim_;
   double eps_;
+  PreparedLinear kv_proj_;
   Linear q_proj_, out_proj_, cross_ffn1_, cross_ffn2_;
   Norm cross_norm1_, cross_norm2_;
   std::vector<SelfBlock> blocks_;

@@ -45,7 +45,7 @@ TEST(TickNetwork, FusionAndRegressorEqualTheModules) {
   models::GaitRegressor regressor(dim, config.regressor);
   fusion.eval();
   regressor->eval();
-  TickFusionRegressor tick(fusion, regressor, config.fusion);
+  TickFusionRegressor tick(fusion, regressor, config.fusion, VisionPrecision::kFp32);
   for (int trial = 0; trial < 3; ++trial) {
     const auto z_ts = torch::randn({dim});
     const auto image = torch::randn({1, tokens, image_dim});
@@ -54,7 +54,10 @@ TEST(TickNetwork, FusionAndRegressorEqualTheModules) {
     torch::Tensor actual;
     {
       torch::NoGradGuard no_grad;
-      actual = tick.forward(z_ts, {kv.keys.detach(), kv.values.detach()});
+      const auto tick_kv = tick.image_kv(image);
+      EXPECT_LT((tick_kv.keys - kv.keys).abs().max().item<double>(), 1e-5);
+      EXPECT_LT((tick_kv.values - kv.values).abs().max().item<double>(), 1e-5);
+      actual = tick.forward(z_ts, tick_kv);
     }
     ASSERT_EQ(actual.sizes(), expected.sizes());
     EXPECT_LT((actual - expected).abs().max().item<double>(), 1e-5) << actual << expected;

@@ -31,6 +31,7 @@ class DnnlLinear {
 
   DnnlLinear(const torch::Tensor& weight, const torch::Tensor& bias, VisionPrecision precision, Epilogue epilogue)
       : int8_(precision == VisionPrecision::kInt8),
+        fp32_(precision == VisionPrecision::kFp32),
         epilogue_(epilogue),
         n_(weight.size(0)),
         k_(weight.size(1)),
@@ -41,7 +42,7 @@ class DnnlLinear {
       plain_ = (w / scales.unsqueeze(1)).round().clamp(-127, 127).to(torch::kChar).contiguous();
       weight_scales_.assign(scales.data_ptr<float>(), scales.data_ptr<float>() + n_);
     } else {
-      plain_ = w.to(torch::kBFloat16).contiguous();
+      plain_ = fp32_ ? w : w.to(torch::kBFloat16).contiguous();
     }
   }
 
@@ -59,7 +60,7 @@ class DnnlLinear {
       source = (x * (1.0f / s)).round_().clamp_(-127, 127).to(torch::kChar).contiguous();
       scale = torch::full({1, 1}, s);
     } else {
-      source = x.to(torch::kBFloat16).contiguous();
+      source = x.to(fp32_ ? torch::kFloat : torch::kBFloat16).contiguous();
     }
     if (epilogue_ == Epilogue::kAccumulate) {
       TORCH_CHECK(out.defined() && out.is_contiguous() && out.size(0) == m && out.size(1) == n_, "bad accumulator");
@@ -69,7 +70,7 @@ class DnnlLinear {
     using dt = dnnl::memory::data_type;
     using tag = dnnl::memory::format_tag;
     const auto& engine = cpu_engine();
-    dnnl::memory src({{m, k_}, int8_ ? dt::s8 : dt::bf16, tag::ab}, engine, source.data_ptr());
+    dnnl::memory src({{m, k_}, weight_type(), tag::ab}, engine, source.data_ptr());
     dnnl::memory dst({{m, n_}, dt::f32, tag::ab}, engine, out.data_ptr());
     dnnl::memory bias({{1, n_}, dt::f32, tag::ab}, engine, bias_.data_ptr());
     std::unordered_map<int, dnnl::memory> args{{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, *prim.weights}, {DNNL_ARG_DST, dst}};
@@ -97,7 +98,7 @@ class DnnlLinear {
     using dt = dnnl::memory::data_type;
     using tag = dnnl::memory::format_tag;
     const auto& engine = cpu_engine();
-    const dt wdt = int8_ ? dt::s8 : dt::bf16;
+    const dt wdt = weight_type();
     dnnl::post_ops ops;
     if (int8_) ops.append_binary(dnnl::algorithm::binary_mul, {{1, 1}, dt::f32, tag::ab});
     ops.append_binary(dnnl::algorithm::binary_add, {{1, n_}, dt::f32, tag::ab});
@@ -124,7 +125,11 @@ class DnnlLinear {
     return primitives_.emplace(m, std::move(prim)).first->second;
   }
 
-  bool int8_;
+  dnnl::memory::data_type weight_type() const {
+    return int8_ ? dnnl::memory::data_type::s8 : fp32_ ? dnnl::memory::data_type::f32 : dnnl::memory::data_type::bf16;
+  }
+
+  bool int8_, fp32_;
   Epilogue epilogue_;
   int64_t n_, k_;
   torch::Tensor bias_;              // [1, N] fp32
@@ -132,6 +137,66 @@ class DnnlLinear {
   std::vector<float> weight_scales_;  // int8: per output channel
   mutable std::mutex mutex_;
   mutable std::map<int64_t, Primitive> primitives_;
+};
+
+// softmax(q k^T / sqrt(d_h)) v for every image and head at once, fp32, straight from the qkv
+// projection's output [N * T, 3 * D] (oneDNN matmuls over strided views: no per-head copies or
+// GEMM calls) into [N * T, D], the layout the output projection reads.
+class DnnlAttention {
+ public:
+  DnnlAttention(int64_t heads, int64_t head_dim) : heads_(heads), head_dim_(head_dim) {}
+
+  torch::Tensor run(const torch::Tensor& qkv, int64_t images) const {
+    const int64_t dim = heads_ * head_dim_, tokens = qkv.size(0) / images;
+    TORCH_CHECK(qkv.is_contiguous() && qkv.size(1) == 3 * dim, "attention expects [N * T, 3 D], got ", qkv.sizes());
+    const auto& prims = primitives(images, tokens);
+    auto scores = torch::empty({images, heads_, tokens, tokens});
+    auto out = torch::empty({images * tokens, dim});
+    const auto& engine = cpu_engine();
+    auto* base = qkv.data_ptr<float>();
+    dnnl::memory q(prims.q, engine, base), k(prims.k, engine, base + dim), v(prims.v, engine, base + 2 * dim);
+    dnnl::memory s(prims.scores, engine, scores.data_ptr()), o(prims.out, engine, out.data_ptr());
+    dnnl::stream stream(engine);
+    prims.qk.execute(stream, {{DNNL_ARG_SRC, q}, {DNNL_ARG_WEIGHTS, k}, {DNNL_ARG_DST, s}});
+    prims.softmax.execute(stream, {{DNNL_ARG_SRC, s}, {DNNL_ARG_DST, s}});
+    prims.pv.execute(stream, {{DNNL_ARG_SRC, s}, {DNNL_ARG_WEIGHTS, v}, {DNNL_ARG_DST, o}});
+    stream.wait();
+    return out;
+  }
+
+ private:
+  struct Primitives {
+    dnnl::memory::desc q, k, v, scores, out;
+    dnnl::matmul qk, pv;
+    dnnl::softmax_forward softmax;
+  };
+
+  const Primitives& primitives(int64_t n, int64_t t) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const auto key = std::make_pair(n, t);
+    if (auto it = primitives_.find(key); it != primitives_.end()) return it->second;
+    using dt = dnnl::memory::data_type;
+    using dims = dnnl::memory::dims;
+    const int64_t h = heads_, d = head_dim_, row = 3 * h * d;
+    const auto& engine = cpu_engine();
+    Primitives p;
+    p.q = dnnl::memory::desc({n, h, t, d}, dt::f32, dims{t * row, d, row, 1});
+    p.k = dnnl::memory::desc({n, h, d, t}, dt::f32, dims{t * row, d, 1, row});  // k^T
+    p.v = p.q;
+    p.scores = dnnl::memory::desc({n, h, t, t}, dt::f32, dnnl::memory::format_tag::abcd);
+    p.out = dnnl::memory::desc({n, h, t, d}, dt::f32, dims{t * h * d, d, h * d, 1});
+    dnnl::primitive_attr scaled;
+    scaled.set_output_scales(0, {static_cast<float>(1.0 / std::sqrt(static_cast<double>(d)))});
+    p.qk = dnnl::matmul({dnnl::matmul::desc(p.q, p.k, p.scores), scaled, engine});
+    p.pv = dnnl::matmul({dnnl::matmul::desc(p.scores, p.v, p.out), engine});
+    p.softmax = dnnl::softmax_forward(
+        {dnnl::softmax_forward::desc(dnnl::prop_kind::forward_inference, p.scores, 3), engine});
+    return primitives_.emplace(key, std::move(p)).first->second;
+  }
+
+  int64_t heads_, head_dim_;
+  mutable std::mutex mutex_;
+  mutable std::map<std::pair<int64_t, int64_t>, Primitives> primitives_;
 };
 
 VisionPrecision parse_vision_precision(const std::string& name) {
@@ -178,21 +243,18 @@ VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPr
     TORCH_CHECK(t, "vision encoder has no parameter ", name);
     return t->detach();
   };
-  const bool dnnl = precision != VisionPrecision::kFp32;
   using Epilogue = DnnlLinear::Epilogue;
   auto linear_of = [&](const std::string& prefix, Epilogue epilogue) {
     Linear layer{get(prefix + ".weight"), get(prefix + ".bias"), nullptr};
-    if (dnnl) layer.dnnl = std::make_shared<DnnlLinear>(layer.weight, layer.bias, precision, epilogue);
+    layer.dnnl = std::make_shared<DnnlLinear>(layer.weight, layer.bias, precision, epilogue);
     return layer;
   };
   auto norm_of = [&](const std::string& prefix) { return Norm{get(prefix + ".weight"), get(prefix + ".bias")}; };
   patch_weight_ = get("patch_embed.proj.weight");
   patch_bias_ = get("patch_embed.proj.bias");
-  if (dnnl) {
-    // Conv2d with stride = kernel over a patch flattened as (channel, row, column).
-    patch_ = {patch_weight_.flatten(1), patch_bias_, nullptr};
-    patch_.dnnl = std::make_shared<DnnlLinear>(patch_.weight, patch_.bias, precision, Epilogue::kNone);
-  }
+  // Conv2d with stride = kernel over a patch flattened as (channel, row, column).
+  patch_ = {patch_weight_.flatten(1), patch_bias_, nullptr};
+  patch_.dnnl = std::make_shared<DnnlLinear>(patch_.weight, patch_.bias, precision, Epilogue::kNone);
   cls_token_ = get("cls_token");
   pos_embed_ = get("pos_embed");
   for (int i = 0; i < config_.depth; ++i) {
@@ -202,9 +264,15 @@ VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPr
                        linear_of(b + "mlp.fc2", Epilogue::kAccumulate)});
   }
   norm_ = norm_of("norm");
+  attention_ = std::make_shared<DnnlAttention>(config_.num_heads, config_.embed_dim / config_.num_heads);
 }
 
 VisionEncoder::~VisionEncoder() = default;
+
+PreparedLinear::PreparedLinear(const torch::Tensor& weight, const torch::Tensor& bias, VisionPrecision precision)
+    : dnnl_(std::make_shared<DnnlLinear>(weight, bias, precision, DnnlLinear::Epilogue::kNone)) {}
+
+torch::Tensor PreparedLinear::operator()(const torch::Tensor& x) const { return dnnl_->run(x); }
 
 torch::Tensor VisionEncoder::norm(const Norm& n, const torch::Tensor& x) const {
   return torch::layer_norm(x, {x.size(-1)}, n.weight, n.bias, config_.layer_norm_eps);
@@ -216,29 +284,7 @@ torch::Tensor VisionEncoder::encode(const torch::Tensor& images, double mask_rat
               "vision encoder expects images [N, 3, ", config_.image_size, ", ", config_.image_size, "], got ",
               images.sizes());
   c10::InferenceMode inference;
-  return precision_ == VisionPrecision::kFp32 ? encode_fp32(images, mask_ratio, noise)
-                                              : encode_dnnl(images, mask_ratio, noise);
-}
-
-torch::Tensor VisionEncoder::encode_fp32(const torch::Tensor& images, double mask_ratio,
-                                         const torch::Tensor& noise) const {
-  const int p = config_.patch_size;
-  auto x = torch::conv2d(images, patch_weight_, patch_bias_, {p, p}).flatten(2).transpose(1, 2);
-  x = x + pos_embed_.slice(1, 1);
-  const auto n = x.size(0);
-  if (mask_ratio > 0) x = models::random_masking(x, mask_ratio, noise).kept;
-  x = torch::cat({(cls_token_ + pos_embed_.slice(1, 0, 1)).expand({n, -1, -1}), x}, 1);
-  const int64_t tokens = x.size(1), dim = x.size(2), heads = config_.num_heads, head_dim = dim / heads;
-  const double scale = 1.0 / std::sqrt(static_cast<double>(head_dim));
-  auto linear = [](const Linear& l, const torch::Tensor& in) { return torch::linear(in, l.weight, l.bias); };
-  for (const auto& b : blocks_) {
-    // timm's Attention and Mlp, as models::TransformerBlock computes them.
-    auto qkv = linear(b.qkv, norm(b.norm1, x)).reshape({n, tokens, 3, heads, head_dim}).permute({2, 0, 3, 1, 4});
-    auto attn = (torch::matmul(qkv[0], qkv[1].transpose(-2, -1)) * scale).softmax(-1);
-    x = x + linear(b.proj, torch::matmul(attn, qkv[2]).transpose(1, 2).reshape({n, tokens, dim}));
-    x = x + linear(b.fc2, torch::gelu(linear(b.fc1, norm(b.norm2, x))));
-  }
-  return norm(norm_, x);
+  return encode_dnnl(images, mask_ratio, noise);
 }
 
 torch::Tensor VisionEncoder::encode_dnnl(const torch::Tensor& images, double mask_ratio,
@@ -258,16 +304,13 @@ torch::Tensor VisionEncoder::encode_dnnl(const torch::Tensor& images, double mas
   }
   const int64_t kept = patches.size(1), dim = config_.embed_dim;
   auto embedded = patch_.dnnl->run(patches.reshape({n * kept, -1})).view({n, kept, dim}) + pos;
-  const int64_t tokens = kept + 1, heads = config_.num_heads, head_dim = dim / heads;
+  const int64_t tokens = kept + 1;
   // The residual stream, [N * tokens, dim] fp32, updated in place by the fused residual adds.
   auto x = torch::cat({(cls_token_ + pos_embed_.slice(1, 0, 1)).expand({n, -1, -1}), embedded}, 1)
                .reshape({n * tokens, dim})
                .contiguous();
-  const double scale = 1.0 / std::sqrt(static_cast<double>(head_dim));
   for (const auto& b : blocks_) {
-    auto qkv = b.qkv.dnnl->run(norm(b.norm1, x)).view({n, tokens, 3, heads, head_dim}).permute({2, 0, 3, 1, 4});
-    auto attn = (torch::matmul(qkv[0], qkv[1].transpose(-2, -1)) * scale).softmax(-1);
-    b.proj.dnnl->run(torch::matmul(attn, qkv[2]).transpose(1, 2).reshape({n * tokens, dim}), x);
+    b.proj.dnnl->run(attention_->run(b.qkv.dnnl->run(norm(b.norm1, x)), n), x);
     b.fc2.dnnl->run(b.fc1.dnnl->run(norm(b.norm2, x)), x);
   }
   return norm(norm_, x).view({n, tokens, dim});

@@ -1,14 +1,15 @@
 // The vision encoder at inference, in the arithmetic runtime.vision_precision names:
-//   fp32  the weights as trained;
+//   fp32  the weights as trained, fp32 arithmetic;
 //   bf16  every Linear (patch embedding included) with bfloat16 weights and inputs, fp32
 //         accumulation and outputs;
 //   int8  every Linear with int8 weights (symmetric, per output channel) and int8 inputs
 //         quantised per call (symmetric, per tensor: max |x| / 127), int32 accumulation.
-// bf16 and int8 call oneDNN's matmul directly (Debian's libdnnl, the library LibTorch itself
+// Every precision calls oneDNN's matmul directly (Debian's libdnnl, the library LibTorch itself
 // links) with the weights reordered once into the kernel's blocked layout and the bias, GELU and
 // residual add fused into the matmul: LibTorch's own bf16 / dynamic-int8 Linear re-packs the
-// weights on every call, which cost 3-4x here. Norms, softmax and the attention products stay
-// fp32 (LibTorch). Only the tokens that survive the masking are embedded (the same maths).
+// weights on every call, which cost 3-4x here. The attention products and softmax are fp32
+// oneDNN too (batched over heads on strided views); the norms are LibTorch's. Only the tokens
+// that survive the masking are embedded (the same maths).
 // The forward is the MAE encoder's (models/vit_mae.h, encode) written once over prepared
 // weights; tokens come back in fp32 whatever the precision. The evaluation uses the same class
 // to measure a precision's accuracy.
@@ -32,7 +33,19 @@ const char* vision_precision_name(VisionPrecision precision);
 // Empty when the precision runs on this LibTorch and CPU, else why not (and the fix).
 std::string vision_precision_unavailable(VisionPrecision precision);
 
-class DnnlLinear;  // vision_inference.cpp: a oneDNN matmul with prepacked weights
+class DnnlLinear;     // vision_inference.cpp: a oneDNN matmul with prepacked weights
+class DnnlAttention;  // vision_inference.cpp: the attention products and softmax in oneDNN
+
+// y = x W^T + b at a vision precision, as the encoder's layers (oneDNN, weights prepared once).
+// x [M, K] fp32 -> [M, N] fp32. Thread-safe.
+class PreparedLinear {
+ public:
+  PreparedLinear(const torch::Tensor& weight, const torch::Tensor& bias, VisionPrecision precision);
+  torch::Tensor operator()(const torch::Tensor& x) const;
+
+ private:
+  std::shared_ptr<DnnlLinear> dnnl_;
+};
 
 class VisionEncoder {
  public:
@@ -53,7 +66,7 @@ class VisionEncoder {
  private:
   struct Linear {
     torch::Tensor weight, bias;        // fp32 (the model's own tensors)
-    std::shared_ptr<DnnlLinear> dnnl;  // bf16 / int8
+    std::shared_ptr<DnnlLinear> dnnl;
   };
   struct Norm {
     torch::Tensor weight, bias;
@@ -62,14 +75,14 @@ class VisionEncoder {
     Norm norm1, norm2;
     Linear qkv, proj, fc1, fc2;
   };
-  torch::Tensor encode_fp32(const torch::Tensor& images, double mask_ratio, const torch::Tensor& noise) const;
   torch::Tensor encode_dnnl(const torch::Tensor& images, double mask_ratio, const torch::Tensor& noise) const;
   torch::Tensor norm(const Norm& n, const torch::Tensor& x) const;
 
   VisionConfig config_;
   VisionPrecision precision_;
   torch::Tensor patch_weight_, patch_bias_, cls_token_, pos_embed_;
-  Linear patch_;  // the patch embedding as a Linear over flattened patches (bf16 / int8)
+  std::shared_ptr<DnnlAttention> attention_;
+  Linear patch_;  // the patch embedding as a Linear over flattened patches
   std::vector<Block> blocks_;
   Norm norm_;
 };

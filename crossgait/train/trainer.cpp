@@ -332,7 +332,8 @@ EncodedInputs encode_inputs(models::MaskedAutoencoderViT& vision, models::Causal
                             bool images, bool series, const Config& config,
                             const TrainingData& data, const std::vector<SampleRef>& refs,
                             uint64_t seed, const torch::Device& device,
-                            const std::function<void(int64_t, int64_t)>& on_progress) {
+                            const std::function<void(int64_t, int64_t)>& on_progress,
+                            const ImageEncoder& encode_images = nullptr) {
   torch::NoGradGuard no_grad;
   vision->eval();
   ts->eval();
@@ -345,7 +346,9 @@ EncodedInputs encode_inputs(models::MaskedAutoencoderViT& vision, models::Causal
     Batch b = loader.next()->to(device);
     if (images) {
       const auto noise = sample_noise(batches[i], config.vision.num_patches(), seed).to(device);
-      z_img.push_back(vision->encode(b.images, ratio, noise).tokens.cpu());
+      z_img.push_back((encode_images ? encode_images(b.images, ratio, noise)
+                                     : vision->encode(b.images, ratio, noise).tokens)
+                          .cpu());
     }
     if (series) z_ts.push_back(ts->forward(b.series).cpu());
     labels.push_back(b.labels.cpu());
@@ -917,12 +920,13 @@ TrainResult train(const TrainOptions& options) { return Trainer(options).run(); 
 
 torch::Tensor fused_embeddings(ModelBundle& bundle, const TrainingData& data,
                                const std::vector<SampleRef>& refs, uint64_t seed,
-                               const std::function<void(int64_t, int64_t)>& on_progress) {
+                               const std::function<void(int64_t, int64_t)>& on_progress,
+                               const ImageEncoder& encode_images) {
   const torch::Device device = torch::kCPU;
   bundle.to(device);
   const bool images = bundle.fusion->uses_image(), series = bundle.fusion->uses_time_series();
   const auto in = encode_inputs(bundle.vision, bundle.ts, images, series, bundle.config, data, refs, seed,
-                                device, on_progress);
+                                device, on_progress, encode_images);
   torch::NoGradGuard no_grad;
   std::vector<torch::Tensor> out;
   const int64_t m = static_cast<int64_t>(refs.size());
