@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <regex>
 #include <sstream>
@@ -180,6 +181,38 @@ TEST_F(EvalEmbeddings, AMissingVariantIsReportedAndMaxWindowsSubsamples) {
   EXPECT_EQ(results[1][11], "24");
   EXPECT_TRUE(fs::exists(out / "confusion_cross_gait.png"));
   EXPECT_FALSE(fs::exists(out / "confusion_mlp.png"));
+}
+
+// The runtime's faster vision arithmetic (runtime.vision_precision) through the same evaluation:
+// its tokens are within a cosine of 0.9998 of fp32 (VisionInference tests), so the SVC should
+// predict nearly every test window the same; an unknown precision is refused by the CLI.
+TEST_F(EvalEmbeddings, AVisionPrecisionIsEvaluatedBesideFp32) {
+  const auto model = (*dir_ / "run" / "model").string(), data = (*dir_ / "data.h5").string();
+  std::map<std::string, std::vector<std::vector<std::string>>> predictions;
+  std::map<std::string, double> accuracy;
+  for (const std::string precision : {"fp32", "int8"}) {
+    const auto out = *dir_ / ("precision_" + precision);
+    auto r = testing::run_command(cli() + " --model " + model + " --data " + data + " --out " + out.string() +
+                                  " --seeds 1 --max-windows 24 --masking paper --vision-precision " + precision);
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+    const auto table = testing::read_text(out / "table.md");
+    EXPECT_NE(table.find("Vision encoder arithmetic: " + precision), std::string::npos) << table;
+    for (const auto& row : read_csv(out / "results.csv")) {
+      if (row[0] == "cross_gait") accuracy[precision] = std::stod(row[12]);
+    }
+    for (const auto& row : read_csv(out / "predictions.csv")) {
+      if (row[0] == "cross_gait") predictions[precision].push_back(row);
+    }
+  }
+  ASSERT_EQ(predictions["fp32"].size(), predictions["int8"].size());
+  ASSERT_GT(predictions["fp32"].size(), 0u);
+  size_t same = 0;
+  for (size_t i = 0; i < predictions["fp32"].size(); ++i) same += predictions["fp32"][i][6] == predictions["int8"][i][6];
+  EXPECT_GE(same, predictions["fp32"].size() * 9 / 10) << same << " of " << predictions["fp32"].size();
+  EXPECT_NEAR(accuracy["int8"], accuracy["fp32"], 0.1);
+  auto r = testing::run_command(cli() + " --model " + model + " --data " + data + " --vision-precision fp16");
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("--vision-precision"), std::string::npos) << r.output;
 }
 
 TEST_F(EvalEmbeddings, BadInputIsAClearErrorAndWritesNothing) {

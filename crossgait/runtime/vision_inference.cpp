@@ -52,13 +52,24 @@ class DnnlLinear {
     TORCH_CHECK(x.dim() == 2 && x.size(1) == k_, "linear expects [M, ", k_, "], got ", x.sizes());
     const int64_t m = x.size(0);
     const auto& prim = primitive(m);
-    torch::Tensor source, scale;
+    torch::Tensor source;
+    float scale = 1, inverse_scale = 1;
+    const auto& engine = cpu_engine();
+    using dt = dnnl::memory::data_type;
+    using tag = dnnl::memory::format_tag;
     if (int8_) {
-      // LibTorch's quantize_per_tensor is scalar code here; these four ops are vectorised.
-      const auto [lo, hi] = at::aminmax(x);
-      const float s = std::max({-lo.item<float>(), hi.item<float>(), 1e-30f}) / 127.0f;
-      source = (x * (1.0f / s)).round_().clamp_(-127, 127).to(torch::kChar).contiguous();
-      scale = torch::full({1, 1}, s);
+      // q = round(x / s) by a oneDNN reorder (one vectorised pass; LibTorch's quantize_per_tensor
+      // is scalar code here), s = max |x| / 127.
+      const auto input = x.contiguous();
+      scale = std::max(input.abs().max().item<float>(), 1e-30f) / 127.0f;
+      inverse_scale = 1.0f / scale;
+      source = torch::empty({m, k_}, torch::kChar);
+      dnnl::memory from({{m, k_}, dt::f32, tag::ab}, engine, input.data_ptr());
+      dnnl::memory to({{m, k_}, dt::s8, tag::ab}, engine, source.data_ptr());
+      dnnl::memory factor({{1}, dt::f32, tag::a}, engine, &inverse_scale);
+      dnnl::stream stream(engine);
+      prim.quantize.execute(stream, {{DNNL_ARG_FROM, from}, {DNNL_ARG_TO, to}, {DNNL_ARG_ATTR_OUTPUT_SCALES, factor}});
+      stream.wait();
     } else {
       source = x.to(fp32_ ? torch::kFloat : torch::kBFloat16).contiguous();
     }
@@ -67,9 +78,6 @@ class DnnlLinear {
     } else {
       out = torch::empty({m, n_});
     }
-    using dt = dnnl::memory::data_type;
-    using tag = dnnl::memory::format_tag;
-    const auto& engine = cpu_engine();
     dnnl::memory src({{m, k_}, weight_type(), tag::ab}, engine, source.data_ptr());
     dnnl::memory dst({{m, n_}, dt::f32, tag::ab}, engine, out.data_ptr());
     dnnl::memory bias({{1, n_}, dt::f32, tag::ab}, engine, bias_.data_ptr());
@@ -77,7 +85,7 @@ class DnnlLinear {
     int post = 0;
     if (int8_) {
       args.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(post++) | DNNL_ARG_SRC_1,
-                   dnnl::memory({{1, 1}, dt::f32, tag::ab}, engine, scale.data_ptr()));
+                   dnnl::memory({{1, 1}, dt::f32, tag::ab}, engine, &scale));
     }
     args.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(post) | DNNL_ARG_SRC_1, bias);
     dnnl::stream stream(engine);
@@ -90,6 +98,7 @@ class DnnlLinear {
   struct Primitive {
     dnnl::matmul matmul;
     std::shared_ptr<dnnl::memory> weights;  // in the primitive's layout
+    dnnl::reorder quantize;                 // int8: fp32 [M, K] -> s8, times a runtime factor
   };
 
   const Primitive& primitive(int64_t m) const {
@@ -110,7 +119,13 @@ class DnnlLinear {
     const dnnl::matmul::primitive_desc pd(
         dnnl::matmul::desc({{m, k_}, wdt, tag::ab}, {{k_, n_}, wdt, tag::any}, {{m, n_}, dt::f32, tag::ab}), attr,
         engine);
-    Primitive prim{dnnl::matmul(pd), nullptr};
+    Primitive prim{dnnl::matmul(pd), nullptr, {}};
+    if (int8_) {
+      dnnl::primitive_attr runtime_factor;
+      runtime_factor.set_output_scales(0, {DNNL_RUNTIME_F32_VAL});
+      prim.quantize = dnnl::reorder(dnnl::reorder::primitive_desc(engine, {{m, k_}, dt::f32, tag::ab}, engine,
+                                                                  {{m, k_}, dt::s8, tag::ab}, runtime_factor));
+    }
     for (const auto& [other_m, other] : primitives_) {
       if (other.weights->get_desc() == pd.weights_desc()) prim.weights = other.weights;  // the usual case
     }
@@ -137,6 +152,49 @@ class DnnlLinear {
   std::vector<float> weight_scales_;  // int8: per output channel
   mutable std::mutex mutex_;
   mutable std::map<int64_t, Primitive> primitives_;
+};
+
+// LayerNorm over the last dimension of [M, D] fp32 (oneDNN's, with scale and shift).
+class DnnlLayerNorm {
+ public:
+  DnnlLayerNorm(const torch::Tensor& weight, const torch::Tensor& bias, double eps)
+      : weight_(weight.detach().to(torch::kFloat).contiguous()),
+        bias_(bias.detach().to(torch::kFloat).contiguous()),
+        eps_(static_cast<float>(eps)) {}
+
+  torch::Tensor run(const torch::Tensor& x) const {
+    const int64_t m = x.size(0), d = x.size(1);
+    TORCH_CHECK(x.dim() == 2 && d == weight_.size(0), "layer norm expects [M, ", weight_.size(0), "], got ", x.sizes());
+    const auto input = x.contiguous();
+    auto out = torch::empty({m, d});
+    const auto& prim = primitive(m, d);
+    const auto& engine = cpu_engine();
+    const dnnl::memory::desc data({m, d}, dnnl::memory::data_type::f32, dnnl::memory::format_tag::ab);
+    const dnnl::memory::desc vec({d}, dnnl::memory::data_type::f32, dnnl::memory::format_tag::a);
+    dnnl::stream stream(engine);
+    prim.execute(stream, {{DNNL_ARG_SRC, dnnl::memory(data, engine, input.data_ptr())},
+                          {DNNL_ARG_DST, dnnl::memory(data, engine, out.data_ptr())},
+                          {DNNL_ARG_SCALE, dnnl::memory(vec, engine, weight_.data_ptr())},
+                          {DNNL_ARG_SHIFT, dnnl::memory(vec, engine, bias_.data_ptr())}});
+    stream.wait();
+    return out;
+  }
+
+ private:
+  const dnnl::layer_normalization_forward& primitive(int64_t m, int64_t d) const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (auto it = primitives_.find(m); it != primitives_.end()) return it->second;
+    const dnnl::memory::desc data({m, d}, dnnl::memory::data_type::f32, dnnl::memory::format_tag::ab);
+    const dnnl::layer_normalization_forward::desc desc(dnnl::prop_kind::forward_inference, data, eps_,
+                                                       dnnl::normalization_flags::use_scale |
+                                                           dnnl::normalization_flags::use_shift);
+    return primitives_.emplace(m, dnnl::layer_normalization_forward({desc, cpu_engine()})).first->second;
+  }
+
+  torch::Tensor weight_, bias_;
+  float eps_;
+  mutable std::mutex mutex_;
+  mutable std::map<int64_t, dnnl::layer_normalization_forward> primitives_;
 };
 
 // softmax(q k^T / sqrt(d_h)) v for every image and head at once, fp32, straight from the qkv
@@ -249,7 +307,9 @@ VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPr
     layer.dnnl = std::make_shared<DnnlLinear>(layer.weight, layer.bias, precision, epilogue);
     return layer;
   };
-  auto norm_of = [&](const std::string& prefix) { return Norm{get(prefix + ".weight"), get(prefix + ".bias")}; };
+  auto norm_of = [&](const std::string& prefix) {
+    return std::make_shared<DnnlLayerNorm>(get(prefix + ".weight"), get(prefix + ".bias"), config_.layer_norm_eps);
+  };
   patch_weight_ = get("patch_embed.proj.weight");
   patch_bias_ = get("patch_embed.proj.bias");
   // Conv2d with stride = kernel over a patch flattened as (channel, row, column).
@@ -273,10 +333,6 @@ PreparedLinear::PreparedLinear(const torch::Tensor& weight, const torch::Tensor&
     : dnnl_(std::make_shared<DnnlLinear>(weight, bias, precision, DnnlLinear::Epilogue::kNone)) {}
 
 torch::Tensor PreparedLinear::operator()(const torch::Tensor& x) const { return dnnl_->run(x); }
-
-torch::Tensor VisionEncoder::norm(const Norm& n, const torch::Tensor& x) const {
-  return torch::layer_norm(x, {x.size(-1)}, n.weight, n.bias, config_.layer_norm_eps);
-}
 
 torch::Tensor VisionEncoder::encode(const torch::Tensor& images, double mask_ratio, const torch::Tensor& noise) const {
   TORCH_CHECK(images.dim() == 4 && images.size(1) == 3 && images.size(2) == config_.image_size &&
@@ -310,10 +366,10 @@ torch::Tensor VisionEncoder::encode_dnnl(const torch::Tensor& images, double mas
                .reshape({n * tokens, dim})
                .contiguous();
   for (const auto& b : blocks_) {
-    b.proj.dnnl->run(attention_->run(b.qkv.dnnl->run(norm(b.norm1, x)), n), x);
-    b.fc2.dnnl->run(b.fc1.dnnl->run(norm(b.norm2, x)), x);
+    b.proj.dnnl->run(attention_->run(b.qkv.dnnl->run(b.norm1->run(x)), n), x);
+    b.fc2.dnnl->run(b.fc1.dnnl->run(b.norm2->run(x)), x);
   }
-  return norm(norm_, x).view({n, tokens, dim});
+  return norm_->run(x).view({n, tokens, dim});
 }
 
 }  // namespace crossgait::runtime
