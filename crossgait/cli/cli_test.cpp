@@ -1,10 +1,12 @@
 // The command-line tool end to end: info, model summary, mae encode against PyTorch.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <string>
 
 #include "crossgait/models/test_support.h"
 #include "crossgait/util/npy.h"
@@ -57,6 +59,8 @@ struct EncodeCase {
   double mask_ratio;
   int seed;
 };
+// How gtest (and so ctest's test names) prints a case: its values, not its bytes.
+void PrintTo(const EncodeCase& c, std::ostream* os) { *os << "mask_ratio " << c.mask_ratio << ", seed " << c.seed; }
 
 class MaeEncode : public ::testing::TestWithParam<EncodeCase> {};
 
@@ -84,9 +88,14 @@ TEST_P(MaeEncode, WritesTheTokensPyTorchComputes) {
   EXPECT_TENSOR_NEAR(actual, expected, 1e-5);
 }
 
+// Named by their values (gtest would name them by index and print the struct's bytes, padding
+// included, into ctest's names, which then changed from build to build).
 INSTANTIATE_TEST_SUITE_P(MaskRatios, MaeEncode,
-                         ::testing::Values(EncodeCase{0.75, 0}, EncodeCase{0.75, 3},
-                                           EncodeCase{0.0, 0}));
+                         ::testing::Values(EncodeCase{0.75, 0}, EncodeCase{0.75, 3}, EncodeCase{0.0, 0}),
+                         [](const ::testing::TestParamInfo<EncodeCase>& info) {
+                           return "ratio" + std::to_string(std::lround(100 * info.param.mask_ratio)) + "_seed" +
+                                  std::to_string(info.param.seed);
+                         });
 
 TEST(MaeEncodeErrors, WrongArchitectureNamesTheKeyAndShapes) {
   auto dir = testing::make_temp_dir("encode_err");

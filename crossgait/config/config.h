@@ -203,10 +203,10 @@ struct RuntimeConfig {
   double safe_hip_splay = 0.13;     // m
   double fallback_time_constant_s = 1.0;  // s, how fast the output decays to the safe gait
   double clock_jump_s = 1.0;        // s; a stamp this far behind the last one restarts the buffers
-  // Arithmetic of the vision encoder at inference: fp32, bf16 (oneDNN, AVX-512 BF16) or int8
-  // (dynamically quantised linear layers); the time series, fusion and regressor stay fp32.
+  // Arithmetic of the vision encoder and the image keys/values at inference: fp32, bf16 (AVX-512
+  // BF16) or int8 (per-call quantised inputs), all through oneDNN; the tick stays fp32.
   std::string vision_precision = "fp32";
-  int threads = 2;                  // intra-op threads of the engine's model (LibTorch)
+  int threads = 2;                  // intra-op threads of the vision encoder (the tick uses one)
 
   template <class V>
   void visit(V& v) {
@@ -222,7 +222,7 @@ struct RuntimeConfig {
       Range{0.001, 3600});
     v("vision_precision", vision_precision, "vision encoder arithmetic at inference",
       std::vector<std::string>{"fp32", "bf16", "int8"});
-    v("threads", threads, "intra-op threads of the engine", Range{1, 256});
+    v("threads", threads, "intra-op threads of the vision encoder", Range{1, 256});
   }
 };
 

@@ -17,26 +17,8 @@ CausalConv1dImpl::CausalConv1dImpl(int in_channels, int out_channels, int kernel
   bias_ = register_parameter("bias", conv->bias.detach().clone());
 }
 
-void CausalConv1dImpl::fold_weight_norm() {
-  torch::NoGradGuard no_grad;
-  folded_weight_ = weight_g_ * weight_v_ / weight_v_.flatten(1).norm(2, 1).reshape({-1, 1, 1});
-}
-
-void CausalBlockImpl::fold_weight_norm() {
-  conv1_->fold_weight_norm();
-  conv2_->fold_weight_norm();
-}
-
-void CausalCnnEncoderImpl::fold_weight_norm() {
-  for (const auto& block : *blocks_) block->as<CausalBlock>()->fold_weight_norm();
-}
-
 torch::Tensor CausalConv1dImpl::forward(const torch::Tensor& x) {
-  torch::Tensor weight = folded_weight_;
-  if (!weight.defined()) {
-    auto v_norm = weight_v_.flatten(1).norm(2, 1).reshape({-1, 1, 1});
-    weight = weight_g_ * weight_v_ / v_norm;
-  }
+  const auto weight = weight_g_ * weight_v_ / weight_v_.flatten(1).norm(2, 1).reshape({-1, 1, 1});
   auto padded = F::pad(x, F::PadFuncOptions({(kernel_size_ - 1) * dilation_, 0}));
   return F::conv1d(padded, weight, F::Conv1dFuncOptions().bias(bias_).dilation(dilation_));
 }

@@ -13,14 +13,10 @@ class CausalConv1dImpl : public torch::nn::Module {
  public:
   CausalConv1dImpl(int in_channels, int out_channels, int kernel_size, int dilation);
   torch::Tensor forward(const torch::Tensor& x);  // [B, C_in, T] -> [B, C_out, T]
-  // Inference: computes g * v / ||v|| once and uses it from then on (the runtime engine; the
-  // weights must not change afterwards).
-  void fold_weight_norm();
 
  private:
   int kernel_size_, dilation_;
   torch::Tensor weight_g_, weight_v_, bias_;
-  torch::Tensor folded_weight_;  // set by fold_weight_norm
 };
 TORCH_MODULE(CausalConv1d);
 
@@ -29,7 +25,6 @@ class CausalBlockImpl : public torch::nn::Module {
  public:
   CausalBlockImpl(int in_channels, int out_channels, int kernel_size, int dilation, double slope);
   torch::Tensor forward(const torch::Tensor& x);
-  void fold_weight_norm();
 
  private:
   double slope_;
@@ -46,8 +41,6 @@ class CausalCnnEncoderImpl : public torch::nn::Module {
   torch::Tensor forward(const torch::Tensor& x);
   // Per-time-step features before the max-pool: [B, reduced_size, T] (for the causality test).
   torch::Tensor features(const torch::Tensor& x);
-  // Inference only: every convolution's weight norm computed once (CausalConv1dImpl).
-  void fold_weight_norm();
 
  private:
   TimeSeriesConfig config_;

@@ -95,16 +95,6 @@ TEST(CausalCnn, IsCausal) {
   }
 }
 
-TEST(CausalCnn, FoldingTheWeightNormKeepsTheOutput) {
-  torch::manual_seed(4);
-  CausalCnnEncoder encoder(tiny_ts());
-  torch::NoGradGuard no_grad;
-  const auto x = torch::randn({2, tiny_ts().input_channels, 40});
-  const auto before = encoder->forward(x);
-  encoder->fold_weight_norm();
-  EXPECT_LT((encoder->forward(x) - before).abs().max().item<double>(), 1e-6);
-}
-
 TEST(CausalCnn, PaperSizesGiveA160Latent) {
   TimeSeriesConfig paper;
   CausalCnnEncoder encoder(paper);
