@@ -123,9 +123,10 @@ def single_token_block(blk, value_out, x):
 def with_precision(module, precision):
     if precision == "bf16":
         return module.to(torch.bfloat16)
-    if precision == "int8":
+    if precision == "int8":  # quantize_dynamic swaps children only: wrap, so a bare Linear is swapped too
         return torch.ao.quantization.quantize_dynamic(
-            module, {nn.Linear: torch.ao.quantization.per_channel_dynamic_qconfig}, dtype=torch.qint8)
+            nn.Sequential(module), {nn.Linear: torch.ao.quantization.per_channel_dynamic_qconfig},
+            dtype=torch.qint8)[0]
     return module
 
 
