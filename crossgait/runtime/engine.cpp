@@ -159,20 +159,30 @@ bool Engine::encode_pending_frame() {
     has_pending_ = false;
     ++encoding_;
   }
-  auto result = encode(rgb, stamp);
+  // However the encoding ends, it is no longer in progress (wait_for_vision waits for that).
+  auto done = [this] {
+    {
+      std::lock_guard<std::mutex> lock(frame_mutex_);
+      --encoding_;
+    }
+    frame_ready_.notify_all();
+  };
+  std::shared_ptr<const VisionResult> result;
+  try {
+    result = encode(rgb, stamp);
+  } catch (...) {
+    done();
+    throw;
+  }
   {
     std::lock_guard<std::mutex> lock(result_mutex_);
     result_ = std::move(result);
   }
   {
-    std::lock_guard<std::mutex> lock(frame_mutex_);
-    --encoding_;
-  }
-  {
     std::lock_guard<std::mutex> s(stats_mutex_);
     ++stats_.frames_encoded;
   }
-  frame_ready_.notify_all();
+  done();
   return true;
 }
 

@@ -4,9 +4,15 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <limits>
 #include <map>
 #include <mutex>
+#include <new>
 #include <stdexcept>
+#include <unordered_map>
+
+#include "crossgait/runtime/int8_quantize.h"
 
 namespace crossgait::runtime {
 
@@ -17,14 +23,64 @@ const dnnl::engine& cpu_engine() {
   return engine;
 }
 
+// A 64-byte aligned buffer that only grows.
+class ScratchBuffer {
+ public:
+  void* get(size_t bytes) {
+    if (bytes > size_) {
+      const size_t rounded = (bytes + 63) / 64 * 64;
+      data_.reset(std::aligned_alloc(64, rounded));
+      if (!data_) throw std::bad_alloc();
+      size_ = rounded;
+    }
+    return data_.get();
+  }
+
+ private:
+  struct Free {
+    void operator()(void* p) const { std::free(p); }
+  };
+  std::unique_ptr<void, Free> data_;
+  size_t size_ = 0;
+};
+
+// What every primitive call on a thread reuses. Debian's oneDNN is built for concurrent
+// execution, so a primitive's own scratchpad would be allocated (large ones mmapped and
+// page-faulted) on every call: the primitives here take a user scratchpad instead.
+struct ThreadScratch {
+  dnnl::stream stream{cpu_engine()};
+  ScratchBuffer scratchpad;
+  ScratchBuffer quantized;  // int8 inputs of the Linear being run
+};
+
+ThreadScratch& thread_scratch() {
+  static thread_local ThreadScratch scratch;
+  return scratch;
+}
+
+dnnl::primitive_attr user_scratchpad(dnnl::primitive_attr attr = {}) {
+  attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
+  return attr;
+}
+
+// Runs a primitive made with user_scratchpad() on this thread's stream and scratchpad.
+void execute(const dnnl::primitive& primitive, const dnnl::memory::desc& scratchpad,
+             std::unordered_map<int, dnnl::memory> args) {
+  auto& scratch = thread_scratch();
+  args.emplace(DNNL_ARG_SCRATCHPAD,
+               dnnl::memory(scratchpad, cpu_engine(), scratch.scratchpad.get(scratchpad.get_size())));
+  primitive.execute(scratch.stream, args);
+  scratch.stream.wait();
+}
+
 }  // namespace
 
 // y = x W^T + b through oneDNN's matmul. The weights are reordered once into the layout the
 // kernel asks for (format_tag::any); a primitive is made per row count M (batch x tokens) and
 // kept. int8: y = s_x * s_w[n] * (q(x) . q(w)) + b, s_w per output channel fixed here (the
-// matmul's output scales), s_x per call (a binary-multiply post-op, so that the primitive stays
-// the same across calls and oneDNN keeps its fast brgemm kernel: runtime output scales would
-// drop it to the reference one).
+// matmul's output scales), s_x per call (int8_quantize.h quantises x). s_x enters as a
+// binary-multiply post-op, so that the primitive stays the same across calls and oneDNN keeps
+// its fast brgemm kernel: runtime output scales would drop it to the reference one.
 class DnnlLinear {
  public:
   enum class Epilogue { kNone, kGelu, kAccumulate };
@@ -49,53 +105,54 @@ class DnnlLinear {
     TORCH_CHECK(x.dim() == 2 && x.size(1) == k_, "linear expects [M, ", k_, "], got ", x.sizes());
     const int64_t m = x.size(0);
     const auto& prim = primitive(m);
-    torch::Tensor source;
-    float scale = 1, inverse_scale = 1;
-    const auto& engine = cpu_engine();
-    using dt = dnnl::memory::data_type;
-    using tag = dnnl::memory::format_tag;
-    if (int8_) {
-      // q = round(x / s) by a oneDNN reorder (one vectorised pass; LibTorch's quantize_per_tensor
-      // is scalar code here), s = max |x| / 127.
-      const auto input = x.contiguous();
-      scale = std::max(input.abs().max().item<float>(), 1e-30f) / 127.0f;
-      inverse_scale = 1.0f / scale;
-      source = torch::empty({m, k_}, torch::kChar);
-      dnnl::memory from({{m, k_}, dt::f32, tag::ab}, engine, input.data_ptr());
-      dnnl::memory to({{m, k_}, dt::s8, tag::ab}, engine, source.data_ptr());
-      dnnl::memory factor({{1}, dt::f32, tag::a}, engine, &inverse_scale);
-      dnnl::stream stream(engine);
-      prim.quantize.execute(stream, {{DNNL_ARG_FROM, from}, {DNNL_ARG_TO, to}, {DNNL_ARG_ATTR_OUTPUT_SCALES, factor}});
-      stream.wait();
-    } else {
-      source = x.to(fp32_ ? torch::kFloat : torch::kBFloat16).contiguous();
-    }
     if (epilogue_ == Epilogue::kAccumulate) {
       TORCH_CHECK(out.defined() && out.is_contiguous() && out.size(0) == m && out.size(1) == n_, "bad accumulator");
     } else {
       out = torch::empty({m, n_});
     }
-    dnnl::memory src({{m, k_}, weight_type(), tag::ab}, engine, source.data_ptr());
-    dnnl::memory dst({{m, n_}, dt::f32, tag::ab}, engine, out.data_ptr());
-    dnnl::memory bias({{1, n_}, dt::f32, tag::ab}, engine, bias_.data_ptr());
-    std::unordered_map<int, dnnl::memory> args{{DNNL_ARG_SRC, src}, {DNNL_ARG_WEIGHTS, *prim.weights}, {DNNL_ARG_DST, dst}};
+    float scale = 1;
+    const auto& engine = cpu_engine();
+    using dt = dnnl::memory::data_type;
+    using tag = dnnl::memory::format_tag;
+    torch::Tensor source;  // fp32 / bf16: the matmul's input
+    void* source_data = nullptr;
+    if (int8_) {
+      source = x.contiguous();
+      const auto* values = source.data_ptr<float>();
+      const int64_t count = m * k_;
+      const float largest = max_abs(values, static_cast<size_t>(count));
+      if (!std::isfinite(largest)) {
+        // NaN / Inf in, NaN out, as the fp32 path gives (the engine's tick rejects it).
+        return out.fill_(std::numeric_limits<float>::quiet_NaN());
+      }
+      scale = std::max(largest, 1e-30f) / 127.0f;
+      auto* quantized = static_cast<int8_t*>(thread_scratch().quantized.get(static_cast<size_t>(count)));
+      quantize_int8(values, static_cast<size_t>(count), 1.0f / scale, quantized);
+      source_data = quantized;
+    } else {
+      source = x.to(fp32_ ? torch::kFloat : torch::kBFloat16).contiguous();
+      source_data = source.data_ptr();
+    }
+    std::unordered_map<int, dnnl::memory> args{
+        {DNNL_ARG_SRC, dnnl::memory({{m, k_}, weight_type(), tag::ab}, engine, source_data)},
+        {DNNL_ARG_WEIGHTS, *prim.weights},
+        {DNNL_ARG_DST, dnnl::memory({{m, n_}, dt::f32, tag::ab}, engine, out.data_ptr())}};
     int post = 0;
     if (int8_) {
       args.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(post++) | DNNL_ARG_SRC_1,
                    dnnl::memory({{1, 1}, dt::f32, tag::ab}, engine, &scale));
     }
-    args.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(post) | DNNL_ARG_SRC_1, bias);
-    dnnl::stream stream(engine);
-    prim.matmul.execute(stream, args);
-    stream.wait();
+    args.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(post) | DNNL_ARG_SRC_1,
+                 dnnl::memory({{1, n_}, dt::f32, tag::ab}, engine, bias_.data_ptr()));
+    execute(prim.matmul, prim.scratchpad, std::move(args));
     return out;
   }
 
  private:
   struct Primitive {
     dnnl::matmul matmul;
+    dnnl::memory::desc scratchpad;
     std::shared_ptr<dnnl::memory> weights;  // in the primitive's layout
-    dnnl::reorder quantize;                 // int8: fp32 [M, K] -> s8, times a runtime factor
   };
 
   const Primitive& primitive(int64_t m) const {
@@ -110,19 +167,13 @@ class DnnlLinear {
     ops.append_binary(dnnl::algorithm::binary_add, {{1, n_}, dt::f32, tag::ab});
     if (epilogue_ == Epilogue::kGelu) ops.append_eltwise(1.0f, dnnl::algorithm::eltwise_gelu_erf, 0.f, 0.f);
     if (epilogue_ == Epilogue::kAccumulate) ops.append_sum(1.0f);
-    dnnl::primitive_attr attr;
+    auto attr = user_scratchpad();
     attr.set_post_ops(ops);
     if (int8_) attr.set_output_scales(/*mask: per N*/ 2, weight_scales_);
     const dnnl::matmul::primitive_desc pd(
         dnnl::matmul::desc({{m, k_}, wdt, tag::ab}, {{k_, n_}, wdt, tag::any}, {{m, n_}, dt::f32, tag::ab}), attr,
         engine);
-    Primitive prim{dnnl::matmul(pd), nullptr, {}};
-    if (int8_) {
-      dnnl::primitive_attr runtime_factor;
-      runtime_factor.set_output_scales(0, {DNNL_RUNTIME_F32_VAL});
-      prim.quantize = dnnl::reorder(dnnl::reorder::primitive_desc(engine, {{m, k_}, dt::f32, tag::ab}, engine,
-                                                                  {{m, k_}, dt::s8, tag::ab}, runtime_factor));
-    }
+    Primitive prim{dnnl::matmul(pd), pd.scratchpad_desc(), nullptr};
     for (const auto& [other_m, other] : primitives_) {
       if (other.weights->get_desc() == pd.weights_desc()) prim.weights = other.weights;  // the usual case
     }
@@ -177,30 +228,36 @@ class DnnlLayerNorm {
     const auto& engine = cpu_engine();
     const dnnl::memory::desc data({m, d}, dnnl::memory::data_type::f32, dnnl::memory::format_tag::ab);
     const dnnl::memory::desc vec({d}, dnnl::memory::data_type::f32, dnnl::memory::format_tag::a);
-    dnnl::stream stream(engine);
-    prim.execute(stream, {{DNNL_ARG_SRC, dnnl::memory(data, engine, input.data_ptr())},
-                          {DNNL_ARG_DST, dnnl::memory(data, engine, out.data_ptr())},
-                          {DNNL_ARG_SCALE, dnnl::memory(vec, engine, weight_.data_ptr())},
-                          {DNNL_ARG_SHIFT, dnnl::memory(vec, engine, bias_.data_ptr())}});
-    stream.wait();
+    execute(prim.norm, prim.scratchpad,
+            {{DNNL_ARG_SRC, dnnl::memory(data, engine, input.data_ptr())},
+             {DNNL_ARG_DST, dnnl::memory(data, engine, out.data_ptr())},
+             {DNNL_ARG_SCALE, dnnl::memory(vec, engine, weight_.data_ptr())},
+             {DNNL_ARG_SHIFT, dnnl::memory(vec, engine, bias_.data_ptr())}});
     return out;
   }
 
  private:
-  const dnnl::layer_normalization_forward& primitive(int64_t m, int64_t d) const {
+  struct Primitive {
+    dnnl::layer_normalization_forward norm;
+    dnnl::memory::desc scratchpad;
+  };
+
+  const Primitive& primitive(int64_t m, int64_t d) const {
     std::lock_guard<std::mutex> lock(mutex_);
     if (auto it = primitives_.find(m); it != primitives_.end()) return it->second;
     const dnnl::memory::desc data({m, d}, dnnl::memory::data_type::f32, dnnl::memory::format_tag::ab);
     const dnnl::layer_normalization_forward::desc desc(dnnl::prop_kind::forward_inference, data, eps_,
                                                        dnnl::normalization_flags::use_scale |
                                                            dnnl::normalization_flags::use_shift);
-    return primitives_.emplace(m, dnnl::layer_normalization_forward({desc, cpu_engine()})).first->second;
+    const dnnl::layer_normalization_forward::primitive_desc pd(desc, user_scratchpad(), cpu_engine());
+    return primitives_.emplace(m, Primitive{dnnl::layer_normalization_forward(pd), pd.scratchpad_desc()})
+        .first->second;
   }
 
   torch::Tensor weight_, bias_;
   float eps_;
   mutable std::mutex mutex_;
-  mutable std::map<int64_t, dnnl::layer_normalization_forward> primitives_;
+  mutable std::map<int64_t, Primitive> primitives_;
 };
 
 // softmax(q k^T / sqrt(d_h)) v for every image and head at once, fp32, straight from the qkv
@@ -220,11 +277,9 @@ class DnnlAttention {
     auto* base = qkv.data_ptr<float>();
     dnnl::memory q(prims.q, engine, base), k(prims.k, engine, base + dim), v(prims.v, engine, base + 2 * dim);
     dnnl::memory s(prims.scores, engine, scores.data_ptr()), o(prims.out, engine, out.data_ptr());
-    dnnl::stream stream(engine);
-    prims.qk.execute(stream, {{DNNL_ARG_SRC, q}, {DNNL_ARG_WEIGHTS, k}, {DNNL_ARG_DST, s}});
-    prims.softmax.execute(stream, {{DNNL_ARG_SRC, s}, {DNNL_ARG_DST, s}});
-    prims.pv.execute(stream, {{DNNL_ARG_SRC, s}, {DNNL_ARG_WEIGHTS, v}, {DNNL_ARG_DST, o}});
-    stream.wait();
+    execute(prims.qk, prims.qk_scratchpad, {{DNNL_ARG_SRC, q}, {DNNL_ARG_WEIGHTS, k}, {DNNL_ARG_DST, s}});
+    execute(prims.softmax, prims.softmax_scratchpad, {{DNNL_ARG_SRC, s}, {DNNL_ARG_DST, s}});
+    execute(prims.pv, prims.pv_scratchpad, {{DNNL_ARG_SRC, s}, {DNNL_ARG_WEIGHTS, v}, {DNNL_ARG_DST, o}});
     return out;
   }
 
@@ -233,6 +288,7 @@ class DnnlAttention {
     dnnl::memory::desc q, k, v, scores, out;
     dnnl::matmul qk, pv;
     dnnl::softmax_forward softmax;
+    dnnl::memory::desc qk_scratchpad, pv_scratchpad, softmax_scratchpad;
   };
 
   const Primitives& primitives(int64_t n, int64_t t) const {
@@ -249,12 +305,18 @@ class DnnlAttention {
     p.v = p.q;
     p.scores = dnnl::memory::desc({n, h, t, t}, dt::f32, dnnl::memory::format_tag::abcd);
     p.out = dnnl::memory::desc({n, h, t, d}, dt::f32, dims{t * h * d, d, h * d, 1});
-    dnnl::primitive_attr scaled;
+    auto scaled = user_scratchpad();
     scaled.set_output_scales(0, {static_cast<float>(1.0 / std::sqrt(static_cast<double>(d)))});
-    p.qk = dnnl::matmul({dnnl::matmul::desc(p.q, p.k, p.scores), scaled, engine});
-    p.pv = dnnl::matmul({dnnl::matmul::desc(p.scores, p.v, p.out), engine});
-    p.softmax = dnnl::softmax_forward(
-        {dnnl::softmax_forward::desc(dnnl::prop_kind::forward_inference, p.scores, 3), engine});
+    const dnnl::matmul::primitive_desc qk(dnnl::matmul::desc(p.q, p.k, p.scores), scaled, engine);
+    const dnnl::matmul::primitive_desc pv(dnnl::matmul::desc(p.scores, p.v, p.out), user_scratchpad(), engine);
+    const dnnl::softmax_forward::primitive_desc softmax(
+        dnnl::softmax_forward::desc(dnnl::prop_kind::forward_inference, p.scores, 3), user_scratchpad(), engine);
+    p.qk = dnnl::matmul(qk);
+    p.pv = dnnl::matmul(pv);
+    p.softmax = dnnl::softmax_forward(softmax);
+    p.qk_scratchpad = qk.scratchpad_desc();
+    p.pv_scratchpad = pv.scratchpad_desc();
+    p.softmax_scratchpad = softmax.scratchpad_desc();
     return primitives_.emplace(key, std::move(p)).first->second;
   }
 
@@ -309,18 +371,14 @@ VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPr
   };
   using Epilogue = DnnlLinear::Epilogue;
   auto linear_of = [&](const std::string& prefix, Epilogue epilogue) {
-    Linear layer{get(prefix + ".weight"), get(prefix + ".bias"), nullptr};
-    layer.dnnl = std::make_shared<DnnlLinear>(layer.weight, layer.bias, precision, epilogue);
-    return layer;
+    return std::make_shared<DnnlLinear>(get(prefix + ".weight"), get(prefix + ".bias"), precision, epilogue);
   };
   auto norm_of = [&](const std::string& prefix) {
     return std::make_shared<DnnlLayerNorm>(get(prefix + ".weight"), get(prefix + ".bias"), config_.layer_norm_eps);
   };
-  patch_weight_ = get("patch_embed.proj.weight");
-  patch_bias_ = get("patch_embed.proj.bias");
   // Conv2d with stride = kernel over a patch flattened as (channel, row, column).
-  patch_ = {patch_weight_.flatten(1), patch_bias_, nullptr};
-  patch_.dnnl = std::make_shared<DnnlLinear>(patch_.weight, patch_.bias, precision, Epilogue::kNone);
+  patch_ = std::make_shared<DnnlLinear>(get("patch_embed.proj.weight").flatten(1), get("patch_embed.proj.bias"),
+                                        precision, Epilogue::kNone);
   cls_token_ = get("cls_token");
   pos_embed_ = get("pos_embed");
   for (int i = 0; i < config_.depth; ++i) {
@@ -365,15 +423,15 @@ torch::Tensor VisionEncoder::encode_dnnl(const torch::Tensor& images, double mas
     pos = pos.gather(1, ids.unsqueeze(-1).expand({-1, -1, pos.size(2)}));
   }
   const int64_t kept = patches.size(1), dim = config_.embed_dim;
-  auto embedded = patch_.dnnl->run(patches.reshape({n * kept, -1})).view({n, kept, dim}) + pos;
+  auto embedded = patch_->run(patches.reshape({n * kept, -1})).view({n, kept, dim}) + pos;
   const int64_t tokens = kept + 1;
   // The residual stream, [N * tokens, dim] fp32, updated in place by the fused residual adds.
   auto x = torch::cat({(cls_token_ + pos_embed_.slice(1, 0, 1)).expand({n, -1, -1}), embedded}, 1)
                .reshape({n * tokens, dim})
                .contiguous();
   for (const auto& b : blocks_) {
-    b.proj.dnnl->run(attention_->run(b.qkv.dnnl->run(b.norm1->run(x)), n), x);
-    b.fc2.dnnl->run(b.fc1.dnnl->run(b.norm2->run(x)), x);
+    b.proj->run(attention_->run(b.qkv->run(b.norm1->run(x)), n), x);
+    b.fc2->run(b.fc1->run(b.norm2->run(x)), x);
   }
   return norm_->run(x).view({n, tokens, dim});
 }

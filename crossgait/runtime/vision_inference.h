@@ -50,9 +50,9 @@ class PreparedLinear {
 
 class VisionEncoder {
  public:
-  // Copies (bf16) or quantises (int8) the encoder's weights; fp32 shares them. Throws
-  // std::invalid_argument naming runtime.vision_precision when the precision cannot run here.
-  // int8 selects LibTorch's quantised engine, which is process-wide.
+  // Packs the encoder's weights once for oneDNN (converted to bf16 or quantised to int8 first).
+  // Throws std::invalid_argument naming runtime.vision_precision when the precision cannot run
+  // here.
   VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPrecision precision);
   ~VisionEncoder();
   VisionEncoder(const VisionEncoder&) = delete;
@@ -65,10 +65,7 @@ class VisionEncoder {
   VisionPrecision precision() const { return precision_; }
 
  private:
-  struct Linear {
-    torch::Tensor weight, bias;        // fp32 (the model's own tensors)
-    std::shared_ptr<DnnlLinear> dnnl;
-  };
+  using Linear = std::shared_ptr<DnnlLinear>;
   using Norm = std::shared_ptr<DnnlLayerNorm>;
   struct Block {
     Norm norm1, norm2;
@@ -78,7 +75,7 @@ class VisionEncoder {
 
   VisionConfig config_;
   VisionPrecision precision_;
-  torch::Tensor patch_weight_, patch_bias_, cls_token_, pos_embed_;
+  torch::Tensor cls_token_, pos_embed_;
   std::shared_ptr<DnnlAttention> attention_;
   Linear patch_;  // the patch embedding as a Linear over flattened patches
   std::vector<Block> blocks_;

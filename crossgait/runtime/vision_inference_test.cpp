@@ -1,12 +1,16 @@
 // The vision encoder at inference: its fp32 forward is the MAE encoder's, and bf16 / int8 stay
-// close to fp32 on the same images (cosine similarity of every token).
+// close to fp32 on the same images (cosine similarity of every token); the int8 inputs'
+// quantisation is LibTorch's round-half-even of x / s.
 #include "crossgait/runtime/vision_inference.h"
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <iostream>
+#include <limits>
 
 #include "crossgait/config/config.h"
+#include "crossgait/runtime/int8_quantize.h"
 
 namespace crossgait::runtime {
 namespace {
@@ -80,6 +84,60 @@ void expect_close_to_fp32(VisionPrecision precision, double min_mean_cosine, dou
 TEST(VisionInference, Bf16TokensAreCloseToFp32) { expect_close_to_fp32(VisionPrecision::kBf16, 0.999, 0.995); }
 
 TEST(VisionInference, Int8TokensAreCloseToFp32) { expect_close_to_fp32(VisionPrecision::kInt8, 0.995, 0.98); }
+
+// Sizes that split over both threads with a tail past the vector width, and one that does not split.
+TEST(Int8Quantize, EqualsTorchsRoundHalfEvenAndSaturates) {
+  at::set_num_threads(2);
+  for (int64_t n : {int64_t{100003}, int64_t{37}}) {
+    torch::manual_seed(static_cast<uint64_t>(n));
+    auto x = (torch::randn({n}) * 30).clamp(-100, 100);
+    x[n / 3] = -127.0f;  // the largest magnitude, in the middle: the scale is exactly 1
+    const float largest = max_abs(x.data_ptr<float>(), static_cast<size_t>(n));
+    EXPECT_EQ(largest, 127.0f) << n;
+    // Exact halves go to the even neighbour, as torch.round does.
+    x[1] = 2.5f;
+    x[2] = -3.5f;
+    x[n - 1] = 0.5f;
+    const float inverse = 127.0f / largest;
+    std::vector<int8_t> q(static_cast<size_t>(n));
+    quantize_int8(x.data_ptr<float>(), static_cast<size_t>(n), inverse, q.data());
+    const auto expected = (x * inverse).round().clamp(-127, 127).to(torch::kChar);
+    const auto actual = torch::from_blob(q.data(), {n}, torch::kChar);
+    EXPECT_TRUE(torch::equal(actual, expected)) << n << ": " << (actual != expected).sum().item<int64_t>()
+                                                << " values differ";
+    EXPECT_EQ(q[1], 2);
+    EXPECT_EQ(q[2], -4);
+    EXPECT_EQ(q[static_cast<size_t>(n - 1)], 0);
+    // Values past the scale saturate at +-127, not wrap.
+    quantize_int8(x.data_ptr<float>(), static_cast<size_t>(n), 10 * inverse, q.data());
+    EXPECT_EQ(q[static_cast<size_t>(n / 3)], -127);
+  }
+  EXPECT_EQ(max_abs(nullptr, 0), 0.0f);
+}
+
+TEST(Int8Quantize, ANanAnywhereMakesTheMaximumNan) {
+  at::set_num_threads(2);
+  const int64_t n = 70001;
+  for (int64_t at : {int64_t{5}, n / 2, n - 1}) {
+    auto x = torch::randn({n});
+    x[at] = std::numeric_limits<float>::quiet_NaN();
+    EXPECT_TRUE(std::isnan(max_abs(x.data_ptr<float>(), static_cast<size_t>(n)))) << at;
+  }
+}
+
+// NaN in, NaN out at int8 as at fp32 (the engine's tick rejects a non-finite result), not finite
+// garbage from a NaN scale.
+TEST(VisionInference, Int8PassesANanOnLikeFp32) {
+  auto model = small_encoder();
+  const auto& v = model->config();
+  auto x = images(1, v.image_size);
+  x[0][1][7][9] = std::numeric_limits<float>::quiet_NaN();
+  const auto noise = models::masking_noise(1, v.num_patches(), 5);
+  for (auto precision : {VisionPrecision::kFp32, VisionPrecision::kInt8}) {
+    const auto tokens = VisionEncoder(model, precision).encode(x, 0.0, noise);
+    EXPECT_TRUE(torch::isnan(tokens).any().item<bool>()) << vision_precision_name(precision);
+  }
+}
 
 TEST(VisionInference, NamesParse) {
   for (auto p : {VisionPrecision::kFp32, VisionPrecision::kBf16, VisionPrecision::kInt8}) {
