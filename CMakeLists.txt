@@ -113,6 +113,7 @@ add_library(crossgait
   crossgait/eval/embedding_eval.cpp
   crossgait/runtime/vision_inference.cpp
   crossgait/runtime/int8_quantize.cpp
+  crossgait/runtime/dnnl_support.cpp
   crossgait/runtime/tick_network.cpp
   crossgait/runtime/caching_allocator.cpp
   crossgait/runtime/runtime_bench.cpp
@@ -140,6 +141,7 @@ set_source_files_properties(
   crossgait/data/manifest.cpp
   crossgait/data/synchroniser.cpp crossgait/data/dataset.cpp crossgait/data/importer.cpp
   crossgait/util/npy.cpp crossgait/train/metrics_log.cpp crossgait/runtime/int8_quantize.cpp
+  crossgait/runtime/dnnl_support.cpp
   crossgait/train/training_plot.cpp crossgait/util/line_plot.cpp
   crossgait/runtime/proprioception_buffer.cpp crossgait/runtime/caching_allocator.cpp
   crossgait/eval/svc.cpp crossgait/eval/metrics.cpp crossgait/eval/confusion_plot.cpp

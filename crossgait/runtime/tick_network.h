@@ -5,8 +5,9 @@
 //   - a convolution tap that only ever reads the causal padding (its offset (k-1-j) * dilation
 //     reaches past the window's start) is dropped: with a 100-sample window, dilations 128 and
 //     up keep only their last tap, so the CNN's deep blocks become 1x1 convolutions;
-//   - each convolution is one GEMM over its shifted inputs (im2col of the kept taps), into
-//     buffers made once, so the tick allocates no tensor storage for the CNN;
+//   - the convolutions are oneDNN primitives made once, on buffers made once, with the bias,
+//     the leaky ReLU and the residual add fused in (LibTorch's ops cost about 5 us each in
+//     dispatch, and the CNN took some 150 of them), so the tick allocates nothing for the CNN;
 //   - a self-attention block on its single token is out_proj(v_proj(x)) (the softmax over one
 //     key is 1), and the two projections are multiplied into one matrix once;
 //   - every matrix-vector product is a GEMV (at::addmv), not an M = 1 GEMM (which repacks the
@@ -16,6 +17,7 @@
 
 #include <torch/torch.h>
 
+#include <memory>
 #include <vector>
 
 #include "crossgait/models/cross_attention_fusion.h"
@@ -28,29 +30,18 @@ namespace crossgait::runtime {
 class TickCausalCnn {
  public:
   TickCausalCnn(models::CausalCnnEncoder& cnn, const TimeSeriesConfig& config);
+  ~TickCausalCnn();
+  TickCausalCnn(const TickCausalCnn&) = delete;
+  TickCausalCnn& operator=(const TickCausalCnn&) = delete;
   torch::Tensor forward(const torch::Tensor& window);  // [C, T] fp32 contiguous -> [d_m]
   int taps_kept() const { return taps_kept_; }        // over all convolutions (for the tests)
 
  private:
-  struct Conv {
-    torch::Tensor weight;  // [C_out, kept taps * C_in]: tap j's C_in columns, last tap last
-    torch::Tensor bias;    // [C_out, 1]
-    std::vector<int64_t> offsets;  // per kept tap: how far back it reads
-  };
-  struct Block {
-    Conv conv1, conv2;
-    torch::Tensor residual_weight, residual_bias;  // [C_out, C_in], [C_out, 1]; undefined: identity
-    torch::Tensor padded1, padded2;  // [C_in, pad + T] inputs with their zero causal padding
-    torch::Tensor columns1, columns2;  // [kept taps * C_in, T]
-    torch::Tensor hidden, out;         // [C_out, T]
-    int64_t pad = 0;
-  };
-  void convolve(const Conv& conv, const torch::Tensor& padded, int64_t pad, torch::Tensor& columns,
-                torch::Tensor& out) const;
+  struct Network;  // tick_network.cpp: the oneDNN primitives, their memories and buffers
 
-  int64_t window_;
-  double slope_;
-  std::vector<Block> blocks_;
+  int64_t channels_in_, window_;
+  std::unique_ptr<Network> network_;
+  torch::Tensor features_;  // [C_r, T] the last block's output, plain
   torch::Tensor linear_weight_, linear_bias_;
   int taps_kept_ = 0;
 };

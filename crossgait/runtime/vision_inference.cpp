@@ -4,76 +4,15 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <limits>
 #include <map>
 #include <mutex>
-#include <new>
 #include <stdexcept>
-#include <unordered_map>
 
+#include "crossgait/runtime/dnnl_support.h"
 #include "crossgait/runtime/int8_quantize.h"
 
 namespace crossgait::runtime {
-
-namespace {
-
-const dnnl::engine& cpu_engine() {
-  static const dnnl::engine engine(dnnl::engine::kind::cpu, 0);
-  return engine;
-}
-
-// A 64-byte aligned buffer that only grows.
-class ScratchBuffer {
- public:
-  void* get(size_t bytes) {
-    if (bytes > size_) {
-      const size_t rounded = (bytes + 63) / 64 * 64;
-      data_.reset(std::aligned_alloc(64, rounded));
-      if (!data_) throw std::bad_alloc();
-      size_ = rounded;
-    }
-    return data_.get();
-  }
-
- private:
-  struct Free {
-    void operator()(void* p) const { std::free(p); }
-  };
-  std::unique_ptr<void, Free> data_;
-  size_t size_ = 0;
-};
-
-// What every primitive call on a thread reuses. Debian's oneDNN is built for concurrent
-// execution, so a primitive's own scratchpad would be allocated (large ones mmapped and
-// page-faulted) on every call: the primitives here take a user scratchpad instead.
-struct ThreadScratch {
-  dnnl::stream stream{cpu_engine()};
-  ScratchBuffer scratchpad;
-  ScratchBuffer quantized;  // int8 inputs of the Linear being run
-};
-
-ThreadScratch& thread_scratch() {
-  static thread_local ThreadScratch scratch;
-  return scratch;
-}
-
-dnnl::primitive_attr user_scratchpad(dnnl::primitive_attr attr = {}) {
-  attr.set_scratchpad_mode(dnnl::scratchpad_mode::user);
-  return attr;
-}
-
-// Runs a primitive made with user_scratchpad() on this thread's stream and scratchpad.
-void execute(const dnnl::primitive& primitive, const dnnl::memory::desc& scratchpad,
-             std::unordered_map<int, dnnl::memory> args) {
-  auto& scratch = thread_scratch();
-  args.emplace(DNNL_ARG_SCRATCHPAD,
-               dnnl::memory(scratchpad, cpu_engine(), scratch.scratchpad.get(scratchpad.get_size())));
-  primitive.execute(scratch.stream, args);
-  scratch.stream.wait();
-}
-
-}  // namespace
 
 // y = x W^T + b through oneDNN's matmul. The weights are reordered once into the layout the
 // kernel asks for (format_tag::any); a primitive is made per row count M (batch x tokens) and
