@@ -10,6 +10,14 @@
 
 namespace crossgait::data {
 
+// ImageNet's per-channel mean and standard deviation (R, G, B) of pixel / 255.
+inline constexpr float kImageNetMean[3] = {0.485f, 0.456f, 0.406f};
+inline constexpr float kImageNetStd[3] = {0.229f, 0.224f, 0.225f};
+
+// An RGB uint8 square at the encoder's size: resized (INTER_AREA) when it is another size, else
+// the same image (a view).
+cv::Mat to_encoder_size(const cv::Mat& rgb_square, int image_size);
+
 // An RGB uint8 square -> float [3, image_size, image_size], ImageNet-normalised.
 torch::Tensor to_encoder_input(const cv::Mat& rgb_square, int image_size);
 

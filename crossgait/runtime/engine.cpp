@@ -138,12 +138,12 @@ std::shared_ptr<const Engine::VisionResult> Engine::encode(const cv::Mat& rgb, d
   c10::InferenceMode inference;
   use_threads_on_this_thread(runtime_.threads);
   const auto& v = bundle_.config.vision;
-  const auto input = data::to_encoder_input(data::bottom_centre_crop(rgb, v.crop, "camera"), v.image_size).unsqueeze(0);
+  const auto image = data::to_encoder_size(data::bottom_centre_crop(rgb, v.crop, "camera"), v.image_size);
   const double ratio = v.mask_at_inference == "none" ? 0.0 : v.mask_ratio;
   const auto noise = models::masking_noise(1, v.num_patches(), frame_seed(stamp));
   auto result = std::make_shared<VisionResult>();
   result->stamp = stamp;
-  result->tokens = vision_encoder_->encode(input, ratio, noise);
+  result->tokens = vision_encoder_->encode_rgb(image.data, static_cast<int64_t>(image.step), ratio, noise);
   if (tick_fusion_) result->image_kv = tick_fusion_->image_kv(result->tokens);
   return result;
 }

@@ -9,6 +9,7 @@
 #include <mutex>
 #include <stdexcept>
 
+#include "crossgait/data/image_preprocess.h"
 #include "crossgait/runtime/dnnl_support.h"
 #include "crossgait/runtime/int8_quantize.h"
 
@@ -343,11 +344,6 @@ torch::Tensor VisionEncoder::encode(const torch::Tensor& images, double mask_rat
               "vision encoder expects images [N, 3, ", config_.image_size, ", ", config_.image_size, "], got ",
               images.sizes());
   c10::InferenceMode inference;
-  return encode_dnnl(images, mask_ratio, noise);
-}
-
-torch::Tensor VisionEncoder::encode_dnnl(const torch::Tensor& images, double mask_ratio,
-                                         const torch::Tensor& noise) const {
   const int64_t p = config_.patch_size, side = config_.image_size / p, n = images.size(0);
   // [N, L, 3 p p], each patch flattened as the convolution's weight is.
   auto patches = images.to(torch::kFloat)
@@ -361,7 +357,42 @@ torch::Tensor VisionEncoder::encode_dnnl(const torch::Tensor& images, double mas
     patches = patches.gather(1, ids.unsqueeze(-1).expand({-1, -1, patches.size(2)}));
     pos = pos.gather(1, ids.unsqueeze(-1).expand({-1, -1, pos.size(2)}));
   }
-  const int64_t kept = patches.size(1), dim = config_.embed_dim;
+  return encode_patches(patches, pos);
+}
+
+torch::Tensor VisionEncoder::encode_rgb(const uint8_t* rgb, int64_t row_stride, double mask_ratio,
+                                        const torch::Tensor& noise) const {
+  const int64_t p = config_.patch_size, side = config_.image_size / p, length = side * side;
+  TORCH_CHECK(rgb && row_stride >= 3 * config_.image_size, "encode_rgb: no image or a row stride below 3 x ",
+              config_.image_size, " bytes");
+  c10::InferenceMode inference;
+  // The masking's own choice of patches (argsort of the noise), from a stand-in [1, L, 1].
+  const auto ids = mask_ratio > 0 ? models::random_masking(torch::zeros({1, length, 1}), mask_ratio, noise).ids_keep[0]
+                                  : torch::arange(length, torch::kLong);
+  const int64_t kept = ids.size(0), pixels = p * p;
+  auto patches = torch::empty({1, kept, 3 * pixels});
+  float scale[3], shift[3];  // (x / 255 - mean) / std = x * scale + shift
+  for (int c = 0; c < 3; ++c) {
+    scale[c] = 1.0f / (255.0f * data::kImageNetStd[c]);
+    shift[c] = -data::kImageNetMean[c] / data::kImageNetStd[c];
+  }
+  const auto* id = ids.data_ptr<int64_t>();
+  auto* out = patches.data_ptr<float>();
+  for (int64_t k = 0; k < kept; ++k, out += 3 * pixels) {
+    const int64_t row0 = id[k] / side * p, col0 = id[k] % side * p;
+    for (int64_t y = 0; y < p; ++y) {
+      const uint8_t* pixel = rgb + (row0 + y) * row_stride + col0 * 3;
+      for (int64_t x = 0; x < p; ++x, pixel += 3) {
+        for (int c = 0; c < 3; ++c) out[c * pixels + y * p + x] = static_cast<float>(pixel[c]) * scale[c] + shift[c];
+      }
+    }
+  }
+  const auto pos = pos_embed_.slice(1, 1).index_select(1, ids);
+  return encode_patches(patches, pos);
+}
+
+torch::Tensor VisionEncoder::encode_patches(const torch::Tensor& patches, const torch::Tensor& pos) const {
+  const int64_t n = patches.size(0), kept = patches.size(1), dim = config_.embed_dim;
   auto embedded = patch_->run(patches.reshape({n * kept, -1})).view({n, kept, dim}) + pos;
   const int64_t tokens = kept + 1;
   // The residual stream, [N * tokens, dim] fp32, updated in place by the fused residual adds.

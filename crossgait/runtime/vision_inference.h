@@ -61,6 +61,11 @@ class VisionEncoder {
   // As MaskedAutoencoderViTImpl::encode(images, mask_ratio, noise).tokens: [N, 1 + L_keep, d_e]
   // fp32; images fp32 [N, 3, S, S].
   torch::Tensor encode(const torch::Tensor& images, double mask_ratio, const torch::Tensor& noise) const;
+  // The same for one camera image at the encoder's size: rgb [S, S, 3] uint8, rows row_stride
+  // bytes apart (data::to_encoder_size gives it), noise [1, L]. Normalised as
+  // data::to_encoder_input does, but only the patches that the masking keeps (the runtime's
+  // path: a frame's preprocessing in one pass over a quarter of its pixels).
+  torch::Tensor encode_rgb(const uint8_t* rgb, int64_t row_stride, double mask_ratio, const torch::Tensor& noise) const;
 
   VisionPrecision precision() const { return precision_; }
 
@@ -71,7 +76,9 @@ class VisionEncoder {
     Norm norm1, norm2;
     Linear qkv, proj, fc1, fc2;
   };
-  torch::Tensor encode_dnnl(const torch::Tensor& images, double mask_ratio, const torch::Tensor& noise) const;
+  // patches [N, L_keep, 3 p p] (flattened as the patch convolution's weight), pos [N, L_keep, d_e]
+  // their position embeddings -> the tokens.
+  torch::Tensor encode_patches(const torch::Tensor& patches, const torch::Tensor& pos) const;
 
   VisionConfig config_;
   VisionPrecision precision_;

@@ -10,6 +10,7 @@
 #include <limits>
 
 #include "crossgait/config/config.h"
+#include "crossgait/data/image_preprocess.h"
 #include "crossgait/runtime/int8_quantize.h"
 
 namespace crossgait::runtime {
@@ -47,6 +48,26 @@ TEST(VisionInference, Fp32IsTheMaeEncoder) {
     const auto expected = model->encode(x, ratio, noise).tokens;
     const auto actual = encoder.encode(x, ratio, noise);
     ASSERT_EQ(actual.sizes(), expected.sizes());
+    EXPECT_LT((actual - expected).abs().max().item<double>(), 1e-5) << ratio;
+  }
+}
+
+// The runtime's path from a camera crop (uint8, rows with a stride) equals preprocessing the
+// whole image and encoding it, masked and unmasked.
+TEST(VisionInference, EncodingTheRgbCropEqualsEncodingThePreprocessedImage) {
+  auto model = small_encoder();
+  const auto& v = model->config();
+  VisionEncoder encoder(model, VisionPrecision::kFp32);
+  cv::Mat frame(v.image_size + 9, v.image_size + 21, CV_8UC3);
+  cv::randu(frame, cv::Scalar::all(0), cv::Scalar::all(256));
+  const cv::Mat crop = data::bottom_centre_crop(frame, v.image_size, "test");
+  ASSERT_FALSE(crop.isContinuous());  // the stride is exercised
+  const auto image = data::to_encoder_input(crop, v.image_size).unsqueeze(0);
+  for (double ratio : {0.0, v.mask_ratio}) {
+    const auto noise = models::masking_noise(1, v.num_patches(), 17);
+    const auto expected = encoder.encode(image, ratio, noise);
+    const auto actual = encoder.encode_rgb(crop.data, static_cast<int64_t>(crop.step), ratio, noise);
+    ASSERT_EQ(actual.sizes(), expected.sizes()) << ratio;
     EXPECT_LT((actual - expected).abs().max().item<double>(), 1e-5) << ratio;
   }
 }
