@@ -22,7 +22,7 @@ reference_modules.CausalCNNEncoder, modules_bench.Fusion's batched-heads blocks,
 reference_modules.RefRegressor; with the engine's inference shortcuts (the same maths): the
 weight norm folded once and the convolution taps that only read the causal padding dropped
 (FoldedCNN); the chained self-attention on its single token computed as one Linear,
-out_proj . v_proj (a softmax over one key is exactly 1); only the kept patches embedded (as a
+out_proj . v_proj (a softmax over one key is exactly 1); only the kept patches normalised and embedded (as a
 Linear over flattened patches). Threads as the engine: the encoder (and the image K/V) on
 --threads, the tick on one (the calling thread's OpenMP team, as omp_set_num_threads).
 Precisions as the C++ engine: bf16 = the encoder's Linear layers, the patch embedding and the
@@ -180,10 +180,9 @@ class Pipeline:
         crop = v["crop"]
         h, w = frame.shape[:2]
         square = frame[h - crop:, (w - crop) // 2:(w - crop) // 2 + crop]
-        x = torch.from_numpy(np.ascontiguousarray(square)).permute(2, 0, 1).float() / 255.0
+        x = torch.from_numpy(np.ascontiguousarray(square)).permute(2, 0, 1)  # uint8 [3, S, S]
         if crop != v["image_size"]:  # INTER_AREA at an integer factor is a mean over blocks
-            x = F.adaptive_avg_pool2d(x, v["image_size"])
-        x = ((x - MEAN) / STD).unsqueeze(0).to(self.dtype)
+            x = F.adaptive_avg_pool2d(x.float(), v["image_size"])
         g = torch.Generator().manual_seed(int(round(stamp * 1e9)))
         noise = torch.rand(1, self.patches, generator=g)
         mae, p, side = self.mae, v["patch_size"], v["image_size"] // v["patch_size"]
@@ -193,6 +192,11 @@ class Pipeline:
             keep = torch.argsort(noise, dim=1)[:, :int(self.patches * (1 - self.ratio))]
             patches = torch.gather(patches, 1, keep.unsqueeze(-1).expand(-1, -1, patches.shape[2]))
             pos = torch.gather(pos, 1, keep.unsqueeze(-1).expand(-1, -1, pos.shape[2]))
+        # Normalised after the masking, only the kept patches, as the engine does:
+        # (x / 255 - mean) / std per channel, each patch's values channel-major.
+        scale = (1.0 / (255.0 * STD)).reshape(3).repeat_interleave(p * p)
+        shift = (-MEAN / STD).reshape(3).repeat_interleave(p * p)
+        patches = (patches.float() * scale + shift).to(self.dtype)
         z = self.patch(patches) + pos
         z = torch.cat(((mae.cls_token + mae.pos_embed[:, :1, :]), z), dim=1)
         for blk in mae.blocks:
