@@ -112,7 +112,7 @@ add_library(crossgait
   crossgait/eval/embedding_report.cpp
   crossgait/eval/embedding_eval.cpp
   crossgait/runtime/vision_inference.cpp
-  crossgait/runtime/int8_quantize.cpp
+  crossgait/runtime/vision_kernels.cpp
   crossgait/runtime/dnnl_support.cpp
   crossgait/runtime/tick_network.cpp
   crossgait/runtime/caching_allocator.cpp
@@ -130,7 +130,7 @@ target_include_directories(crossgait SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS} ${HDF5
 target_include_directories(crossgait SYSTEM PRIVATE ${LIBSVM_INCLUDE_DIR})
 target_compile_options(crossgait PRIVATE ${CROSSGAIT_WARNINGS})
 # The int8 quantisation splits its loops over the calling thread's OpenMP team.
-set_source_files_properties(crossgait/runtime/int8_quantize.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS}")
+set_source_files_properties(crossgait/runtime/vision_kernels.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS}")
 # One precompiled header serves the library, the tool, the tests and the benchmarks.
 target_precompile_headers(crossgait PRIVATE <torch/torch.h> <vector> <string> <memory>)
 # Sources that do not use LibTorch compile faster without its header.
@@ -140,7 +140,7 @@ set_source_files_properties(
   crossgait/data/ros1_bag_writer.cpp crossgait/data/ros1_messages.cpp crossgait/data/mcap_reader.cpp
   crossgait/data/manifest.cpp
   crossgait/data/synchroniser.cpp crossgait/data/dataset.cpp crossgait/data/importer.cpp
-  crossgait/util/npy.cpp crossgait/train/metrics_log.cpp crossgait/runtime/int8_quantize.cpp
+  crossgait/util/npy.cpp crossgait/train/metrics_log.cpp crossgait/runtime/vision_kernels.cpp
   crossgait/runtime/dnnl_support.cpp
   crossgait/train/training_plot.cpp crossgait/util/line_plot.cpp
   crossgait/runtime/proprioception_buffer.cpp crossgait/runtime/caching_allocator.cpp

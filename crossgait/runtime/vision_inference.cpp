@@ -11,14 +11,14 @@
 
 #include "crossgait/data/image_preprocess.h"
 #include "crossgait/runtime/dnnl_support.h"
-#include "crossgait/runtime/int8_quantize.h"
+#include "crossgait/runtime/vision_kernels.h"
 
 namespace crossgait::runtime {
 
 // y = x W^T + b through oneDNN's matmul. The weights are reordered once into the layout the
 // kernel asks for (format_tag::any); a primitive is made per row count M (batch x tokens) and
 // kept. int8: y = s_x * s_w[n] * (q(x) . q(w)) + b, s_w per output channel fixed here (the
-// matmul's output scales), s_x per call (int8_quantize.h quantises x). s_x enters as a
+// matmul's output scales), s_x per call (vision_kernels.h quantises x). s_x enters as a
 // binary-multiply post-op, so that the primitive stays the same across calls and oneDNN keeps
 // its fast brgemm kernel: runtime output scales would drop it to the reference one.
 class DnnlLinear {
@@ -40,8 +40,9 @@ class DnnlLinear {
   }
 
   // x [M, K] fp32. kNone / kGelu: returns [M, N] fp32; kAccumulate: out += x W^T + b (out
-  // [M, N] fp32, contiguous) and returns out.
-  torch::Tensor run(const torch::Tensor& x, torch::Tensor out = {}) const {
+  // [M, N] fp32, contiguous) and returns out. input_max: max |x| when the caller knows it
+  // (negative: unknown), which int8 would otherwise compute.
+  torch::Tensor run(const torch::Tensor& x, torch::Tensor out = {}, float input_max = -1) const {
     TORCH_CHECK(x.dim() == 2 && x.size(1) == k_, "linear expects [M, ", k_, "], got ", x.sizes());
     const int64_t m = x.size(0);
     const auto& prim = primitive(m);
@@ -60,7 +61,7 @@ class DnnlLinear {
       source = x.contiguous();
       const auto* values = source.data_ptr<float>();
       const int64_t count = m * k_;
-      const float largest = max_abs(values, static_cast<size_t>(count));
+      const float largest = input_max >= 0 || std::isnan(input_max) ? input_max : max_abs(values, static_cast<size_t>(count));
       if (!std::isfinite(largest)) {
         // NaN / Inf in, NaN out, as the fp32 path gives (the engine's tick rejects it).
         return out.fill_(std::numeric_limits<float>::quiet_NaN());
@@ -151,53 +152,33 @@ class DnnlLinear {
   mutable std::map<int64_t, Primitive> primitives_;
 };
 
-// LayerNorm over the last dimension of [M, D] fp32 (oneDNN's, with scale and shift).
-class DnnlLayerNorm {
+// LayerNorm over the last dimension of [M, D] fp32 (vision_kernels.h), with max |y| for the
+// int8 Linear that reads it.
+class VectorLayerNorm {
  public:
-  DnnlLayerNorm(const torch::Tensor& weight, const torch::Tensor& bias, double eps)
+  VectorLayerNorm(const torch::Tensor& weight, const torch::Tensor& bias, double eps)
       : weight_(weight.detach().to(torch::kFloat).contiguous()),
         bias_(bias.detach().to(torch::kFloat).contiguous()),
         eps_(static_cast<float>(eps)) {}
 
-  torch::Tensor run(const torch::Tensor& x) const {
+  struct Normalised {
+    torch::Tensor y;
+    float max_abs;
+  };
+
+  Normalised run(const torch::Tensor& x) const {
     const int64_t m = x.size(0), d = x.size(1);
     TORCH_CHECK(x.dim() == 2 && d == weight_.size(0), "layer norm expects [M, ", weight_.size(0), "], got ", x.sizes());
     const auto input = x.contiguous();
     auto out = torch::empty({m, d});
-    const auto& prim = primitive(m, d);
-    const auto& engine = cpu_engine();
-    const dnnl::memory::desc data({m, d}, dnnl::memory::data_type::f32, dnnl::memory::format_tag::ab);
-    const dnnl::memory::desc vec({d}, dnnl::memory::data_type::f32, dnnl::memory::format_tag::a);
-    execute(prim.norm, prim.scratchpad,
-            {{DNNL_ARG_SRC, dnnl::memory(data, engine, input.data_ptr())},
-             {DNNL_ARG_DST, dnnl::memory(data, engine, out.data_ptr())},
-             {DNNL_ARG_SCALE, dnnl::memory(vec, engine, weight_.data_ptr())},
-             {DNNL_ARG_SHIFT, dnnl::memory(vec, engine, bias_.data_ptr())}});
-    return out;
+    const float largest = layer_norm(input.data_ptr<float>(), static_cast<size_t>(m), static_cast<size_t>(d),
+                                     weight_.data_ptr<float>(), bias_.data_ptr<float>(), eps_, out.data_ptr<float>());
+    return {out, largest};
   }
 
  private:
-  struct Primitive {
-    dnnl::layer_normalization_forward norm;
-    dnnl::memory::desc scratchpad;
-  };
-
-  const Primitive& primitive(int64_t m, int64_t d) const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (auto it = primitives_.find(m); it != primitives_.end()) return it->second;
-    const dnnl::memory::desc data({m, d}, dnnl::memory::data_type::f32, dnnl::memory::format_tag::ab);
-    const dnnl::layer_normalization_forward::desc desc(dnnl::prop_kind::forward_inference, data, eps_,
-                                                       dnnl::normalization_flags::use_scale |
-                                                           dnnl::normalization_flags::use_shift);
-    const dnnl::layer_normalization_forward::primitive_desc pd(desc, user_scratchpad(), cpu_engine());
-    return primitives_.emplace(m, Primitive{dnnl::layer_normalization_forward(pd), pd.scratchpad_desc()})
-        .first->second;
-  }
-
   torch::Tensor weight_, bias_;
   float eps_;
-  mutable std::mutex mutex_;
-  mutable std::map<int64_t, Primitive> primitives_;
 };
 
 // softmax(q k^T / sqrt(d_h)) v for every image and head at once, fp32, straight from the qkv
@@ -314,7 +295,7 @@ VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPr
     return std::make_shared<DnnlLinear>(get(prefix + ".weight"), get(prefix + ".bias"), precision, epilogue);
   };
   auto norm_of = [&](const std::string& prefix) {
-    return std::make_shared<DnnlLayerNorm>(get(prefix + ".weight"), get(prefix + ".bias"), config_.layer_norm_eps);
+    return std::make_shared<VectorLayerNorm>(get(prefix + ".weight"), get(prefix + ".bias"), config_.layer_norm_eps);
   };
   // Conv2d with stride = kernel over a patch flattened as (channel, row, column).
   patch_ = std::make_shared<DnnlLinear>(get("patch_embed.proj.weight").flatten(1), get("patch_embed.proj.bias"),
@@ -400,10 +381,12 @@ torch::Tensor VisionEncoder::encode_patches(const torch::Tensor& patches, const 
                .reshape({n * tokens, dim})
                .contiguous();
   for (const auto& b : blocks_) {
-    b.proj->run(attention_->run(b.qkv->run(b.norm1->run(x)), n), x);
-    b.fc2->run(b.fc1->run(b.norm2->run(x)), x);
+    const auto a = b.norm1->run(x);
+    b.proj->run(attention_->run(b.qkv->run(a.y, {}, a.max_abs), n), x);
+    const auto c = b.norm2->run(x);
+    b.fc2->run(b.fc1->run(c.y, {}, c.max_abs), x);
   }
-  return norm_->run(x).view({n, tokens, dim});
+  return norm_->run(x).y.view({n, tokens, dim});
 }
 
 }  // namespace crossgait::runtime

@@ -8,8 +8,9 @@
 // links) with the weights reordered once into the kernel's blocked layout and the bias, GELU and
 // residual add fused into the matmul: LibTorch's own bf16 / dynamic-int8 Linear re-packs the
 // weights on every call, which cost 3-4x here. The attention products and softmax are fp32
-// oneDNN too (batched over heads on strided views), and so are the LayerNorms. Only the tokens
-// that survive the masking are embedded (the same maths).
+// oneDNN too (batched over heads on strided views); the LayerNorms and the int8 inputs'
+// quantisation are vision_kernels.h's. Only the tokens that survive the masking are embedded
+// (the same maths).
 // The forward is the MAE encoder's (models/vit_mae.h, encode) written once over prepared
 // weights; tokens come back in fp32 whatever the precision. The evaluation uses the same class
 // to measure a precision's accuracy.
@@ -35,7 +36,7 @@ std::string vision_precision_unavailable(VisionPrecision precision);
 
 class DnnlLinear;     // vision_inference.cpp: a oneDNN matmul with prepacked weights
 class DnnlAttention;  // vision_inference.cpp: the attention products and softmax in oneDNN
-class DnnlLayerNorm;  // vision_inference.cpp: LayerNorm in oneDNN
+class VectorLayerNorm;  // vision_inference.cpp: LayerNorm (vision_kernels.h)
 
 // y = x W^T + b at a vision precision, as the encoder's layers (oneDNN, weights prepared once).
 // x [M, K] fp32 -> [M, N] fp32. Thread-safe.
@@ -71,7 +72,7 @@ class VisionEncoder {
 
  private:
   using Linear = std::shared_ptr<DnnlLinear>;
-  using Norm = std::shared_ptr<DnnlLayerNorm>;
+  using Norm = std::shared_ptr<VectorLayerNorm>;
   struct Block {
     Norm norm1, norm2;
     Linear qkv, proj, fc1, fc2;

@@ -1,6 +1,6 @@
 // The vision encoder at inference: its fp32 forward is the MAE encoder's, and bf16 / int8 stay
-// close to fp32 on the same images (cosine similarity of every token); the int8 inputs'
-// quantisation is LibTorch's round-half-even of x / s.
+// close to fp32 on the same images (cosine similarity of every token); the encoder's own
+// kernels (int8 quantisation, LayerNorm) against LibTorch's.
 #include "crossgait/runtime/vision_inference.h"
 
 #include <gtest/gtest.h>
@@ -11,7 +11,7 @@
 
 #include "crossgait/config/config.h"
 #include "crossgait/data/image_preprocess.h"
-#include "crossgait/runtime/int8_quantize.h"
+#include "crossgait/runtime/vision_kernels.h"
 
 namespace crossgait::runtime {
 namespace {
@@ -107,7 +107,7 @@ TEST(VisionInference, Bf16TokensAreCloseToFp32) { expect_close_to_fp32(VisionPre
 TEST(VisionInference, Int8TokensAreCloseToFp32) { expect_close_to_fp32(VisionPrecision::kInt8, 0.995, 0.98); }
 
 // Sizes that split over both threads with a tail past the vector width, and one that does not split.
-TEST(Int8Quantize, EqualsTorchsRoundHalfEvenAndSaturates) {
+TEST(VisionKernels, EqualsTorchsRoundHalfEvenAndSaturates) {
   at::set_num_threads(2);
   for (int64_t n : {int64_t{100003}, int64_t{37}}) {
     torch::manual_seed(static_cast<uint64_t>(n));
@@ -136,13 +136,36 @@ TEST(Int8Quantize, EqualsTorchsRoundHalfEvenAndSaturates) {
   EXPECT_EQ(max_abs(nullptr, 0), 0.0f);
 }
 
-TEST(Int8Quantize, ANanAnywhereMakesTheMaximumNan) {
+TEST(VisionKernels, ANanAnywhereMakesTheMaximumNan) {
   at::set_num_threads(2);
   const int64_t n = 70001;
   for (int64_t at : {int64_t{5}, n / 2, n - 1}) {
     auto x = torch::randn({n});
     x[at] = std::numeric_limits<float>::quiet_NaN();
     EXPECT_TRUE(std::isnan(max_abs(x.data_ptr<float>(), static_cast<size_t>(n)))) << at;
+  }
+}
+
+// LayerNorm as LibTorch's (the vector path at d = 768, the scalar one at d = 20), and the
+// largest |y| it returns is the output's.
+TEST(VisionKernels, LayerNormEqualsTorchsAndReturnsItsLargestMagnitude) {
+  at::set_num_threads(2);
+  for (int64_t d : {int64_t{768}, int64_t{20}}) {
+    torch::manual_seed(static_cast<uint64_t>(d));
+    const int64_t rows = 50;
+    const auto x = torch::randn({rows, d}) * 4 + 3;
+    const auto gamma = torch::randn({d}), beta = torch::randn({d});
+    auto y = torch::empty({rows, d});
+    const float largest = layer_norm(x.data_ptr<float>(), rows, static_cast<size_t>(d), gamma.data_ptr<float>(),
+                                     beta.data_ptr<float>(), 1e-6f, y.data_ptr<float>());
+    const auto expected = at::layer_norm(x, {d}, gamma, beta, 1e-6);
+    EXPECT_LT((y - expected).abs().max().item<double>(), 1e-5) << d;
+    EXPECT_EQ(largest, y.abs().max().item<float>()) << d;
+    auto with_nan = x.clone();
+    with_nan[rows - 1][d / 2] = std::numeric_limits<float>::quiet_NaN();
+    EXPECT_TRUE(std::isnan(layer_norm(with_nan.data_ptr<float>(), rows, static_cast<size_t>(d), gamma.data_ptr<float>(),
+                                      beta.data_ptr<float>(), 1e-6f, y.data_ptr<float>())))
+        << d;
   }
 }
 
