@@ -95,6 +95,7 @@ add_library(crossgait
   crossgait/data/importer.cpp
   crossgait/gait/gait_cost.cpp
   crossgait/util/npy.cpp
+  crossgait/util/atomic_file.cpp
   crossgait/util/system_info.cpp
   crossgait/train/training_data.cpp
   crossgait/train/model_bundle.cpp
@@ -140,7 +141,7 @@ set_source_files_properties(
   crossgait/data/ros1_bag_writer.cpp crossgait/data/ros1_messages.cpp crossgait/data/mcap_reader.cpp
   crossgait/data/manifest.cpp
   crossgait/data/synchroniser.cpp crossgait/data/dataset.cpp crossgait/data/importer.cpp
-  crossgait/util/npy.cpp crossgait/train/metrics_log.cpp crossgait/runtime/vision_kernels.cpp
+  crossgait/util/npy.cpp crossgait/util/atomic_file.cpp crossgait/train/metrics_log.cpp crossgait/runtime/vision_kernels.cpp
   crossgait/runtime/dnnl_support.cpp
   crossgait/train/training_plot.cpp crossgait/util/line_plot.cpp
   crossgait/runtime/proprioception_buffer.cpp crossgait/runtime/caching_allocator.cpp
@@ -223,6 +224,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/data/importer_test.cpp
     crossgait/gait/gait_cost_test.cpp
     crossgait/util/npy_test.cpp
+    crossgait/util/atomic_file_test.cpp
     crossgait/cli/cli_test.cpp
     crossgait/util/line_plot_test.cpp
     crossgait/train/metrics_log_test.cpp

@@ -12,6 +12,7 @@
 #include "crossgait/data/dataset.h"
 #include "crossgait/data/importer.h"
 #include "crossgait/gait/gait_cost.h"
+#include "crossgait/util/atomic_file.h"
 
 namespace crossgait::cli {
 
@@ -58,14 +59,7 @@ void print_labels(const gait::LabelTable& table) {
 }
 
 void write_text(const std::filesystem::path& file, const std::string& text) {
-  auto tmp = file;
-  tmp += ".tmp-" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp);
-    out << text;
-    if (!out) throw std::runtime_error(file.string() + ": cannot write");
-  }
-  std::filesystem::rename(tmp, file);
+  util::write_file_atomically(file, text);
 }
 
 void run_dataset_info(const std::string& file) {

@@ -1,4 +1,5 @@
 #include "crossgait/config/config.h"
+#include "crossgait/util/atomic_file.h"
 
 #include <yaml-cpp/yaml.h>
 
@@ -9,7 +10,6 @@
 #include <optional>
 #include <set>
 #include <sstream>
-#include <unistd.h>
 
 namespace crossgait {
 namespace detail {
@@ -285,14 +285,11 @@ std::string to_yaml(const Config& config) {
 }
 
 void save_config(const Config& config, const std::filesystem::path& file) {
-  auto tmp = file;
-  tmp += ".tmp-" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp);
-    out << to_yaml(config);
-    if (!out) throw ConfigError(file.string() + ": cannot write config file");
+  try {
+    util::write_file_atomically(file, to_yaml(config));
+  } catch (const util::FileWriteError& e) {
+    throw ConfigError(std::string(e.what()) + " (config file)");
   }
-  std::filesystem::rename(tmp, file);
 }
 
 void validate(const Config& c, const std::string& source) {

@@ -1,17 +1,15 @@
 #include "crossgait/eval/embedding_report.h"
 
-#include <unistd.h>
 
 #include <algorithm>
-#include <atomic>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
 #include <sstream>
 #include <stdexcept>
 
 #include "crossgait/eval/confusion_plot.h"
 #include "crossgait/eval/svc.h"
+#include "crossgait/util/atomic_file.h"
 #include "crossgait/util/line_plot.h"
 
 namespace crossgait::eval {
@@ -160,20 +158,11 @@ std::string format_report(const EmbeddingEvaluation& e) {
 }
 
 void write_text_atomic(const fs::path& file, const std::string& text) {
-  static std::atomic<int> counter{0};
-  auto tmp = file;
-  tmp += ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out << text;
-    out.close();
-    if (!out) {
-      std::error_code ignored;
-      fs::remove(tmp, ignored);
-      throw EvalError(file.string() + ": cannot write (does the folder exist and is it writable?)");
-    }
+  try {
+    util::write_file_atomically(file, text);
+  } catch (const util::FileWriteError& e) {
+    throw EvalError(e.what());
   }
-  fs::rename(tmp, file);
 }
 
 std::vector<fs::path> write_embedding_report(const EmbeddingEvaluation& e, const fs::path& dir) {

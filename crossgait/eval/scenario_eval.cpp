@@ -1,6 +1,5 @@
 #include "crossgait/eval/scenario_eval.h"
 
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -18,6 +17,7 @@
 
 #include "crossgait/runtime/sim_client.h"
 #include "crossgait/sim/terrain.h"
+#include "crossgait/util/atomic_file.h"
 #include "crossgait/util/line_plot.h"
 
 namespace crossgait::eval {
@@ -109,14 +109,11 @@ void append_result(const fs::path& csv, const TrialResult& t) {
 
 void write_atomic(const fs::path& file, const std::string& text) {
   fs::create_directories(file.parent_path());
-  auto tmp = file;
-  tmp += ".tmp-" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out << text;
-    if (!out) throw ScenarioEvalError(file.string() + ": cannot write (is the folder writable?)");
+  try {
+    util::write_file_atomically(file, text);
+  } catch (const util::FileWriteError& e) {
+    throw ScenarioEvalError(e.what());
   }
-  fs::rename(tmp, file);
 }
 
 // What stored trials depend on, one "key value" line each: a re-run with another model or other

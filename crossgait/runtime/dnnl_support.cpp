@@ -35,8 +35,8 @@ dnnl::primitive_attr user_scratchpad(dnnl::primitive_attr attr) {
 void execute(const dnnl::primitive& primitive, const dnnl::memory::desc& scratchpad,
              std::unordered_map<int, dnnl::memory> args) {
   auto& scratch = thread_scratch();
-  args.emplace(DNNL_ARG_SCRATCHPAD,
-               dnnl::memory(scratchpad, cpu_engine(), scratch.scratchpad.get(scratchpad.get_size())));
+  args.emplace(DNNL_ARG_SCRATCHPAD, dnnl::memory(scratchpad, cpu_engine(),
+                                                 scratch.scratchpad.get(scratchpad.get_size())));
   primitive.execute(scratch.stream, args);
   scratch.stream.wait();
 }

@@ -4,9 +4,8 @@
 // primitives here are made with user_scratchpad() and run with a buffer that is reused.
 #pragma once
 
-#include <dnnl.hpp>
-
 #include <cstddef>
+#include <dnnl.hpp>
 #include <memory>
 #include <unordered_map>
 

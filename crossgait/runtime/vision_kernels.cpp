@@ -51,14 +51,17 @@ __attribute__((target("avx512f"))) float max_abs_avx512(const float* x, size_t n
   return max_abs_scalar(x + i, n - i, _mm512_reduce_max_ps(m));
 }
 
-__attribute__((target("avx512f"))) void quantize_avx512(const float* x, size_t n, float inverse_scale, int8_t* q) {
+__attribute__((target("avx512f"))) void quantize_avx512(const float* x, size_t n,
+                                                        float inverse_scale, int8_t* q) {
   const __m512 factor = _mm512_set1_ps(inverse_scale);
   const __m512 low = _mm512_set1_ps(-127.0f), high = _mm512_set1_ps(127.0f);
   size_t i = 0;
   for (; i + 16 <= n; i += 16) {
-    const __m512 v = _mm512_min_ps(_mm512_max_ps(_mm512_mul_ps(_mm512_loadu_ps(x + i), factor), low), high);
+    const __m512 v =
+        _mm512_min_ps(_mm512_max_ps(_mm512_mul_ps(_mm512_loadu_ps(x + i), factor), low), high);
     // cvtps rounds in the current mode (half to even by default); the narrowing saturates.
-    _mm_storeu_si128(reinterpret_cast<__m128i*>(q + i), _mm512_cvtsepi32_epi8(_mm512_cvtps_epi32(v)));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(q + i),
+                     _mm512_cvtsepi32_epi8(_mm512_cvtps_epi32(v)));
   }
   quantize_scalar(x + i, n - i, inverse_scale, q + i);
 }
@@ -78,12 +81,14 @@ void quantize_serial(const float* x, size_t n, float inverse_scale, int8_t* q) {
   quantize_scalar(x, n, inverse_scale, q);
 }
 
-constexpr size_t kGrain = 16384;  // values per thread at least: below it a split costs more than it saves
+constexpr size_t kGrain =
+    16384;  // values per thread at least: below it a split costs more than it saves
 constexpr int kMaxChunks = 64;
 
 int chunks_for(size_t n) {
   if (omp_in_parallel()) return 1;
-  return static_cast<int>(std::clamp<size_t>(n / kGrain, 1, std::min(omp_get_max_threads(), kMaxChunks)));
+  return static_cast<int>(
+      std::clamp<size_t>(n / kGrain, 1, std::min(omp_get_max_threads(), kMaxChunks)));
 }
 
 // Calls f(begin, end, chunk) for `chunks` contiguous parts of [0, n), each (but the last) a
@@ -106,7 +111,8 @@ void for_chunks(size_t n, int chunks, size_t align, const F& f) {
 
 // One row: returns max |y|. Two passes for the moments (the mean first, then the squared
 // deviations, as accurate as torch's), one to write.
-float layer_norm_row_scalar(const float* x, size_t d, const float* gamma, const float* beta, float eps, float* y) {
+float layer_norm_row_scalar(const float* x, size_t d, const float* gamma, const float* beta,
+                            float eps, float* y) {
   float sum = 0;
   for (size_t i = 0; i < d; ++i) sum += x[i];
   const float mean = sum / static_cast<float>(d);
@@ -118,8 +124,10 @@ float layer_norm_row_scalar(const float* x, size_t d, const float* gamma, const 
 }
 
 #if defined(__x86_64__)
-__attribute__((target("avx512f"))) float layer_norm_row_avx512(const float* x, size_t d, const float* gamma,
-                                                               const float* beta, float eps, float* y) {
+__attribute__((target("avx512f"))) float layer_norm_row_avx512(const float* x, size_t d,
+                                                               const float* gamma,
+                                                               const float* beta, float eps,
+                                                               float* y) {
   if (d % 16 != 0) return layer_norm_row_scalar(x, d, gamma, beta, eps, y);
   __m512 sum = _mm512_setzero_ps();
   for (size_t i = 0; i < d; i += 16) sum = _mm512_add_ps(sum, _mm512_loadu_ps(x + i));
@@ -135,7 +143,8 @@ __attribute__((target("avx512f"))) float layer_norm_row_avx512(const float* x, s
   __mmask16 nan = 0;
   for (size_t i = 0; i < d; i += 16) {
     const __m512 normalised = _mm512_mul_ps(_mm512_sub_ps(_mm512_loadu_ps(x + i), mean), rstd);
-    const __m512 v = _mm512_fmadd_ps(normalised, _mm512_loadu_ps(gamma + i), _mm512_loadu_ps(beta + i));
+    const __m512 v =
+        _mm512_fmadd_ps(normalised, _mm512_loadu_ps(gamma + i), _mm512_loadu_ps(beta + i));
     _mm512_storeu_ps(y + i, v);
     const __m512 magnitude = _mm512_abs_ps(v);
     nan |= _mm512_cmp_ps_mask(magnitude, magnitude, _CMP_UNORD_Q);
@@ -145,7 +154,8 @@ __attribute__((target("avx512f"))) float layer_norm_row_avx512(const float* x, s
 }
 #endif
 
-float layer_norm_row(const float* x, size_t d, const float* gamma, const float* beta, float eps, float* y) {
+float layer_norm_row(const float* x, size_t d, const float* gamma, const float* beta, float eps,
+                     float* y) {
 #if defined(__x86_64__)
   if (has_avx512()) return layer_norm_row_avx512(x, d, gamma, beta, eps, y);
 #endif
@@ -164,7 +174,8 @@ float combine_maxima(const float* partial, int chunks) {
 
 }  // namespace
 
-float layer_norm(const float* x, size_t rows, size_t d, const float* gamma, const float* beta, float eps, float* y) {
+float layer_norm(const float* x, size_t rows, size_t d, const float* gamma, const float* beta,
+                 float eps, float* y) {
   const int chunks = std::min(chunks_for(rows * d), static_cast<int>(std::max<size_t>(rows, 1)));
   float partial[kMaxChunks];
   for_chunks(rows, chunks, 1, [&](size_t begin, size_t end, int c) {
@@ -182,7 +193,9 @@ float max_abs(const float* x, size_t n) {
   const int chunks = chunks_for(n);
   float partial[kMaxChunks];
   // 64-value aligned boundaries keep the vector loops on whole cache lines.
-  for_chunks(n, chunks, 64, [&](size_t begin, size_t end, int c) { partial[c] = max_abs_serial(x + begin, end - begin); });
+  for_chunks(n, chunks, 64, [&](size_t begin, size_t end, int c) {
+    partial[c] = max_abs_serial(x + begin, end - begin);
+  });
   return combine_maxima(partial, chunks);
 }
 

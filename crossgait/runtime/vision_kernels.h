@@ -21,6 +21,7 @@ void quantize_int8(const float* x, size_t n, float inverse_scale, int8_t* q);
 
 // torch.nn.LayerNorm over each of `rows` rows of `d` values (biased variance, eps inside the
 // root): y = (x - mean) / sqrt(var + eps) * gamma + beta. Returns max |y| (NaN if any y is NaN).
-float layer_norm(const float* x, size_t rows, size_t d, const float* gamma, const float* beta, float eps, float* y);
+float layer_norm(const float* x, size_t rows, size_t d, const float* gamma, const float* beta,
+                 float eps, float* y);
 
 }  // namespace crossgait::runtime

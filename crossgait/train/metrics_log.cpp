@@ -1,4 +1,5 @@
 #include "crossgait/train/metrics_log.h"
+#include "crossgait/util/atomic_file.h"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -176,24 +177,7 @@ MetricsLog::MetricsLog(const std::filesystem::path& csv, int keep_through_epoch)
     }
   }
   // Replace atomically: a crash here leaves either the old file or the new one, never half.
-  auto tmp = csv;
-  tmp += ".tmp-" + std::to_string(::getpid());
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw std::runtime_error(tmp.string() + ": cannot create: " + errno_text());
-  try {
-    write_all(fd, contents, tmp);
-    if (::fsync(fd) != 0) throw std::runtime_error(tmp.string() + ": cannot sync: " + errno_text());
-  } catch (...) {
-    ::close(fd);
-    ::unlink(tmp.c_str());
-    throw;
-  }
-  ::close(fd);
-  if (::rename(tmp.c_str(), csv.c_str()) != 0) {
-    const std::string why = errno_text();
-    ::unlink(tmp.c_str());
-    throw std::runtime_error(csv.string() + ": cannot replace: " + why);
-  }
+  util::write_file_atomically(csv, contents);
   fd_ = ::open(csv.c_str(), O_WRONLY | O_APPEND | O_CLOEXEC);
   if (fd_ < 0)
     throw std::runtime_error(csv.string() + ": cannot open for appending: " + errno_text());

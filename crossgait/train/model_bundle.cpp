@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "crossgait/train/training_data.h"
+#include "crossgait/util/atomic_file.h"
 #include "crossgait/version.h"
 
 namespace crossgait::train {
@@ -162,14 +163,14 @@ void export_model_bundle(const ModelBundle& bundle, const fs::path& file) {
   all.emplace_back("normalisation.std", torch::tensor(bundle.std));
   models::write_state_dict(file, all);
   const fs::path meta = file.string() + ".yaml";
-  const fs::path tmp = meta.string() + ".tmp-" + std::to_string(::getpid());
-  write_text(tmp, bundle_yaml(bundle) + "config:\n" + [&] {
-    std::string indented, line;
-    std::istringstream in(to_yaml(bundle.config));
-    while (std::getline(in, line)) indented += "  " + line + "\n";
-    return indented;
-  }());
-  fs::rename(tmp, meta);
+  std::string indented, line;
+  std::istringstream config(to_yaml(bundle.config));
+  while (std::getline(config, line)) indented += "  " + line + "\n";
+  try {
+    util::write_file_atomically(meta, bundle_yaml(bundle) + "config:\n" + indented);
+  } catch (const util::FileWriteError& e) {
+    throw TrainingError(e.what());
+  }
 }
 
 }  // namespace crossgait::train

@@ -1,11 +1,11 @@
 #include "crossgait/util/npy.h"
+#include "crossgait/util/atomic_file.h"
 
 #include <fstream>
 #include <map>
 #include <numeric>
 #include <regex>
 #include <stdexcept>
-#include <unistd.h>
 
 namespace crossgait::util {
 
@@ -38,20 +38,11 @@ void write_npy(const std::filesystem::path& file, const NpyArray& array) {
   const size_t unpadded = 10 + header.size() + 1;
   header.append((64 - unpadded % 64) % 64, ' ');
   header += '\n';
-  auto tmp = file;
-  tmp += ".tmp-" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    const char magic[] = {'\x93', 'N', 'U', 'M', 'P', 'Y', 1, 0};
-    out.write(magic, sizeof(magic));
-    const uint16_t length = static_cast<uint16_t>(header.size());
-    const char length_bytes[] = {static_cast<char>(length & 0xff), static_cast<char>(length >> 8)};
-    out.write(length_bytes, 2);
-    out.write(header.data(), static_cast<std::streamsize>(header.size()));
-    out.write(array.data.data(), static_cast<std::streamsize>(array.data.size()));
-    if (!out) throw std::runtime_error(file.string() + ": cannot write .npy file");
-  }
-  std::filesystem::rename(tmp, file);
+  const uint16_t length = static_cast<uint16_t>(header.size());
+  const char preamble[] = {'\x93', 'N', 'U', 'M', 'P', 'Y', 1, 0, static_cast<char>(length & 0xff),
+                           static_cast<char>(length >> 8)};
+  util::write_file_atomically(file, {std::string_view(preamble, sizeof(preamble)), header,
+                                     std::string_view(array.data.data(), array.data.size())});
 }
 
 NpyArray read_npy(const std::filesystem::path& file) {

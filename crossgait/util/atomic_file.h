@@ -1,0 +1,25 @@
+// Replacing a file so that a crash leaves either the old file or the new one, never half of
+// one: the contents go to a temporary beside it (same folder, so the rename cannot cross file
+// systems), are synced, and the temporary is renamed over the file.
+#pragma once
+
+#include <filesystem>
+#include <initializer_list>
+#include <stdexcept>
+#include <string_view>
+
+namespace crossgait::util {
+
+class FileWriteError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// Writes `contents` to `file` atomically (creates no folders). FileWriteError naming the file and
+// the system's reason on failure; the temporary is removed then.
+void write_file_atomically(const std::filesystem::path& file, std::string_view contents);
+// The same for contents in parts, written one after another (no copy into one buffer).
+void write_file_atomically(const std::filesystem::path& file,
+                           std::initializer_list<std::string_view> parts);
+
+}  // namespace crossgait::util
