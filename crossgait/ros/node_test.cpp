@@ -41,6 +41,7 @@
 #include "crossgait/data/synchroniser.h"
 #include "crossgait/models/test_support.h"
 #include "crossgait/runtime/engine.h"
+#include "crossgait/runtime/test_bundle.h"
 
 namespace crossgait::rosnode {
 namespace {
@@ -52,16 +53,6 @@ using DiagnosticArray = diagnostic_msgs::DiagnosticArray_<Alloc>;
 using StringMsg = std_msgs::String_<Alloc>;
 using Clock = std::chrono::steady_clock;
 
-const char* kTinyConfig = R"(
-vision: {image_size: 32, crop: 64, patch_size: 8, embed_dim: 32, depth: 2, num_heads: 2,
-         decoder_embed_dim: 32, decoder_depth: 1, decoder_num_heads: 2}
-ts: {channels: 8, depth: 2, reduced_size: 16, out_dim: 16}
-fusion: {num_heads: 2, head_dim: 8, ffn_dim: 32, num_self_attention: 1, mlp_hidden: 32,
-         projection_hidden: 16, projection_dim: 8}
-regressor: {hidden: [16]}
-runtime: {camera_timeout_s: 0.5, proprioception_timeout_s: 0.2, safe_step_height: 0.12,
-          safe_hip_splay: 0.13, fallback_time_constant_s: 0.5}
-)";
 
 // The node's settings under test: a non-default control rate, given by --config.
 constexpr double kRateHz = 30;
@@ -77,25 +68,7 @@ std::vector<std::string> joint_names() {
   return names;
 }
 
-// Fresh weights, the regressor's bias set so the model's gait sits inside the bounds (as in
-// engine_test.cpp).
-fs::path make_bundle(const fs::path& dir) {
-  auto b = train::ModelBundle::with_fresh_modules(parse_config(kTinyConfig, "node_test"));
-  b.classes = {"a", "b"};
-  b.channel_names = data::channel_names(joint_names());
-  b.mean.assign(18, 0.0f);
-  b.mean[2] = 9.81f;
-  b.std.assign(18, 2.0f);
-  b.labels = {{"a", {0.03, 0.05}}, {"b", {0.21, 0.17}}};
-  torch::NoGradGuard no_grad;
-  auto params = b.regressor->named_parameters();
-  for (auto& p : params) {
-    if (p.key().find("weight") != std::string::npos) p.value().mul_(0.05);
-  }
-  params[params.size() - 1].value().copy_(torch::tensor({0.22f, 0.18f}));
-  train::save_model_bundle(b, dir / "model");
-  return dir / "model";
-}
+fs::path make_bundle(const fs::path& dir) { return testing::save_tiny_engine_bundle(dir, joint_names()); }
 
 cv::Mat picture(int k) {
   cv::Mat rgb(80, 96, CV_8UC3);
@@ -588,7 +561,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
 
 TEST(RosNode, RuntimeOverridesReplaceOnlyTheKeysGiven) {
   const auto dir = testing::make_temp_dir("ros_overrides");
-  auto base = parse_config(kTinyConfig, "node_test");
+  auto base = parse_config(testing::kTinyEngineConfig, "node_test");
   base.ros.imu_topic = "/robot/imu";
   { std::ofstream(dir / "ok.yaml") << "runtime: {control_rate_hz: 30}\nros: {gait_topic: /gait}\n"; }
   const auto merged = with_runtime_overrides(base, dir / "ok.yaml");

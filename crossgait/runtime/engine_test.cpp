@@ -13,22 +13,13 @@
 #include "crossgait/models/test_support.h"
 #include "crossgait/runtime/caching_allocator.h"
 #include "crossgait/runtime/malloc_counter.h"
+#include "crossgait/runtime/test_bundle.h"
 
 namespace crossgait::runtime {
 namespace {
 
 namespace fs = std::filesystem;
 
-const char* kTinyConfig = R"(
-vision: {image_size: 32, crop: 64, patch_size: 8, embed_dim: 32, depth: 2, num_heads: 2,
-         decoder_embed_dim: 32, decoder_depth: 1, decoder_num_heads: 2}
-ts: {channels: 8, depth: 2, reduced_size: 16, out_dim: 16}
-fusion: {num_heads: 2, head_dim: 8, ffn_dim: 32, num_self_attention: 1, mlp_hidden: 32,
-         projection_hidden: 16, projection_dim: 8}
-regressor: {hidden: [16]}
-runtime: {camera_timeout_s: 0.5, proprioception_timeout_s: 0.2, safe_step_height: 0.12,
-          safe_hip_splay: 0.13, fallback_time_constant_s: 0.5}
-)";
 
 std::vector<std::string> joint_names() {
   std::vector<std::string> names;
@@ -37,28 +28,9 @@ std::vector<std::string> joint_names() {
 }
 
 // A bundle of fresh (untrained) weights, saved so that the engine and the offline reference each
-// load their own copy; the regressor's bias is set so the model's gait sits inside the bounds,
-// away from the fallback gait.
+// load their own copy.
 fs::path make_bundle() {
-  static const fs::path dir = [] {
-    auto d = testing::make_temp_dir("engine_bundle");
-    auto b = train::ModelBundle::with_fresh_modules(parse_config(kTinyConfig, "engine_test"));
-    b.classes = {"a", "b"};
-    b.channel_names = data::channel_names(joint_names());
-    b.mean.assign(18, 0.0f);
-    b.mean[2] = 9.81f;
-    b.std.assign(18, 2.0f);
-    b.labels = {{"a", {0.03, 0.05}}, {"b", {0.21, 0.17}}};
-    torch::NoGradGuard no_grad;
-    auto params = b.regressor->named_parameters();
-    for (auto& p : params) {
-      if (p.key().find("weight") != std::string::npos) p.value().mul_(0.05);
-    }
-    const auto last_bias = params[params.size() - 1].value();
-    last_bias.copy_(torch::tensor({0.22f, 0.18f}));
-    train::save_model_bundle(b, d / "model");
-    return d / "model";
-  }();
+  static const fs::path dir = testing::save_tiny_engine_bundle(testing::make_temp_dir("engine_bundle"), joint_names());
   return dir;
 }
 

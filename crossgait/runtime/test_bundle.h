@@ -1,6 +1,6 @@
-// Test helper: an untrained model bundle of the simulator's 18 channels (tiny config), for the
-// tests of the engine's clients (the simulator gait source, the scenario evaluation). What they
-// test is the plumbing, not what the model learned.
+// Test helpers: untrained model bundles (tiny configs) for the tests of the engine and its
+// clients (the ROS node, the simulator gait source, the scenario evaluation). What they test is
+// the plumbing, not what the model learned.
 #pragma once
 
 #include <filesystem>
@@ -12,8 +12,17 @@
 
 namespace crossgait::testing {
 
-// Saves the bundle to `dir`/model and returns that folder.
+// Saves the simulator's 18-channel bundle to `dir`/model and returns that folder.
 std::filesystem::path save_untrained_simulator_bundle(const std::filesystem::path& dir,
                                                       const std::map<std::string, gait::GaitParameters>& labels);
+
+// The engine tests' config: a tiny model, short timeouts, a safe gait of (0.12, 0.13) m.
+extern const char* const kTinyEngineConfig;
+
+// kTinyEngineConfig's bundle for joints `joint_names` (18 channels), fresh weights with the
+// regressor's bias set so that the model's gait sits inside the bounds, away from the safe gait.
+// Saved to `dir`/model, which it returns.
+std::filesystem::path save_tiny_engine_bundle(const std::filesystem::path& dir,
+                                              const std::vector<std::string>& joint_names);
 
 }  // namespace crossgait::testing
