@@ -20,9 +20,7 @@ void ProprioceptiveWindow::reset() {
 }
 
 void ProprioceptiveWindow::on_imu(const data::ImuSample& s) {
-  const auto& a = s.linear_acceleration;
-  const auto& w = s.angular_velocity;
-  const double e = a[0] * a[0] + a[1] * a[1] + (a[2] - 9.81) * (a[2] - 9.81) + w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+  const double e = sim::imu_energy_density(s);
   if (!std::isfinite(e)) return;
   if (first_imu_ < 0) first_imu_ = s.stamp;
   energy_.emplace_back(s.stamp, e);
@@ -102,9 +100,7 @@ BaselineCalibration calibrate_on_hard_ground(const sim::SimConfig& config, const
     data::RecordingVisitor sink;
     sink.on_imu = [&](const data::ImuSample& s) {
       if (s.stamp < from) return;
-      const auto& a = s.linear_acceleration;
-      const auto& w = s.angular_velocity;
-      energy += a[0] * a[0] + a[1] * a[1] + (a[2] - 9.81) * (a[2] - 9.81) + w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+      energy += sim::imu_energy_density(s);
       ++n_energy;
     };
     sink.on_joints = [&](const data::JointStateSample& s) {

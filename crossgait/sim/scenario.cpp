@@ -81,9 +81,7 @@ RunMetrics run_scenario(const Scenario& scenario, GaitSource& source, const RunO
   uint64_t imu_samples = 0;
   data::RecordingVisitor sink;
   sink.on_imu = [&](const data::ImuSample& s) {
-    const auto& a = s.linear_acceleration;
-    const auto& w = s.angular_velocity;
-    energy_sum += a[0] * a[0] + a[1] * a[1] + (a[2] - 9.81) * (a[2] - 9.81) + w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
+    energy_sum += imu_energy_density(s);
     ++imu_samples;
     source.on_imu(s);
   };
@@ -214,6 +212,12 @@ void plot_trajectory(const Scenario& scenario, const RunMetrics& metrics, const 
   tmp.replace_filename(png.stem().string() + ".tmp-" + std::to_string(::getpid()) + ".png");
   if (!cv::imwrite(tmp.string(), img)) throw SimError(png.string() + ": cannot write the plot (is the folder writable?)");
   std::filesystem::rename(tmp, png);
+}
+
+double imu_energy_density(const data::ImuSample& sample) {
+  const auto& a = sample.linear_acceleration;
+  const auto& w = sample.angular_velocity;
+  return a[0] * a[0] + a[1] * a[1] + (a[2] - 9.81) * (a[2] - 9.81) + w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
 }
 
 }  // namespace crossgait::sim

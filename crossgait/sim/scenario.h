@@ -70,4 +70,9 @@ void plot_trajectory(const Scenario& scenario, const RunMetrics& metrics, const 
 // Heading hold toward y = 0 along +x: the turn-rate command for a state (rad/s).
 double heading_command(const RobotState& state);
 
+// One IMU sample's energy density, ax^2 + ay^2 + (az - g)^2 + |w|^2 (IMU frame, g = 9.81 m/s^2):
+// Table II's vibration measure is the RMS of it (RunMetrics::rms_imu_energy_density), and the
+// baselines' proprioceptive features use it too.
+double imu_energy_density(const data::ImuSample& sample);
+
 }  // namespace crossgait::sim

@@ -147,6 +147,17 @@ TrotStats trot(double step_height, double hip_splay) {
   return t;
 }
 
+// The energy density by hand: gravity leaves the z axis, every other axis counts squared.
+TEST(SimMetrics, ImuEnergyDensityIsTheSquaredMotionLessGravity) {
+  data::ImuSample s;
+  s.linear_acceleration = {1.0, -2.0, 9.81 + 3.0};
+  s.angular_velocity = {0.5, 0.0, -1.0};
+  EXPECT_NEAR(imu_energy_density(s), 1 + 4 + 9 + 0.25 + 1, 1e-12);
+  s.linear_acceleration = {0.0, 0.0, 9.81};
+  s.angular_velocity = {};
+  EXPECT_NEAR(imu_energy_density(s), 0.0, 1e-12);  // at rest
+}
+
 TEST(SimGait, HigherStepHeightRaisesFootClearance) {
   const auto low = trot(0.05, 0.09), high = trot(0.20, 0.09);
   // Commanded difference 0.15 m; tracking lag and body motion keep most of it.
