@@ -86,11 +86,23 @@ torch::Tensor unpatchify(const torch::Tensor& patches, int p) {
   return x.reshape({n, c, h * p, h * p});
 }
 
+namespace {
+int64_t kept_count(int64_t length, double mask_ratio) {
+  return static_cast<int64_t>(length * (1.0 - mask_ratio));
+}
+}  // namespace
+
+torch::Tensor kept_patch_ids(const torch::Tensor& noise, int64_t length, double mask_ratio) {
+  TORCH_CHECK(noise.dim() == 2 && noise.size(1) == length, "masking noise must be [N, L = ", length, "], got ",
+              noise.sizes());
+  return torch::argsort(noise, /*dim=*/int64_t{1}, /*descending=*/false).slice(1, 0, kept_count(length, mask_ratio));
+}
+
 MaskedTokens random_masking(const torch::Tensor& tokens, double mask_ratio,
                             const torch::Tensor& noise) {
   const auto n = tokens.size(0), length = tokens.size(1), dim = tokens.size(2);
   TORCH_CHECK(noise.sizes() == torch::IntArrayRef({n, length}), "masking noise must be [N, L]");
-  const auto keep = static_cast<int64_t>(length * (1.0 - mask_ratio));
+  const auto keep = kept_count(length, mask_ratio);
   auto ids_shuffle = torch::argsort(noise, /*dim=*/int64_t{1}, /*descending=*/false);  // ascending: small noise is kept
   auto ids_restore = torch::argsort(ids_shuffle, /*dim=*/int64_t{1}, /*descending=*/false);
   auto ids_keep = ids_shuffle.slice(1, 0, keep);

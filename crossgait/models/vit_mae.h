@@ -72,6 +72,9 @@ struct MaskedTokens {
 };
 MaskedTokens random_masking(const torch::Tensor& tokens, double mask_ratio,
                             const torch::Tensor& noise);
+// random_masking's ids_keep alone [N, L_keep], for a caller that gathers its own tensors
+// (the runtime embeds only the kept patches); noise [N, length].
+torch::Tensor kept_patch_ids(const torch::Tensor& noise, int64_t length, double mask_ratio);
 
 // Uniform noise for random_masking from a seeded generator (the same numbers as
 // torch.manual_seed(seed); torch.rand(N, L) in Python).

@@ -334,7 +334,8 @@ torch::Tensor VisionEncoder::encode(const torch::Tensor& images, double mask_rat
   auto pos = pos_embed_.slice(1, 1).expand({n, -1, -1});
   if (mask_ratio > 0) {
     // Embedding is per patch, so masking first and embedding the kept ones is the same maths.
-    const auto ids = models::random_masking(patches, mask_ratio, noise).ids_keep;
+    TORCH_CHECK(noise.size(0) == n, "masking noise must be [N = ", n, ", L], got ", noise.sizes());
+    const auto ids = models::kept_patch_ids(noise, side * side, mask_ratio);
     patches = patches.gather(1, ids.unsqueeze(-1).expand({-1, -1, patches.size(2)}));
     pos = pos.gather(1, ids.unsqueeze(-1).expand({-1, -1, pos.size(2)}));
   }
@@ -347,8 +348,8 @@ torch::Tensor VisionEncoder::encode_rgb(const uint8_t* rgb, int64_t row_stride, 
   TORCH_CHECK(rgb && row_stride >= 3 * config_.image_size, "encode_rgb: no image or a row stride below 3 x ",
               config_.image_size, " bytes");
   c10::InferenceMode inference;
-  // The masking's own choice of patches (argsort of the noise), from a stand-in [1, L, 1].
-  const auto ids = mask_ratio > 0 ? models::random_masking(torch::zeros({1, length, 1}), mask_ratio, noise).ids_keep[0]
+  TORCH_CHECK(noise.size(0) == 1, "encode_rgb: masking noise must be [1, L], got ", noise.sizes());
+  const auto ids = mask_ratio > 0 ? models::kept_patch_ids(noise, length, mask_ratio)[0]
                                   : torch::arange(length, torch::kLong);
   const int64_t kept = ids.size(0), pixels = p * p;
   auto patches = torch::empty({1, kept, 3 * pixels});

@@ -81,8 +81,8 @@ void quantize_serial(const float* x, size_t n, float inverse_scale, int8_t* q) {
   quantize_scalar(x, n, inverse_scale, q);
 }
 
-constexpr size_t kGrain =
-    16384;  // values per thread at least: below it a split costs more than it saves
+// Values per thread at least: below it a split costs more than it saves.
+constexpr size_t kGrain = 16384;
 constexpr int kMaxChunks = 64;
 
 int chunks_for(size_t n) {
