@@ -12,6 +12,7 @@ PACKAGES=(
   build-essential cmake ninja-build pkg-config git
   libtorch-dev libopenblas0-openmp          # LibTorch on OpenBLAS, not the reference BLAS
   libdnnl-dev                               # oneDNN headers: the vision encoder's bf16/int8 matmuls
+  ocl-icd-opencl-dev                        # libdnnl-dev's CMake config requires OpenCL (Debian builds oneDNN with its GPU runtime)
   python3-torch python3-numpy python3-yaml  # the PyTorch reference of the tests and benchmarks
   libopencv-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev

@@ -1,7 +1,7 @@
 // The configuration tree: plain structs with defaults (the paper's numbers) and units.
 //
 // Every struct lists its fields once, in `visit`, with a description and the valid range; YAML
-// loading, saving and validation are all driven by that list (crossgait/config/yaml_visitor.h).
+// loading, saving and validation are all driven by that list (crossgait/config/config.cpp).
 #pragma once
 
 #include <filesystem>

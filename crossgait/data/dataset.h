@@ -1,6 +1,6 @@
 // The training dataset (HDF5). The authors' layout, so their data and ours interchange:
 //
-//   /<terrain>/time_series  [N, C, T] float32   C = 18 channels (SPEC order), T = 100 samples
+//   /<terrain>/time_series  [N, C, T] float32   C = 18 channels (acc xyz, gyro xyz, joints), T = 100 samples
 //   /<terrain>/image        [N, 224, 224, 3] uint8, RGB bottom-centre crops
 //
 // plus ours (absent in the authors' files, which still load):

@@ -1,4 +1,4 @@
-// Camera image to vision-encoder input (SPEC section 2): RGB, bottom-centre square crop,
+// Camera image to vision-encoder input (docs/design-decisions.md): RGB, bottom-centre square crop,
 // resized to the encoder size if the crop is larger, ImageNet mean/std.
 #pragma once
 

@@ -213,10 +213,12 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
     }
   }
 
-  // Per-channel statistics over the training split (all of it if it holds no window).
+  // Per-channel statistics over the training split only: statistics from validation or test
+  // windows would leak them into training, so a manifest without training windows is an error.
   std::vector<float> mean(static_cast<size_t>(channels)), std(static_cast<size_t>(channels));
   if (train_samples == 0) {
-    throw RecordingError(manifest.source.string() + ": the training split holds no window");
+    throw RecordingError(manifest.source.string() + ": the training split holds no window: give at least one recording of each terrain "
+                         "split: train (or leave split unset so that import assigns one)");
   }
   for (size_t ch = 0; ch < static_cast<size_t>(channels); ++ch) {
     const double m = sum[ch] / static_cast<double>(train_samples);

@@ -1,5 +1,6 @@
 // Proprioception of one recording resampled to a fixed rate, and the 18 x window windows that
-// end at each camera frame (SPEC section 2: acc xyz, gyro xyz, then the joint efforts).
+// end at each camera frame (acc xyz, gyro xyz, then the joint efforts;
+// docs/design-decisions.md).
 #pragma once
 
 #include <map>

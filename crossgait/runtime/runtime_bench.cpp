@@ -339,7 +339,7 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
   }
   fs::remove_all(dir);
 
-  // Targets (issue 6, for the paper preset): fresh frame >= 60 Hz, cached p99 <= 2 ms, and
+  // Targets (docs/benchmarks.md, for the paper preset): fresh frame >= 60 Hz, cached p99 <= 2 ms, and
   // >= 1.5x faster than PyTorch eager.
   out << "\nTargets" << (o.preset_name == "paper" ? "" : " (set for the paper preset; shown for reference)") << ":\n";
   bool all = true;

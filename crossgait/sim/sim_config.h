@@ -38,7 +38,7 @@ struct SimConfig {
   double seconds_per_trial = 8;  // s of walking per (terrain, gait, speed)
   double settle_seconds = 1.5;   // s at the start of a trial left out of the costs and windows
   double stall_fraction = 0.5;   // mean speed below this fraction of the command: stuck
-  std::vector<double> step_heights = {0.03, 0.12, 0.21, 0.30};          // m (SPEC gait grid)
+  std::vector<double> step_heights = {0.03, 0.12, 0.21, 0.30};          // m (the paper's gait grid)
   std::vector<double> hip_splays = {0.05, 0.09, 0.13, 0.17, 0.20};      // m
 };
 

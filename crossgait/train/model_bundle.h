@@ -34,7 +34,7 @@ constexpr int kModelBundleFormatVersion = 1;
 struct ModelBundle {
   Config config;
   std::vector<std::string> classes;        // terrain names, class index order
-  std::vector<std::string> channel_names;  // time-series channels, SPEC order
+  std::vector<std::string> channel_names;  // time-series channels: acc xyz, gyro xyz, joint efforts
   std::vector<float> mean, std;            // per-channel normalisation of the windows
   std::map<std::string, gait::GaitParameters> labels;  // each terrain's gait (the cost argmin)
   models::MaskedAutoencoderViT vision{nullptr};

@@ -1,4 +1,4 @@
-// `crossgait train`: the four stages of SPEC section 1, in order, each reading the previous
+// `crossgait train`: the paper's four stages (MAE, causal CNN, fusion, regressor), in order, each reading the previous
 // stages' frozen weights, resumable after any interruption.
 //
 // A run folder holds
