@@ -157,8 +157,16 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
   };
   const auto train_refs = refs_of(data::Split::kTrain, "training");
   const auto test_refs = refs_of(data::Split::kTest, "test");
-  std::vector<int> y_train, y_test;
+  std::vector<int> y_train, y_test, recording_train;
   for (const auto& r : train_refs) y_train.push_back(r.cls);
+  // The CV folds keep each recording whole (its windows are near copies of each other); the
+  // authors' layout records no recordings, so its folds are window-level.
+  for (const auto& r : train_refs) recording_train.push_back(data->recording_of(r));
+  if (std::find(recording_train.begin(), recording_train.end(), -1) != recording_train.end()) {
+    message("warning: " + o.data.string() + " does not record which recording each window came from: the SVC's "
+            "CV folds split recordings, so its CV accuracy is optimistic");
+    recording_train.clear();
+  }
   for (const auto& r : test_refs) y_test.push_back(r.cls);
 
   EmbeddingEvaluation e;
@@ -227,12 +235,13 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
         const auto t1 = std::chrono::steady_clock::now();
         auto svc_options = o.svc;
         svc_options.seed = seed;
-        const auto fitted = fit_svc(z_train, y_train, svc_options);
+        const auto fitted = fit_svc(z_train, y_train, svc_options, recording_train);
         SeedRun r;
         r.seed = seed;
         r.c = fitted.c;
         r.gamma = fitted.gamma;
         r.folds = fitted.folds;
+        r.grouped_folds = fitted.grouped;
         r.cv_accuracy = std::numeric_limits<double>::quiet_NaN();
         for (size_t i = 0; i < fitted.cv_accuracy.size(); ++i) {
           if (o.svc.c_grid[i] == fitted.c) r.cv_accuracy = fitted.cv_accuracy[i];
@@ -243,9 +252,10 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
         run_result.dim = z_train.cols;
         char line[320];
         std::snprintf(line, sizeof line,
-                      "%-10s %-8s seed %d: SVC C=%g gamma=%.3g (%d-fold CV accuracy %.1f %%), test accuracy %.1f %%, "
+                      "%-10s %-8s seed %d: SVC C=%g gamma=%.3g (%d-fold CV%s accuracy %.1f %%), test accuracy %.1f %%, "
                       "macro F1 %.1f %%  [embed %.1f s, SVC %.1f s]",
                       method.name.c_str(), masked ? "masked" : "unmasked", s, r.c, r.gamma, fitted.folds,
+                      fitted.grouped ? " by recording" : "",
                       100 * r.cv_accuracy, 100 * r.metrics.accuracy, 100 * r.metrics.f1, embed_s, seconds_since(t1));
         message(line);
         run_result.seeds.push_back(std::move(r));

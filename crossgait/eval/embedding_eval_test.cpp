@@ -78,8 +78,9 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
   std::printf("[ command  ] eval embeddings (5 methods, 2 seeds, masked + unmasked) in %.1f s\n%s\n", seconds,
               testing::read_text(out / "table.md").c_str());
   EXPECT_NE(r.output.find("cross_gait masked   seed 2: SVC C="), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("3-fold CV by recording accuracy"), std::string::npos) << r.output;
 
-  // table.md: both tables, a row of four "mean ± std" percentages for every method.
+  // table.md: both tables, a row of five "mean ± std" percentages for every method.
   const auto table = testing::read_text(out / "table.md");
   const auto unmasked_at = table.find("## Unmasked");
   ASSERT_NE(table.find("## Masked"), std::string::npos) << table;
@@ -97,7 +98,7 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
         EXPECT_LE(v, 100.0);
         ++found;
       }
-      EXPECT_EQ(found, 4) << line;
+      EXPECT_EQ(found, 5) << line;  // the four metrics and the CV accuracy
     }
   }
   EXPECT_EQ(table.find("Not trained"), std::string::npos);
@@ -106,9 +107,12 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
   const auto results = read_csv(out / "results.csv");
   ASSERT_EQ(results.size(), 1u + 5 * 2 * 2);
   ASSERT_EQ(results[0][12], "accuracy");
+  ASSERT_EQ(results[0][16], "cv_by_recording");
   double cross_gait_masked = 0;
   for (size_t i = 1; i < results.size(); ++i) {
-    EXPECT_EQ(results[i][7], "5");     // CV folds
+    // CV folds: 3, one per training recording of each terrain (recordings are never split).
+    EXPECT_EQ(results[i][7], "3");
+    EXPECT_EQ(results[i][16], "1");    // cv_by_recording
     EXPECT_EQ(results[i][10], "144");  // training windows
     EXPECT_EQ(results[i][11], "48");   // test windows
     if (results[i][0] == "cross_gait" && results[i][2] == "paper") cross_gait_masked += std::stod(results[i][12]) / 2;

@@ -72,12 +72,13 @@ MeanStd mean_std(const std::vector<double>& values) {
 
 std::string format_table(const EmbeddingEvaluation& e, bool masked) {
   std::vector<std::vector<std::string>> rows = {
-      {"Method", "Accuracy (%)", "Precision (%)", "Recall (%)", "F1-Score (%)"}};
+      {"Method", "Accuracy (%)", "Precision (%)", "Recall (%)", "F1-Score (%)", "CV accuracy (%)"}};
   for (const auto& m : table_methods()) {
     for (const auto& run : e.runs) {
       if (run.method != m.name || run.masked != masked) continue;
-      std::vector<double> values[4];
+      std::vector<double> values[5];
       for (const auto& s : run.seeds) {
+        if (std::isfinite(s.cv_accuracy)) values[4].push_back(100 * s.cv_accuracy);
         values[0].push_back(100 * s.metrics.accuracy);
         values[1].push_back(100 * s.metrics.precision);
         values[2].push_back(100 * s.metrics.recall);
@@ -86,13 +87,13 @@ std::string format_table(const EmbeddingEvaluation& e, bool masked) {
       std::vector<std::string> row = {m.label};
       for (const auto& v : values) {
         const auto ms = mean_std(v);
-        row.push_back(format("%.2f ± %.2f", ms.mean, ms.std));
+        row.push_back(v.empty() ? "–" : format("%.2f ± %.2f", ms.mean, ms.std));
       }
       rows.push_back(row);
     }
   }
   if (rows.size() == 1) return "";
-  std::vector<size_t> width(5, 0);
+  std::vector<size_t> width(rows.front().size(), 0);
   for (const auto& r : rows) {
     for (size_t i = 0; i < r.size(); ++i) width[i] = std::max(width[i], columns(r[i]));
   }
@@ -114,9 +115,10 @@ std::string format_table(const EmbeddingEvaluation& e, bool masked) {
 std::string format_report(const EmbeddingEvaluation& e) {
   size_t seeds = 0;
   int folds = 0;
+  bool grouped = true;
   for (const auto& r : e.runs) {
     seeds = std::max(seeds, r.seeds.size());
-    for (const auto& s : r.seeds) folds = std::max(folds, s.folds);
+    for (const auto& s : r.seeds) folds = std::max(folds, s.folds), grouped = grouped && s.grouped_folds;
   }
   std::ostringstream out;
   out << "# Table I: terrain classification of the fused embeddings by an SVC\n\n"
@@ -124,10 +126,15 @@ std::string format_report(const EmbeddingEvaluation& e) {
       << " classes: ";
   for (size_t i = 0; i < e.classes.size(); ++i) out << (i ? ", " : "") << e.classes[i];
   out << ")  \nSVC (RBF kernel, standardised features, gamma 'scale', "
-      << (folds > 0 ? "C by " + std::to_string(folds) + "-fold CV" : std::string("C = 1, too few windows for CV"))
+      << (folds > 0 ? "C by " + std::to_string(folds) + "-fold CV" +
+                          (grouped ? " with folds grouped by recording, as scikit-learn's StratifiedGroupKFold"
+                                   : " over windows (the dataset does not say which recording a window came from)")
+                    : std::string("C = 1, too few recordings for CV"))
       << ") fitted on "
       << e.train_windows << " training windows, scored on " << e.test.size() << " test windows; mean ± std over "
-      << seeds << " seed" << (seeds == 1 ? "" : "s") << " (masking and CV folds).  \nVision encoder arithmetic: "
+      << seeds << " seed" << (seeds == 1 ? "" : "s") << " (masking and CV folds). The last column is the CV "
+      << "accuracy of the chosen C on the training split: far above the test accuracy, it would mean the folds "
+      << "leak.  \nVision encoder arithmetic: "
       << e.vision_precision << (e.vision_precision == "fp32" ? " (as trained)" : " (runtime.vision_precision)")
       << ".\n\n";
   for (bool masked : {true, false}) {
@@ -175,7 +182,7 @@ std::vector<fs::path> write_embedding_report(const EmbeddingEvaluation& e, const
 
   std::ostringstream results;
   results << "method,label,masking,seed,dim,c,gamma,cv_folds,cv_accuracy,support_vectors,train_windows,test_windows,"
-             "accuracy,precision,recall,f1\n";
+             "accuracy,precision,recall,f1,cv_by_recording\n";
   std::ostringstream predictions;
   predictions << "method,masking,seed,class,window,truth,predicted\n";
   char number[48];
@@ -188,7 +195,7 @@ std::vector<fs::path> write_embedding_report(const EmbeddingEvaluation& e, const
       results << run.method << ",\"" << label_of(run.method) << "\"," << masking_name(run.masked) << "," << s.seed
               << "," << run.dim << "," << g(s.c) << "," << g(s.gamma) << "," << s.folds << "," << g(s.cv_accuracy) << ","
               << s.support_vectors << "," << e.train_windows << "," << e.test.size() << "," << g(s.metrics.accuracy)
-              << "," << g(s.metrics.precision) << "," << g(s.metrics.recall) << "," << g(s.metrics.f1) << "\n";
+              << "," << g(s.metrics.precision) << "," << g(s.metrics.recall) << "," << g(s.metrics.f1) << "," << (s.grouped_folds ? 1 : 0) << "\n";
       for (size_t i = 0; i < e.test.size() && i < s.predicted.size(); ++i) {
         const auto& w = e.test[i];
         predictions << run.method << "," << masking_name(run.masked) << "," << s.seed << "," << w.cls << ","

@@ -24,6 +24,7 @@ struct SeedRun {
   double c = 0, gamma = 0;        // the SVC chosen
   double cv_accuracy = 0;         // of the chosen C (NaN without CV)
   int folds = 0;                  // of the CV (0: none, C = 1)
+  bool grouped_folds = false;     // the folds kept each recording whole
   int support_vectors = 0;
   ClassificationMetrics metrics;  // on the test split
   std::vector<int> predicted;     // per test window, in EmbeddingEvaluation::test order

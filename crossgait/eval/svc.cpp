@@ -7,6 +7,7 @@
 #include <map>
 #include <numeric>
 #include <random>
+#include <set>
 
 namespace crossgait::eval {
 
@@ -167,26 +168,112 @@ std::vector<int> stratified_folds(const std::vector<int>& labels, int folds, uin
   return fold;
 }
 
+std::vector<int> stratified_group_folds(const std::vector<int>& labels, const std::vector<int>& groups,
+                                        int folds, uint64_t seed, bool shuffle) {
+  if (groups.size() != labels.size()) {
+    throw EvalError("SVC: " + std::to_string(groups.size()) + " groups for " + std::to_string(labels.size()) + " rows");
+  }
+  if (folds < 1) throw EvalError("SVC: fold count must be at least 1");
+  // Class and group indices in ascending order of their values (numpy.unique).
+  std::map<int, size_t> class_index, group_index;
+  for (int l : labels) class_index.emplace(l, 0);
+  for (int g : groups) group_index.emplace(g, 0);
+  size_t n = 0;
+  for (auto& [value, index] : class_index) index = n++;
+  n = 0;
+  for (auto& [value, index] : group_index) index = n++;
+  const size_t classes = class_index.size(), group_count = group_index.size();
+  std::vector<double> class_total(classes, 0);
+  std::vector<std::vector<double>> counts(group_count, std::vector<double>(classes, 0));
+  for (size_t i = 0; i < labels.size(); ++i) {
+    const size_t cls = class_index[labels[i]];
+    counts[group_index[groups[i]]][cls] += 1;
+    class_total[cls] += 1;
+  }
+  auto population_std = [](const std::vector<double>& v) {
+    double mean = 0, sq = 0;
+    for (double x : v) mean += x;
+    mean /= static_cast<double>(v.size());
+    for (double x : v) sq += (x - mean) * (x - mean);
+    return std::sqrt(sq / static_cast<double>(v.size()));
+  };
+  std::vector<size_t> order(group_count);
+  std::iota(order.begin(), order.end(), size_t{0});
+  if (shuffle) {
+    std::mt19937_64 rng(seed);
+    std::shuffle(order.begin(), order.end(), rng);
+  }
+  std::vector<double> spread(group_count);
+  for (size_t g = 0; g < group_count; ++g) spread[g] = population_std(counts[g]);
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return spread[a] > spread[b]; });
+
+  const auto k = static_cast<size_t>(folds);
+  std::vector<std::vector<double>> per_fold(k, std::vector<double>(classes, 0));
+  std::vector<int> fold_of_group(group_count, 0);
+  std::vector<double> shares(k);
+  for (size_t g : order) {
+    size_t best = 0;
+    double best_eval = INFINITY, best_rows = INFINITY;
+    for (size_t f = 0; f < k; ++f) {
+      double eval = 0;
+      for (size_t cls = 0; cls < classes; ++cls) {
+        for (size_t h = 0; h < k; ++h) shares[h] = (per_fold[h][cls] + (h == f ? counts[g][cls] : 0)) / class_total[cls];
+        eval += population_std(shares);
+      }
+      eval /= static_cast<double>(classes);
+      double rows = 0;
+      for (double v : per_fold[f]) rows += v;
+      // numpy.isclose's default tolerances, as sklearn compares.
+      const bool close = std::abs(eval - best_eval) <= 1e-8 + 1e-5 * std::abs(best_eval);
+      if (eval < best_eval || (close && rows < best_rows)) best = f, best_eval = eval, best_rows = rows;
+    }
+    for (size_t cls = 0; cls < classes; ++cls) per_fold[best][cls] += counts[g][cls];
+    fold_of_group[g] = static_cast<int>(best);
+  }
+  std::vector<int> fold(labels.size());
+  for (size_t i = 0; i < labels.size(); ++i) fold[i] = fold_of_group[group_index[groups[i]]];
+  return fold;
+}
+
+int cv_fold_count(const std::vector<int>& labels, const std::vector<int>& groups, int folds) {
+  std::map<int, std::set<int>> groups_of_class;
+  std::map<int, int64_t> rows_of_class;
+  for (size_t i = 0; i < labels.size(); ++i) {
+    ++rows_of_class[labels[i]];
+    if (!groups.empty()) groups_of_class[labels[i]].insert(groups[i]);
+  }
+  if (rows_of_class.size() < 2) return 0;
+  int64_t smallest = INT64_MAX;
+  for (const auto& [cls, n] : rows_of_class) {
+    smallest = std::min<int64_t>(smallest, groups.empty() ? n : static_cast<int64_t>(groups_of_class[cls].size()));
+  }
+  const int k = static_cast<int>(std::min<int64_t>(folds, smallest));
+  return k >= 2 ? k : 0;
+}
+
 std::vector<int> FittedSvc::predict(const Matrix& raw) const { return svc->predict(standardiser.transform(raw)); }
 
-FittedSvc fit_svc(const Matrix& raw_train, const std::vector<int>& labels, const SvcSearchOptions& options) {
+FittedSvc fit_svc(const Matrix& raw_train, const std::vector<int>& labels, const SvcSearchOptions& options,
+                  const std::vector<int>& groups) {
+  if (!groups.empty() && groups.size() != labels.size()) {
+    throw EvalError("SVC: " + std::to_string(groups.size()) + " groups for " + std::to_string(labels.size()) + " rows");
+  }
   if (options.c_grid.empty()) throw EvalError("SVC: empty C grid");
   FittedSvc out;
   out.standardiser = Standardiser::fit(raw_train);
   const Matrix x = out.standardiser.transform(raw_train);
   out.gamma = scale_gamma(x);
-  std::map<int, int64_t> counts;
-  for (int l : labels) ++counts[l];
-  int64_t smallest = labels.empty() ? 0 : INT64_MAX;
-  for (const auto& [cls, n] : counts) smallest = std::min(smallest, n);
-  const int k = static_cast<int>(std::min<int64_t>(options.folds, smallest));
+  const int k = cv_fold_count(labels, groups, options.folds);
   out.c = 1.0;
-  if (k >= 2 && counts.size() >= 2) {
+  if (k >= 2) {
     out.folds = k;
-    const auto fold = stratified_folds(labels, k, options.seed);
+    out.grouped = !groups.empty();
+    const auto fold = out.grouped ? stratified_group_folds(labels, groups, k, options.seed)
+                                  : stratified_folds(labels, k, options.seed);
     double best = -1;
     for (double c : options.c_grid) {
       double sum = 0;
+      int scored = 0;  // folds with rows on both sides (grouped folds can leave one empty)
       for (int f = 0; f < k; ++f) {
         std::vector<int64_t> train_rows, test_rows;
         std::vector<int> train_labels;
@@ -198,13 +285,15 @@ FittedSvc fit_svc(const Matrix& raw_train, const std::vector<int>& labels, const
             train_labels.push_back(labels[i]);
           }
         }
+        if (test_rows.empty() || train_rows.empty()) continue;
+        ++scored;
         const RbfSvc svc(rows_of(x, train_rows), train_labels, c, out.gamma);
         const auto predicted = svc.predict(rows_of(x, test_rows));
         int correct = 0;
         for (size_t i = 0; i < test_rows.size(); ++i) correct += predicted[i] == labels[static_cast<size_t>(test_rows[i])];
         sum += static_cast<double>(correct) / static_cast<double>(test_rows.size());
       }
-      const double accuracy = sum / k;
+      const double accuracy = sum / std::max(1, scored);
       out.cv_accuracy.push_back(accuracy);
       if (accuracy > best) best = accuracy, out.c = c;  // strictly greater: the smallest C of a tie
     }

@@ -5,11 +5,13 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <map>
 #include <random>
+#include <set>
 #include <sstream>
 
 #include "crossgait/models/test_support.h"
@@ -146,6 +148,92 @@ TEST(EvalSvc, AgreesWithScikitLearn) {
   int correct = 0;
   for (size_t i = 0; i < predicted.size(); ++i) correct += predicted[i] == y_test[i];
   EXPECT_GT(correct, 180) << correct << " of 300";
+}
+
+// Recordings as groups: 3 classes, 23 groups of 3-20 rows, one of them holding two classes.
+TEST(EvalSvc, GroupedFoldsEqualScikitLearnsStratifiedGroupKFold) {
+  std::mt19937_64 rng(5);
+  std::uniform_int_distribution<int> size(3, 20), cls(0, 2);
+  std::vector<int> labels, groups;
+  for (int g = 0; g < 23; ++g) {
+    const int n = size(rng), c = cls(rng);
+    for (int i = 0; i < n; ++i) {
+      labels.push_back(g == 7 && i % 2 ? (c + 1) % 3 : c);
+      groups.push_back(100 + 3 * g % 23);  // ids not in row order
+    }
+  }
+  const auto folds = stratified_group_folds(labels, groups, 5, 0, /*shuffle=*/false);
+  const auto dir = testing::make_temp_dir("eval_svc_groups");
+  write_ints(dir / "labels.txt", labels);
+  write_ints(dir / "groups.txt", groups);
+  std::ofstream(dir / "reference.py") <<
+      "import sys, numpy as np\n"
+      "from sklearn.model_selection import StratifiedGroupKFold\n"
+      "d = sys.argv[1]\n"
+      "y = np.loadtxt(d + '/labels.txt', dtype=int)\n"
+      "g = np.loadtxt(d + '/groups.txt', dtype=int)\n"
+      "fold = np.full(len(y), -1)\n"
+      "for i, (_, test) in enumerate(StratifiedGroupKFold(n_splits=5).split(np.zeros((len(y), 1)), y, g)):\n"
+      "    fold[test] = i\n"
+      "print(' '.join(str(f) for f in fold))\n";
+  std::istringstream out(testing::run_python(dir / "reference.py", {dir.string()}));
+  for (size_t i = 0; i < labels.size(); ++i) {
+    int expected = -2;
+    out >> expected;
+    ASSERT_EQ(folds[i], expected) << "row " << i << " (group " << groups[i] << ")";
+  }
+
+  // Shuffled (the evaluation's setting): still every group in one fold, every fold used, and
+  // each class's rows spread over the folds, not piled into one.
+  const auto shuffled = stratified_group_folds(labels, groups, 5, 9);
+  std::map<int, std::set<int>> folds_of_group;
+  std::map<std::pair<int, int>, int> per_fold_class;
+  std::map<int, int> per_class;
+  for (size_t i = 0; i < labels.size(); ++i) {
+    folds_of_group[groups[i]].insert(shuffled[i]);
+    ++per_fold_class[{shuffled[i], labels[i]}];
+    ++per_class[labels[i]];
+  }
+  for (const auto& [g, f] : folds_of_group) EXPECT_EQ(f.size(), 1u) << "group " << g;
+  for (const auto& [c, n] : per_class) {
+    for (int f = 0; f < 5; ++f) EXPECT_LT((per_fold_class[{f, c}]), n / 2) << "fold " << f << " class " << c;
+  }
+  EXPECT_EQ(cv_fold_count(labels, groups, 5), 5);
+  EXPECT_EQ(cv_fold_count({0, 0, 1, 1}, {1, 1, 2, 3}, 5), 0);  // class 0 is one recording
+  EXPECT_EQ(cv_fold_count({0, 0, 1, 1}, {}, 5), 2);
+}
+
+// Windows cut from one recording are near copies: window-level folds score the SVC on rows it
+// has as good as seen, grouped folds do not. Each recording here is a random point of its
+// class's noisy cloud, each window that point plus a tiny jitter: only grouped CV sees that the
+// classes overlap.
+TEST(EvalSvc, GroupedCrossValidationDoesNotLeakAcrossWindowsOfARecording) {
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> wide(0, 1), jitter(0, 0.01);
+  Matrix x{0, 4, {}};
+  std::vector<int> labels, groups;
+  for (int g = 0; g < 40; ++g) {
+    const int c = g % 2;
+    double centre[4];
+    for (double& v : centre) v = 0.4 * c + wide(rng);
+    for (int w = 0; w < 12; ++w) {
+      for (double v : centre) x.data.push_back(v + jitter(rng));
+      labels.push_back(c);
+      groups.push_back(g);
+      ++x.rows;
+    }
+  }
+  SvcSearchOptions options;
+  options.seed = 1;
+  const auto windows = fit_svc(x, labels, options);
+  const auto grouped = fit_svc(x, labels, options, groups);
+  EXPECT_FALSE(windows.grouped);
+  EXPECT_TRUE(grouped.grouped);
+  const double window_best = *std::max_element(windows.cv_accuracy.begin(), windows.cv_accuracy.end());
+  const double grouped_best = *std::max_element(grouped.cv_accuracy.begin(), grouped.cv_accuracy.end());
+  std::printf("[ leak     ] best CV accuracy: window folds %.3f, recording folds %.3f\n", window_best, grouped_best);
+  EXPECT_GT(window_best, 0.95);   // memorised neighbours
+  EXPECT_LT(grouped_best, 0.80);  // two overlapping clouds: far from perfect
 }
 
 TEST(EvalSvc, SmallClassesSkipCrossValidationAndBadInputIsAnError) {

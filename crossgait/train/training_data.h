@@ -61,6 +61,8 @@ class TrainingData {
   // are split per class into contiguous 70 / 15 / 15 % blocks (adjacent windows overlap, so
   // contiguous blocks leak far less than a random split would).
   const std::vector<SampleRef>& split(data::Split split) const;
+  // The dataset's row of the recording a window came from (-1 in the authors' layout).
+  int recording_of(const SampleRef& ref) const { return reader_.recording_of(ref.cls, ref.index); }
   // Per-channel normalisation (the dataset's, or computed on the training split if absent).
   const std::vector<float>& mean() const { return mean_; }
   const std::vector<float>& std() const { return std_; }
