@@ -42,6 +42,7 @@ void add_eval_scenarios_command(CLI::App& eval) {
   struct Args {
     std::string model, out, scenarios = "1,2,3,4", methods, fixed_gait = "0.12,0.09";
     int trials = 10;
+    unsigned first_seed = 0;
     double speed = 0.5;
     bool video = false;
   };
@@ -49,6 +50,8 @@ void add_eval_scenarios_command(CLI::App& eval) {
   cmd->add_option("--model", a->model, "CROSS-GAiT bundle RUN/model (ablations from RUN/variants/*/model)")->required();
   cmd->add_option("--out", a->out, "Output folder (default RUN/eval/scenarios)");
   cmd->add_option("--trials", a->trials, "Trials (seeds) per scenario and method (default 10)")->check(CLI::Range(1, 1000));
+  cmd->add_option("--first-seed", a->first_seed,
+                  "Trials use seeds N, N+1, ... (default 0): tune on some seeds, report on seeds not looked at");
   cmd->add_option("--scenarios", a->scenarios, "Scenario ids, comma-separated (default 1,2,3,4)");
   std::string keys;
   for (const auto& m : eval::scenario_methods()) keys += (keys.empty() ? "" : ", ") + m.key;
@@ -64,12 +67,14 @@ void add_eval_scenarios_command(CLI::App& eval) {
     o.scenarios = parse_ids(a->scenarios);
     o.methods = parse_list(a->methods);
     o.trials = a->trials;
+    o.first_seed = a->first_seed;
     o.fixed_gait = sim::parse_gait(a->fixed_gait);
     o.forward_speed = a->speed;
     o.video = a->video;
     o.on_message = [](const std::string& s) { std::cerr << s << "\n"; };
     const auto r = eval::evaluate_scenarios(o);
-    std::cout << "\nTable II (" << o.trials << " trials per scenario and method; metrics over successful trials)\n\n"
+    std::cout << "\nTable II (" << o.trials << " trials per scenario and method, seeds " << o.first_seed << "-"
+              << o.first_seed + static_cast<unsigned>(o.trials) - 1 << "; metrics over successful trials)\n\n"
               << r.table_markdown << "\nUnseen terrains\n\n"
               << r.unseen_markdown << "\nwritten to " << o.out.string() << "/ (table.md, results.csv, "
               << "gaits_scenario*.png, trajectories/, unseen.md" << (o.video ? ", videos/" : "") << ")\n";

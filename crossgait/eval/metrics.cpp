@@ -1,5 +1,7 @@
 #include "crossgait/eval/metrics.h"
 
+#include <algorithm>
+#include <cmath>
 #include <stdexcept>
 #include <string>
 
@@ -47,6 +49,17 @@ ClassificationMetrics classification_metrics(const std::vector<int>& truth, cons
   m.recall /= present;
   m.f1 /= present;
   return m;
+}
+
+Interval wilson_interval(int64_t successes, int64_t trials, double z) {
+  if (trials < 1 || successes < 0 || successes > trials) {
+    throw std::invalid_argument("wilson_interval: " + std::to_string(successes) + " successes of " +
+                                std::to_string(trials) + " trials");
+  }
+  const double n = static_cast<double>(trials), p = static_cast<double>(successes) / n, z2 = z * z;
+  const double centre = (p + z2 / (2 * n)) / (1 + z2 / n);
+  const double half = z / (1 + z2 / n) * std::sqrt(p * (1 - p) / n + z2 / (4 * n * n));
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
 }
 
 }  // namespace crossgait::eval

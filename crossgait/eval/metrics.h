@@ -23,4 +23,13 @@ struct ClassificationMetrics {
 ClassificationMetrics classification_metrics(const std::vector<int>& truth, const std::vector<int>& predicted,
                                              int num_classes);
 
+// The Wilson score interval of a success rate (Wilson 1927): the rates p whose normal test
+// |k/n - p| <= z sqrt(p (1 - p) / n) does not reject, z = 1.96 for 95 %. Unlike k/n +- the
+// normal error it stays inside [0, 1] and is not empty at 0/n or n/n, which 10 trials often give.
+struct Interval {
+  double low = 0, high = 1;
+};
+// std::invalid_argument unless 0 <= successes <= trials and trials >= 1.
+Interval wilson_interval(int64_t successes, int64_t trials, double z = 1.959963984540054);
+
 }  // namespace crossgait::eval

@@ -4,9 +4,12 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
 #include <random>
 #include <sstream>
+#include <utility>
+#include <vector>
 
 #include "crossgait/models/test_support.h"
 
@@ -101,6 +104,29 @@ TEST(EvalMetrics, EqualScikitLearnIncludingAClassNeverPredictedOrNeverTrue) {
   // The cases really exercise zero division: case 1's class 3 and case 3's class 5 are never predicted.
   EXPECT_EQ(classification_metrics(cases[0].truth, cases[0].predicted, 4).class_precision[3], 0.0);
   EXPECT_EQ(classification_metrics(cases[0].truth, cases[0].predicted, 4).class_recall[3], 0.0);
+}
+
+// Wilson's interval: its ends are the rates p at which the normal test of k/n is at its bound,
+// |k/n - p| = z sqrt(p (1 - p) / n); at 0/n and n/n that gives z^2 / (n + z^2) by hand.
+TEST(EvalMetrics, WilsonIntervalEndsSolveTheNormalTest) {
+  const double z = 1.959963984540054, z2 = z * z;
+  const auto none = wilson_interval(0, 10), all = wilson_interval(10, 10);
+  EXPECT_NEAR(none.low, 0.0, 1e-12);
+  EXPECT_NEAR(none.high, z2 / (10 + z2), 1e-12);  // 0.2775
+  EXPECT_NEAR(all.low, 10 / (10 + z2), 1e-12);    // 0.7225
+  EXPECT_NEAR(all.high, 1.0, 1e-12);
+  for (const auto& [k, n] : std::vector<std::pair<int, int>>{{1, 10}, {5, 10}, {7, 10}, {9, 10}, {3, 6}, {17, 40}}) {
+    const auto ci = wilson_interval(k, n);
+    const double rate = static_cast<double>(k) / n;
+    EXPECT_LT(ci.low, rate);
+    EXPECT_GT(ci.high, rate);
+    for (double p : {ci.low, ci.high}) {
+      EXPECT_NEAR(std::abs(rate - p), z * std::sqrt(p * (1 - p) / n), 1e-12) << k << "/" << n;
+    }
+  }
+  EXPECT_NEAR(wilson_interval(5, 10).low, 0.2366, 1e-4);  // the textbook value for 5/10
+  EXPECT_THROW(wilson_interval(3, 2), std::invalid_argument);
+  EXPECT_THROW(wilson_interval(0, 0), std::invalid_argument);
 }
 
 TEST(EvalMetrics, RejectsMismatchedOrOutOfRangeLabels) {

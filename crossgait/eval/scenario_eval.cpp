@@ -15,6 +15,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "crossgait/eval/metrics.h"
 #include "crossgait/runtime/sim_client.h"
 #include "crossgait/sim/terrain.h"
 #include "crossgait/util/atomic_file.h"
@@ -278,7 +279,9 @@ std::string table_ii_markdown(const std::vector<TrialResult>& trials, const std:
       if (v.empty()) {
         t << " – |";
       } else {
-        t << " " << std::lround(100.0 * ok / static_cast<double>(v.size())) << " (" << ok << "/" << v.size() << ") |";
+        const auto ci = wilson_interval(ok, static_cast<int64_t>(v.size()));
+        t << " " << std::lround(100.0 * ok / static_cast<double>(v.size())) << " (" << ok << "/" << v.size() << "; "
+          << std::lround(100 * ci.low) << "–" << std::lround(100 * ci.high) << ") |";
       }
     }
     t << "\n";
@@ -484,9 +487,10 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
     if (fs::exists(trace_path(o.out, r.scenario, r.method, r.seed))) have.insert(trial_key(r.scenario, r.method, r.seed));
   }
   int todo = 0;
+  const unsigned last_seed = o.first_seed + static_cast<unsigned>(o.trials);  // one past
   for (const auto* s : scenarios) {
     for (const auto& m : methods) {
-      for (int seed = 0; seed < o.trials; ++seed) todo += have.count(trial_key(s->id, m, seed)) ? 0 : 1;
+      for (unsigned seed = o.first_seed; seed < last_seed; ++seed) todo += have.count(trial_key(s->id, m, seed)) ? 0 : 1;
     }
   }
   const int total = static_cast<int>(scenarios.size() * methods.size()) * o.trials;
@@ -515,15 +519,15 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
       return engine;
     };
     for (const auto* s : scenarios) {
-      for (int seed = 0; seed < o.trials; ++seed) {
-        if (have.count(trial_key(s->id, method, static_cast<unsigned>(seed)))) continue;
+      for (unsigned seed = o.first_seed; seed < last_seed; ++seed) {
+        if (have.count(trial_key(s->id, method, seed))) continue;
         if (!source) source = make_source();
         sim::Scenario course = *s;
         if (o.time_limit_s > 0) course.time_limit = std::min(course.time_limit, o.time_limit_s);
         sim::RunOptions ro;
-        ro.seed = static_cast<unsigned>(seed);
+        ro.seed = seed;
         ro.forward_speed = o.forward_speed;
-        if (o.video && method == "cross_gait" && seed == 0) {
+        if (o.video && method == "cross_gait" && seed == o.first_seed) {
           ro.video = o.out / "videos" / ("scenario" + std::to_string(s->id) + "_cross_gait.mp4");
         }
         const auto m = sim::run_scenario(course, *source, ro);
@@ -557,14 +561,15 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
   for (const auto& r : done) {
     const bool in_scope = std::find(o.scenarios.begin(), o.scenarios.end(), r.scenario) != o.scenarios.end() &&
                           std::find(methods.begin(), methods.end(), r.method) != methods.end() &&
-                          r.seed < static_cast<unsigned>(o.trials);
+                          r.seed >= o.first_seed && r.seed < last_seed;
     if (in_scope) result.trials.push_back(r);
   }
   result.files.push_back(csv);
   result.table_markdown = table_ii_markdown(result.trials, o.scenarios, methods);
   std::ostringstream table;
-  table << "# Table II: closed-loop scenarios (simulator)\n\n" << o.trials
-        << " trials (seeds) per scenario and method. Success rate over all trials; the other metrics are mean ± "
+  table << "# Table II: closed-loop scenarios (simulator)\n\n" << o.trials << " trials per scenario and method, seeds "
+        << o.first_seed << "-" << last_seed - 1
+        << ". Success rate over all trials (successes/trials; 95 % Wilson interval); the other metrics are mean ± "
            "standard deviation over the successful trials only (– when none succeeded).\n\n"
         << result.table_markdown;
   write_atomic(o.out / "table.md", table.str());
@@ -574,10 +579,10 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
     Traces traces;
     for (const auto& method : methods) {
       sim::RunMetrics m;
-      m.trace = read_trace(trace_path(o.out, s->id, method, 0));
+      m.trace = read_trace(trace_path(o.out, s->id, method, o.first_seed));
       if (m.trace.empty()) continue;
       for (const auto& r : result.trials) {
-        if (r.scenario == s->id && r.method == method && r.seed == 0) {
+        if (r.scenario == s->id && r.method == method && r.seed == o.first_seed) {
           m.success = r.success;
           m.failure_reason = r.failure_reason;
           m.time_to_goal = r.time_to_goal;

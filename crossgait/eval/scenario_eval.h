@@ -43,7 +43,8 @@ struct ScenarioEvalOptions {
   std::filesystem::path model;        // RUN/model; the ablations are read from RUN/variants/<name>/model
   std::filesystem::path out;          // the output folder
   std::vector<int> scenarios = {1, 2, 3, 4};
-  int trials = 10;                    // seeds 0 .. trials-1 per scenario and method
+  int trials = 10;                    // per scenario and method: seeds first_seed .. first_seed+trials-1
+  unsigned first_seed = 0;            // tune on some seeds, report on others never looked at
   std::vector<std::string> methods;   // keys; empty: all (learned ones whose bundle exists)
   gait::GaitParameters fixed_gait = PredefinedGaits{}.normal;
   double forward_speed = 0.5;         // m/s
@@ -75,7 +76,8 @@ class ScenarioEvalError : public std::runtime_error {
 };
 
 // Table II in Markdown, the paper's layout (metric groups of rows, a column per scenario):
-// success rate over all trials, the other metrics mean ± sample std over the successful ones.
+// success rate over all trials with its 95 % Wilson interval, the other metrics mean ± sample
+// std over the successful ones.
 std::string table_ii_markdown(const std::vector<TrialResult>& trials, const std::vector<int>& scenario_ids,
                               const std::vector<std::string>& methods);
 

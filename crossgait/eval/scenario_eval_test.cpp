@@ -116,7 +116,7 @@ TEST(TableII, SuccessRateOverAllTrialsAndMeansOverTheSuccessfulOnes) {
   add(1, "fixed", false, 50, 5);  // a failure: counts in the rate, not in the means
   add(2, "fixed", false, 10, 3);
   const auto md = table_ii_markdown(t, {1, 2}, {"fixed"});
-  EXPECT_NE(md.find("| fixed built-in gait | 67 (2/3) | 0 (0/1) |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| fixed built-in gait | 67 (2/3; 21–94) | 0 (0/1; 0–79) |"), std::string::npos) << md;
   // mean 1500, sample std sqrt(((500)^2 * 2) / 1) = 707.1
   EXPECT_NE(md.find("| 1500 ± 707 | – |"), std::string::npos) << md;
   EXPECT_NE(md.find("| 35.0 ± 7.1 | – |"), std::string::npos) << md;
@@ -178,7 +178,21 @@ TEST(EvaluateScenarios, WritesTheTableTracesAndPlotsAndContinuesWhereItStopped) 
   again.trials = 1;
   const double effort = r.trials[0].cumulative_joint_effort;
   EXPECT_NEAR(evaluate_scenarios(again).trials[0].cumulative_joint_effort, effort, 1e-8 * effort);
-  EXPECT_NE(r.table_markdown.find("| CROSS-GAiT | 0 (0/2) |"), std::string::npos) << r.table_markdown;
+  EXPECT_NE(r.table_markdown.find("| CROSS-GAiT | 0 (0/2; 0–66) |"), std::string::npos) << r.table_markdown;
+  // --first-seed 1: the one trial is seed 1, the same walk as seed 1 of the first folder.
+  auto shifted = first;
+  shifted.out = run / "shifted";
+  shifted.trials = 1;
+  shifted.first_seed = 1;
+  const auto s = evaluate_scenarios(shifted);
+  ASSERT_EQ(s.trials.size(), 1u);
+  EXPECT_EQ(s.trials[0].seed, 1u);
+  ASSERT_EQ(r.trials[1].method, "fixed");
+  ASSERT_EQ(r.trials[1].seed, 1u);
+  EXPECT_NEAR(s.trials[0].cumulative_joint_effort, r.trials[1].cumulative_joint_effort,
+              1e-8 * r.trials[1].cumulative_joint_effort);
+  EXPECT_NE(testing::read_text(shifted.out / "table.md").find("seeds 1-1"), std::string::npos);
+  EXPECT_FALSE(std::filesystem::exists(shifted.out / "traces" / "scenario2_fixed_seed0.csv"));
   const cv::Mat gaits = cv::imread((o.out / "gaits_scenario2.png").string());
   ASSERT_FALSE(gaits.empty());
   EXPECT_GT(gaits.rows, 600);
