@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <iomanip>
 #include <iostream>
+#include <set>
 #include <sstream>
 
 #include "crossgait/runtime/sim_client.h"
@@ -13,6 +14,7 @@
 #include "crossgait/sim/collect.h"
 #include "crossgait/sim/scenario.h"
 #include "crossgait/sim/simulator.h"
+#include "crossgait/util/atomic_file.h"
 
 namespace crossgait::cli {
 
@@ -67,6 +69,66 @@ void print_table(const sim::GridResult& grid) {
     }
     const auto& best = grid.table.best.at(terrain);
     std::cout << "    best: step height " << best.step_height << " m, hip splay " << best.hip_splay << " m\n";
+  }
+}
+
+std::string gait_text(const gait::GaitParameters& g) {
+  std::ostringstream s;
+  s << "(" << g.step_height << ", " << g.hip_splay << ")";
+  return s.str();
+}
+
+// The grid over several seeds: mean ± std of every cost, each terrain's best gait and whether it
+// is clear of the seed-to-seed spread; also spread.csv in `out` if given.
+void print_spread(const gait::CostSpread& spread, size_t seeds, const std::string& out) {
+  std::cout << "\ncost over " << seeds << " seeds, mean ± std ('-': fell or stalled in some seed):\n";
+  std::ostringstream csv;
+  csv << "terrain,step_height_m,hip_splay_m,seeds,cost_mean,cost_std\n";
+  for (const auto& t : spread.terrains) {
+    std::vector<double> heights, splays;
+    for (const auto& c : spread.cells) {
+      if (c.terrain != t.terrain) continue;
+      csv << c.terrain << "," << c.gait.step_height << "," << c.gait.hip_splay << "," << c.seeds << "," << c.mean << ","
+          << c.std << "\n";
+      if (std::find(heights.begin(), heights.end(), c.gait.step_height) == heights.end()) heights.push_back(c.gait.step_height);
+      if (std::find(splays.begin(), splays.end(), c.gait.hip_splay) == splays.end()) splays.push_back(c.gait.hip_splay);
+    }
+    std::sort(heights.begin(), heights.end());
+    std::sort(splays.begin(), splays.end());
+    std::cout << "  " << t.terrain << "\n    step\\splay";
+    for (double s : splays) std::cout << std::setw(13) << s;
+    std::cout << "\n";
+    for (double h : heights) {
+      std::cout << "    " << std::setw(10) << h;
+      for (double s : splays) {
+        std::ostringstream cell;
+        for (const auto& c : spread.cells) {
+          if (c.terrain == t.terrain && c.gait.step_height == h && c.gait.hip_splay == s) {
+            if (c.seeds == static_cast<int>(seeds)) {
+              cell << std::fixed << std::setprecision(2) << c.mean << "±" << c.std;
+            } else {
+              cell << "-";
+            }
+          }
+        }
+        std::cout << std::setw(14) << (cell.str().empty() ? "-" : cell.str());
+      }
+      std::cout << "\n";
+    }
+    std::cout << "    best " << gait_text(t.best) << " at " << std::fixed << std::setprecision(3) << t.best_mean
+              << ", runner-up " << gait_text(t.runner_up) << " at " << t.runner_up_mean << ": margin " << t.margin
+              << (t.clear ? " > " : " <= ") << "spread " << t.spread << (t.clear ? " (clear)" : " (NOT clear)")
+              << std::defaultfloat << "; per seed:";
+    for (const auto& g : t.per_seed_best) std::cout << " " << gait_text(g);
+    std::cout << "\n";
+  }
+  std::set<std::pair<double, double>> distinct;
+  for (const auto& t : spread.terrains) distinct.insert({t.best.step_height, t.best.hip_splay});
+  std::cout << distinct.size() << " distinct best gaits for " << spread.terrains.size() << " terrains\n";
+  if (!out.empty()) {
+    std::filesystem::create_directories(out);
+    util::write_file_atomically(std::filesystem::path(out) / "spread.csv", csv.str());
+    std::cout << "spread: " << (std::filesystem::path(out) / "spread.csv").string() << "\n";
   }
 }
 
@@ -133,18 +195,32 @@ void add_sim_commands(CLI::App& app) {
   auto* grid = sim_cmd->add_subcommand("grid", "Gait-cost grid per terrain without the camera (fast), heat maps");
   auto go = std::make_shared<CommonSimOptions>();
   auto grid_out = std::make_shared<std::string>();
+  auto grid_seeds = std::make_shared<int>(1);
   add_common(*grid, *go);
   grid->add_option("--out", *grid_out, "Folder for the heat maps (optional)");
-  grid->callback([go, grid_out] {
+  grid->add_option("--seeds", *grid_seeds,
+                   "Repeat the grid on seeds SEED .. SEED+N-1 and report each cost's spread over them (default 1)")
+      ->check(CLI::Range(1, 100));
+  grid->callback([go, grid_out, grid_seeds] {
     const auto terrains = go->terrains.empty() ? sim::training_terrain_names() : go->terrains;
-    TrialProgressBar bar;
-    auto r = sim::evaluate_gait_grid(terrains, sim_config(*go), CostConfig{}, go->seed, std::ref(bar));
-    print_table(r);
-    if (!grid_out->empty()) {
-      std::filesystem::create_directories(*grid_out);
-      auto files = gait::draw_cost_heatmaps(r.table, *grid_out);
-      std::cout << "heat maps: " << files.back().string() << "\n";
+    std::vector<gait::LabelTable> tables;
+    for (int k = 0; k < *grid_seeds; ++k) {
+      const unsigned seed = go->seed + static_cast<unsigned>(k);
+      if (*grid_seeds > 1) std::cerr << "seed " << seed << "\n";
+      TrialProgressBar bar;
+      auto r = sim::evaluate_gait_grid(terrains, sim_config(*go), CostConfig{}, seed, std::ref(bar));
+      if (k == 0) {
+        if (*grid_seeds > 1) std::cout << "seed " << seed << ": ";
+        print_table(r);
+        if (!grid_out->empty()) {
+          std::filesystem::create_directories(*grid_out);
+          auto files = gait::draw_cost_heatmaps(r.table, *grid_out);
+          std::cout << "heat maps (seed " << seed << "): " << files.back().string() << "\n";
+        }
+      }
+      tables.push_back(std::move(r.table));
     }
+    if (tables.size() > 1) print_spread(gait::cost_spread(tables), tables.size(), *grid_out);
   });
 
   // sim run

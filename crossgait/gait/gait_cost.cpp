@@ -85,6 +85,75 @@ LabelTable compute_labels(const std::vector<TrialTerms>& trials, const CostConfi
   return table;
 }
 
+CostSpread cost_spread(const std::vector<LabelTable>& tables) {
+  if (tables.empty()) throw std::invalid_argument("cost_spread: no tables");
+  CostSpread out;
+  const auto same = [](const GaitParameters& a, const GaitParameters& b) {
+    return a.step_height == b.step_height && a.hip_splay == b.hip_splay;
+  };
+  for (const auto& terrain : tables.front().terrains) {
+    // Every gait any seed measured on this terrain, in first-seen order.
+    std::vector<GaitParameters> gaits;
+    for (const auto& t : tables) {
+      for (const auto& r : t.rows) {
+        if (r.terms.terrain != terrain) continue;
+        if (std::none_of(gaits.begin(), gaits.end(), [&](const GaitParameters& g) { return same(g, r.terms.gait); })) {
+          gaits.push_back(r.terms.gait);
+        }
+      }
+    }
+    const size_t first_cell = out.cells.size();
+    for (const auto& g : gaits) {
+      std::vector<double> costs;
+      for (const auto& t : tables) {
+        for (const auto& r : t.rows) {
+          if (r.terms.terrain == terrain && same(r.terms.gait, g)) costs.push_back(r.cost);
+        }
+      }
+      CellSpread cell{terrain, g, 0, 0, static_cast<int>(costs.size())};
+      for (double v : costs) cell.mean += v;
+      cell.mean /= static_cast<double>(costs.size());
+      if (costs.size() > 1) {
+        for (double v : costs) cell.std += (v - cell.mean) * (v - cell.mean);
+        cell.std = std::sqrt(cell.std / static_cast<double>(costs.size() - 1));
+      }
+      out.cells.push_back(cell);
+    }
+    TerrainSpread ts;
+    ts.terrain = terrain;
+    const CellSpread *best = nullptr, *second = nullptr;
+    for (size_t i = first_cell; i < out.cells.size(); ++i) {
+      const auto& cell = out.cells[i];
+      if (cell.seeds != static_cast<int>(tables.size())) continue;
+      if (!best || cell.mean < best->mean) {
+        second = best;
+        best = &cell;
+      } else if (!second || cell.mean < second->mean) {
+        second = &cell;
+      }
+    }
+    if (!best) throw std::invalid_argument("cost_spread: no gait on " + terrain + " was usable in every seed");
+    ts.best = best->gait;
+    ts.best_mean = best->mean;
+    if (second) {
+      ts.runner_up = second->gait;
+      ts.runner_up_mean = second->mean;
+      ts.margin = second->mean - best->mean;
+      ts.spread = std::max(best->std, second->std);
+    } else {
+      ts.margin = INFINITY;
+      ts.spread = best->std;
+    }
+    ts.clear = ts.margin > ts.spread;
+    for (const auto& t : tables) {
+      const auto it = t.best.find(terrain);
+      if (it != t.best.end()) ts.per_seed_best.push_back(it->second);
+    }
+    out.terrains.push_back(ts);
+  }
+  return out;
+}
+
 std::string label_table_csv(const LabelTable& table) {
   std::ostringstream out;
   out << std::setprecision(8);

@@ -49,6 +49,32 @@ struct LabelTable {
 // per terrain (ties: the first in input order).
 LabelTable compute_labels(const std::vector<TrialTerms>& trials, const CostConfig& weights);
 
+// The same grid measured over several seeds (other worlds, other sensor noise): each
+// (terrain, gait)'s cost over the seeds, and whether each terrain's best gait is clear of the
+// seed-to-seed spread. A gait missing from a seed's table (it fell or stalled there) has
+// infinite cost in that seed, so it cannot be best.
+struct CellSpread {
+  std::string terrain;
+  GaitParameters gait;
+  double mean = 0, std = 0;  // cost over the seeds it was measured in (sample std)
+  int seeds = 0;             // how many seeds' tables hold it
+};
+struct TerrainSpread {
+  std::string terrain;
+  GaitParameters best, runner_up;  // lowest and second-lowest mean cost among the gaits of every seed
+  double best_mean = 0, runner_up_mean = 0;
+  double margin = 0;   // runner_up_mean - best_mean (infinite without a runner-up)
+  double spread = 0;   // the larger std of the two
+  bool clear = false;  // margin > spread
+  std::vector<GaitParameters> per_seed_best;  // each seed's own label
+};
+struct CostSpread {
+  std::vector<CellSpread> cells;  // terrain order of the first table, then gait order
+  std::vector<TerrainSpread> terrains;
+};
+// std::invalid_argument for no tables or a terrain no gait of which is in every seed.
+CostSpread cost_spread(const std::vector<LabelTable>& tables);
+
 std::string label_table_csv(const LabelTable& table);
 std::string label_table_yaml(const LabelTable& table);
 

@@ -64,6 +64,54 @@ TEST(GaitCost, RepeatedTrialsArePooledBySamples) {
   EXPECT_EQ(table.rows[0].terms.samples, 40u);
 }
 
+// Three seeds' tables by hand: on "soft" the lowest single cost belongs to a gait that fell in
+// two seeds, so it is not best; on "bumpy" the best mean is within the seed spread.
+TEST(GaitCost, SpreadOverSeedsNeedsAGaitInEverySeedAndSaysWhetherTheBestIsClear) {
+  const GaitParameters low{0.03, 0.05}, wide{0.03, 0.20}, high{0.21, 0.05};
+  std::vector<LabelTable> tables(3);
+  const double soft_low[3] = {1.0, 1.1, 0.9}, soft_wide[3] = {1.5, 1.6, 1.4};
+  const double bumpy_low[3] = {1.0, 2.0, 1.0}, bumpy_wide[3] = {1.2, 1.3, 1.1};
+  for (int s = 0; s < 3; ++s) {
+    auto& t = tables[static_cast<size_t>(s)];
+    t.terrains = {"soft", "bumpy"};
+    auto row = [&](const char* terrain, GaitParameters g, double cost) {
+      CostRow r;
+      r.terms.terrain = terrain;
+      r.terms.gait = g;
+      r.cost = cost;
+      t.rows.push_back(r);
+    };
+    row("soft", low, soft_low[s]);
+    row("soft", wide, soft_wide[s]);
+    if (s == 0) row("soft", high, 0.5);
+    row("bumpy", low, bumpy_low[s]);
+    row("bumpy", wide, bumpy_wide[s]);
+    t.best["soft"] = s == 0 ? high : low;
+    t.best["bumpy"] = bumpy_low[s] < bumpy_wide[s] ? low : wide;
+  }
+  const auto spread = cost_spread(tables);
+  ASSERT_EQ(spread.terrains.size(), 2u);
+  ASSERT_EQ(spread.cells.size(), 5u);
+  EXPECT_EQ(spread.cells[2].seeds, 1);  // soft, high: one seed
+  EXPECT_NEAR(spread.cells[0].mean, 1.0, 1e-12);
+  EXPECT_NEAR(spread.cells[0].std, 0.1, 1e-12);
+  const auto& soft = spread.terrains[0];
+  EXPECT_EQ(soft.best.hip_splay, 0.05);
+  EXPECT_EQ(soft.best.step_height, 0.03);
+  EXPECT_EQ(soft.runner_up.hip_splay, 0.20);
+  EXPECT_NEAR(soft.margin, 0.5, 1e-12);
+  EXPECT_NEAR(soft.spread, 0.1, 1e-12);
+  EXPECT_TRUE(soft.clear);
+  ASSERT_EQ(soft.per_seed_best.size(), 3u);
+  EXPECT_EQ(soft.per_seed_best[0].step_height, 0.21);
+  const auto& bumpy = spread.terrains[1];
+  EXPECT_EQ(bumpy.best.hip_splay, 0.20);          // mean 1.2 against 4/3
+  EXPECT_NEAR(bumpy.margin, 4.0 / 3 - 1.2, 1e-12);
+  EXPECT_NEAR(bumpy.spread, std::sqrt(1.0 / 3), 1e-12);  // std of {1, 2, 1}
+  EXPECT_FALSE(bumpy.clear);
+  EXPECT_THROW(cost_spread({}), std::invalid_argument);
+}
+
 TEST(GaitCost, HeatMapsMarkTheChosenGait) {
   std::vector<TrialTerms> trials;
   for (double h : {0.03, 0.12, 0.21, 0.30}) {
