@@ -6,7 +6,7 @@
 # Everything lands in one folder, printed at the end. Re-running resumes where it stopped.
 #
 #   scripts/demo.sh [--quick|--ci] [--out DIR]
-#     --quick: three terrains, shorter walks, fewer trials; --ci: the smallest run (CI checks it)
+#     --quick: four terrains, shorter walks, fewer trials; --ci: the smallest run (CI checks it)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 size=full

@@ -38,7 +38,7 @@ class RosNodeError : public std::runtime_error {
 };
 
 struct NodeOptions {
-  // A CSV line per tick (its inputs and outputs: see README), written to `<file>.partial` and
+  // A CSV line per tick (its inputs and outputs: docs/ros.md), written to `<file>.partial` and
   // renamed to `file` when the node stops; "": none.
   std::filesystem::path tick_log;
 };

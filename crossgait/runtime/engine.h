@@ -6,7 +6,7 @@
 // the causal CNN on the last 4 s, the fusion on the cached keys/values, the regressor and the
 // dynamic window.
 //
-// Fault policy (documented in README): the output is always finite and inside the dynamic
+// Fault policy (docs/runtime.md): the output is always finite and inside the dynamic
 // window's bounds, and never moves more than its rate limit per tick.
 //   - camera lost (no new frame for runtime.camera_timeout_s; a frozen camera repeating the
 //     same picture counts as no new frame) or proprioception lost (IMU or joints silent for
@@ -18,7 +18,7 @@
 //   - the model's output not finite: treated like a lost sensor for that tick (health kFault).
 // Health returns to kNominal on the first tick at which the data is good again.
 //
-// Speed (README "Runtime benchmark"): the vision encoder runs in runtime.vision_precision
+// Speed (docs/benchmarks.md): the vision encoder runs in runtime.vision_precision
 // (vision_inference.h) with runtime.threads intra-op threads; the tick runs single-threaded
 // (tick_network.h: its ops are too small to split, and two threads made its p99 twice as long).
 // Both are set per calling thread (its OpenMP team size); runtime.threads is also LibTorch's

@@ -1,6 +1,6 @@
 // `crossgait bench runtime`: the engine's latency per control tick, C++ against the same
 // pipeline in PyTorch eager (bench/runtime_bench.py, run by /usr/bin/python3 in the same run),
-// for each thread count and vision precision. See README "Runtime benchmark".
+// for each thread count and vision precision. See docs/benchmarks.md.
 #pragma once
 
 #include <filesystem>

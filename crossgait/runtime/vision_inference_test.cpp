@@ -76,7 +76,7 @@ TEST(VisionInference, EncodingTheRgbCropEqualsEncodingThePreprocessedImage) {
 // blocks the tokens' relative error stays at a few percent, and a relative error e gives a
 // cosine of about 1 - e^2 / 2: 0.999 leaves room for e = 4 %. int8 weights per channel
 // (1/254 of each row's range) and activations per call (1/255 of the tensor's range) are
-// coarser: e up to 10 %, cosine 0.995. Measured values are printed (README, Runtime benchmark).
+// coarser: e up to 10 %, cosine 0.995. Measured values are printed (docs/benchmarks.md).
 void expect_close_to_fp32(VisionPrecision precision, double min_mean_cosine, double min_cosine) {
   if (const auto why = vision_precision_unavailable(precision); !why.empty()) GTEST_SKIP() << why;
   auto model = small_encoder();

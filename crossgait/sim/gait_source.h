@@ -82,7 +82,7 @@ class TerrainOracleGait : public GaitSource {
   gait::GaitParameters fallback_;
 };
 
-// The oracle's default table: each terrain's best gait measured on the gait grid (README).
+// The oracle's default table: each terrain's best gait measured on the gait grid (docs/simulator.md).
 std::map<std::string, gait::GaitParameters> default_oracle_table();
 
 // "H,S" in metres (e.g. "0.21,0.05") -> gait; SimError naming the text and the expected form.

@@ -21,7 +21,7 @@ torch::Device training_device(const Config& config) {
     if (!torch::cuda::is_available()) {
       throw TrainingError(
           "train.device is cuda, but this LibTorch has no CUDA device (Debian's libtorch is "
-          "CPU-only): build crossgait against a CUDA LibTorch (see README), or set "
+          "CPU-only): build crossgait against a CUDA LibTorch (docs/training.md, 'On a GPU'), or set "
           "train.device: cpu");
     }
     return torch::Device(torch::kCUDA);
