@@ -161,9 +161,13 @@ struct WindowConfig {
 };
 
 // Gait cost, paper eq. (6): exp(alpha w + beta a_z + gamma J), each term normalised.
+// The weights are not the paper's (it gives none): the paper's aim is gaits that "minimize energy
+// consumption and increase stability", two goals of equal rank. Angular velocity and vertical
+// acceleration both measure the body's motion (correlated 0.86 over the simulator's grid), so
+// they share one unit of weight and effort has the other (docs/design-decisions.md).
 struct CostConfig {
-  double alpha = 1.0;  // angular velocity weight
-  double beta = 1.0;   // vertical acceleration weight
+  double alpha = 0.5;  // angular velocity weight
+  double beta = 0.5;   // vertical acceleration weight
   double gamma = 1.0;  // joint effort weight
 
   template <class V>
