@@ -185,8 +185,9 @@ void add_sim_commands(CLI::App& app) {
     auto r = sim::collect(o);
     print_table(r.grid);
     for (const auto& s : r.skipped_trials) std::cout << "skipped " << s << "\n";
-    std::cout << "wrote " << r.written << " recordings and " << r.manifest.string() << " (" << r.skipped
-              << " skipped) in " << std::fixed << std::setprecision(1) << r.seconds << " s; heat maps in "
+    for (const auto& s : r.stalled_trials) std::cout << "stalled (kept as data, no gait-cost trial) " << s << "\n";
+    std::cout << "wrote " << r.written << " recordings (" << r.stalled << " of them stalled) and "
+              << r.manifest.string() << " (" << r.skipped << " fell, skipped) in " << std::fixed << std::setprecision(1) << r.seconds << " s; heat maps in "
               << (std::filesystem::path(*out) / "labels").string() << "\n"
               << "next: crossgait import --manifest " << r.manifest.string() << " --out dataset.h5\n";
   });
@@ -197,7 +198,7 @@ void add_sim_commands(CLI::App& app) {
   auto grid_out = std::make_shared<std::string>();
   auto grid_seeds = std::make_shared<int>(1);
   add_common(*grid, *go);
-  grid->add_option("--out", *grid_out, "Folder for the heat maps (optional)");
+  grid->add_option("--out", *grid_out, "Folder for the heat maps, costs_seed<N>.csv (every term) and spread.csv");
   grid->add_option("--seeds", *grid_seeds,
                    "Repeat the grid on seeds SEED .. SEED+N-1 and report each cost's spread over them (default 1)")
       ->check(CLI::Range(1, 100));
@@ -217,6 +218,11 @@ void add_sim_commands(CLI::App& app) {
           auto files = gait::draw_cost_heatmaps(r.table, *grid_out);
           std::cout << "heat maps (seed " << seed << "): " << files.back().string() << "\n";
         }
+      }
+      if (!grid_out->empty()) {
+        std::filesystem::create_directories(*grid_out);
+        util::write_file_atomically(std::filesystem::path(*grid_out) / ("costs_seed" + std::to_string(seed) + ".csv"),
+                                    gait::label_table_csv(r.table));
       }
       tables.push_back(std::move(r.table));
     }

@@ -164,6 +164,7 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
         entry.gait_from_topic() ? gait_from_samples(gait_samples, from, to, entry.topics.gait, where)
                                 : entry.gait;
     auto terms = gait::trial_terms(entry.terrain, gait, series);
+    if (!entry.gait_cost) terms.samples = 0;  // data, but no trial of the gait-cost table
 
     // Pass 2: camera frames, each paired with the window that ends at its stamp.
     const int class_index = static_cast<int>(
@@ -228,6 +229,13 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
   }
   std::vector<gait::TrialTerms> trials;
   for (const auto& r : rows) trials.push_back(r.terms);
+  for (const auto& terrain : classes) {
+    if (std::none_of(rows.begin(), rows.end(), [&](const RecordingRow& r) { return r.terrain == terrain && r.terms.samples > 0; })) {
+      throw RecordingError(manifest.source.string() + ": terrain '" + terrain + "' has no gait-cost trial (all its "
+                           "recordings are marked gait_cost: false), so it would get no gait label: give it at "
+                           "least one recording walked with a fixed gait that did not stall");
+    }
+  }
   report.labels = gait::compute_labels(trials, c.cost);
   writer->finish(rows, mean, std, report.labels);
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();

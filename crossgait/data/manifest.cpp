@@ -103,7 +103,7 @@ class ManifestParser {
     for (size_t i = 0; i < list.size(); ++i) {
       const auto& node = list[i];
       context_ = "recording " + std::to_string(i) + ": ";
-      only_keys(node, {"file", "terrain", "gait", "time_range", "split", "topics"});
+      only_keys(node, {"file", "terrain", "gait", "time_range", "split", "gait_cost", "topics"});
       RecordingEntry r;
       if (!node["file"]) fail(node, "missing 'file'");
       r.file = node["file"].as<std::string>();
@@ -139,6 +139,11 @@ class ManifestParser {
         else if (name == "val") r.split = Split::kVal;
         else if (name == "test") r.split = Split::kTest;
         else fail(s, "'split' must be train, val or test");
+      }
+      if (const auto g = node["gait_cost"]) {
+        bool value = true;
+        if (!YAML::convert<bool>::decode(g, value)) fail(g, "'gait_cost' must be true or false");
+        r.gait_cost = value;
       }
       m.recordings.push_back(std::move(r));
     }

@@ -8,6 +8,8 @@
 //       gait: {step_height: 0.03, hip_splay: 0.09}   # metres
 //       time_range: [5.0, 65.0]        # optional, s from the recording's first message
 //       split: test                    # optional: train | val | test (else assigned)
+//       gait_cost: false               # optional (default true): data of its terrain, but not a
+//                                      # trial of the gait-cost table (e.g. a walk that stalled)
 //       topics: {camera: /front/image} # optional override of the defaults
 //     - file: bags/sand_run.bag
 //       terrain: sand
@@ -38,6 +40,9 @@ struct RecordingEntry {
   bool gait_from_topic() const { return !topics.gait.empty(); }
   std::optional<std::pair<double, double>> time_range;  // s from the first message
   std::optional<Split> split;
+  // false: the windows are data of the terrain, but the recording is no trial of the gait-cost
+  // table, so its gait can never become a label (a walk that stalled has infinite cost).
+  bool gait_cost = true;
   TopicNames topics;
 };
 

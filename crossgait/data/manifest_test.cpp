@@ -27,7 +27,7 @@ TEST(Manifest, ParsesRecordingsRelativeToItsFolder) {
                                    "  - {file: a.bag, terrain: sand, gait: {step_height: 0.12, hip_splay: 0.17}}\n"
                                    "  - file: b.bag\n    terrain: grass\n"
                                    "    gait: {step_height: 0.03, hip_splay: 0.05}\n"
-                                   "    time_range: [2, 30]\n    split: test\n"
+                                   "    time_range: [2, 30]\n    split: test\n    gait_cost: false\n"
                                    "    topics: {camera: /front/image}\n";
   auto m = load_manifest(dir / "m.yaml");
   ASSERT_EQ(m.recordings.size(), 2u);
@@ -39,6 +39,8 @@ TEST(Manifest, ParsesRecordingsRelativeToItsFolder) {
   EXPECT_EQ(m.recordings[1].topics.imu, "/vn100/imu");
   EXPECT_DOUBLE_EQ(m.recordings[1].time_range->second, 30);
   EXPECT_EQ(*m.recordings[1].split, Split::kTest);
+  EXPECT_TRUE(m.recordings[0].gait_cost);  // the default
+  EXPECT_FALSE(m.recordings[1].gait_cost);
   EXPECT_EQ(m.terrains(), (std::vector<std::string>{"sand", "grass"}));
   EXPECT_FALSE(m.recordings[0].gait_from_topic());
 }

@@ -39,6 +39,7 @@ LabelTable compute_labels(const std::vector<TrialTerms>& trials, const CostConfi
   table.weights = weights;
   // Merge repeated (terrain, gait) trials: RMS over their pooled samples.
   for (const auto& t : trials) {
+    if (t.samples == 0) continue;
     auto same = std::find_if(table.rows.begin(), table.rows.end(), [&](const CostRow& r) {
       return r.terms.terrain == t.terrain && r.terms.gait.step_height == t.gait.step_height &&
              r.terms.gait.hip_splay == t.gait.hip_splay;

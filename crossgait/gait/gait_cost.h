@@ -46,7 +46,8 @@ struct LabelTable {
 };
 
 // Merges trials of the same (terrain, gait), normalises, evaluates eq. (6), picks the argmin
-// per terrain (ties: the first in input order).
+// per terrain (ties: the first in input order). Trials without samples (recordings that are
+// data but no gait-cost trial) are left out.
 LabelTable compute_labels(const std::vector<TrialTerms>& trials, const CostConfig& weights);
 
 // The same grid measured over several seeds (other worlds, other sensor noise): each

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fstream>
@@ -157,21 +158,32 @@ CollectReport collect(const CollectOptions& o) {
       outcome = run_trial(spec, o.config, true, sink);
       bag.close();
     }
-    if (outcome.usable()) {
+    if (!outcome.fell) {
       ++report.written;
       manifest << "  - file: bags/" << name << "\n    terrain: " << spec.terrain << "\n    gait: {step_height: "
                << spec.gait.step_height << ", hip_splay: " << spec.gait.hip_splay << "}\n    time_range: ["
                << o.config.settle_seconds << ", " << total << "]\n";
+      // A stalled walk is what the robot feels with its legs caught in this terrain: the model
+      // must see it, but its cost is infinite, so it must never be the terrain's label.
+      if (outcome.stalled) {
+        manifest << "    gait_cost: false\n";
+        ++report.stalled;
+        report.stalled_trials.push_back(name);
+      }
     } else {
-      // A gait that falls or gets stuck gives no usable data for this terrain: no recording.
+      // A fall is no data of the terrain (the robot lies on it): no recording.
       std::filesystem::remove(file);
       ++report.skipped;
-      report.skipped_trials.push_back(name + (outcome.fell ? " (fell)" : " (stalled)"));
+      report.skipped_trials.push_back(name + " (fell)");
     }
     report.grid.trials.push_back(outcome);
     if (o.progress) o.progress({report.grid.trials.size(), specs.size(), &report.grid.trials.back()});
   }
-  if (report.written == 0) throw SimError("every trial fell or stalled: nothing to write into " + o.out.string());
+  for (const auto& t : terrains) {
+    const bool any = std::any_of(report.grid.trials.begin(), report.grid.trials.end(),
+                                 [&](const TrialOutcome& x) { return x.spec.terrain == t && x.usable(); });
+    if (!any) throw SimError(t + ": every gait fell or stalled, so it has no gait label: nothing written to " + o.out.string());
+  }
   report.manifest = o.out / "manifest.yaml";
   const auto tmp = o.out / ("manifest.yaml.tmp-" + std::to_string(::getpid()));
   {

@@ -66,14 +66,18 @@ struct CollectOptions {
 
 struct CollectReport {
   std::filesystem::path manifest;
-  size_t written = 0, skipped = 0;    // skipped: fell or stalled (no usable data for the label)
-  std::vector<std::string> skipped_trials;
+  size_t written = 0;                 // recordings in the manifest, stalled ones included
+  size_t stalled = 0;                 // of those, walks that stalled: gait_cost: false
+  size_t skipped = 0;                 // fell: no recording
+  std::vector<std::string> skipped_trials, stalled_trials;
   GridResult grid;
   std::vector<std::filesystem::path> heatmaps;
   double seconds = 0;
 };
 
-// Writes <out>/bags/<terrain>_h<cm>_s<cm>_v<cm/s>.bag per usable trial, <out>/manifest.yaml
+// Writes <out>/bags/<terrain>_h<cm>_s<cm>_v<cm/s>.bag per trial that did not fall, <out>/manifest.yaml
+// (a trial that stalled is data of its terrain, the legs caught in it, but no gait-cost trial: it
+// is listed with gait_cost: false, so its gait can never be the terrain's label)
 // (atomically) and the gait-cost heat maps in <out>/labels/. SimError if `out` is not writable
 // or a terrain is unknown.
 CollectReport collect(const CollectOptions& options);

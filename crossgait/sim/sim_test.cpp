@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <filesystem>
 #include <numeric>
 #include <set>
@@ -326,6 +327,48 @@ TEST(SimCollect, WritesBagsAndAManifestThatImportReads) {
   // Windows need 4 s of history: frames from 4 s to 6 s of each 6 s recording, at 20 Hz.
   EXPECT_GE(imported.windows, 4u * 30);
   for (const auto& r : imported.recordings) EXPECT_EQ(r.sync.joint_missing_effort, 0u) << r.file;
+  std::filesystem::remove_all(dir);
+}
+
+// A low step stalls in the vegetation: its recording is kept as vegetation data, marked as no
+// gait-cost trial, so the label comes from the high step that got through; a terrain with only
+// such recordings would have no label, which import refuses.
+TEST(SimCollect, KeepsAStalledWalkAsDataButNeverAsALabel) {
+  const auto dir = std::filesystem::temp_directory_path() / ("crossgait_sim_stall_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  CollectOptions o;
+  o.out = dir;
+  o.terrains = {"vegetation"};
+  o.config.step_heights = {0.03, 0.21};
+  o.config.hip_splays = {0.20};
+  o.config.speeds = {0.5};
+  o.config.settle_seconds = 1.0;
+  o.config.seconds_per_trial = 5.0;
+  const auto report = collect(o);
+  ASSERT_EQ(report.written, 2u);
+  EXPECT_EQ(report.stalled, 1u);
+  EXPECT_EQ(report.skipped, 0u);
+  const auto manifest = data::load_manifest(report.manifest);
+  ASSERT_EQ(manifest.recordings.size(), 2u);
+  EXPECT_EQ(manifest.recordings[0].gait.step_height, 0.03);
+  EXPECT_FALSE(manifest.recordings[0].gait_cost);
+  EXPECT_TRUE(manifest.recordings[1].gait_cost);
+  auto config = load_preset("small");
+  const auto imported = data::import_dataset(manifest, dir / "dataset.h5", {config, {}});
+  ASSERT_EQ(imported.recordings.size(), 2u);
+  EXPECT_GT(imported.recordings[0].windows, 0u) << "the stalled walk's windows are data";
+  ASSERT_EQ(imported.labels.rows.size(), 1u);
+  EXPECT_EQ(imported.labels.best.at("vegetation").step_height, 0.21);
+  // Only the stalled walk: no label for the terrain, a clear error.
+  std::ofstream(dir / "stalled_only.yaml") << "recordings:\n  - file: bags/" << manifest.recordings[0].file.filename().string()
+                                            << "\n    terrain: vegetation\n    gait: {step_height: 0.03, hip_splay: 0.2}\n"
+                                               "    gait_cost: false\n";
+  try {
+    data::import_dataset(data::load_manifest(dir / "stalled_only.yaml"), dir / "d2.h5", {config, {}});
+    FAIL() << "a terrain without a gait-cost trial was imported";
+  } catch (const data::RecordingError& e) {
+    EXPECT_NE(std::string(e.what()).find("'vegetation' has no gait-cost trial"), std::string::npos) << e.what();
+  }
   std::filesystem::remove_all(dir);
 }
 
