@@ -79,12 +79,16 @@ namespace {
 
 std::vector<TrialSpec> grid_specs(const std::vector<std::string>& terrains, const SimConfig& config, unsigned seed) {
   std::vector<TrialSpec> specs;
+  // Every gait of a terrain walks the same world (stones, dunes, plants, sensor noise): the grid
+  // compares gaits, and a world of its own per gait would add the worlds' differences to theirs.
+  unsigned world = 0;
   for (const auto& t : terrains) {
     terrain(t);  // unknown names fail before any work
+    ++world;
     for (double h : config.step_heights) {
       for (double s : config.hip_splays) {
         for (double v : config.speeds) {
-          specs.push_back({t, {h, s}, v, seed * 100003u + static_cast<unsigned>(specs.size())});
+          specs.push_back({t, {h, s}, v, seed * 100003u + world});
         }
       }
     }

@@ -7,8 +7,8 @@ namespace crossgait::sim {
 
 // The trot controller (gait_controller.h).
 struct ControllerConfig {
-  double frequency_hz = 2.2;     // trot cycles per second
-  double duty = 0.6;             // stance fraction of a cycle
+  double frequency_hz = 2.0;     // trot cycles per second
+  double duty = 0.7;             // stance fraction of a cycle
   double stand_height = 0.48;    // m, hip height above the feet in stance
   double kp = 350;               // Nm/rad, joint PD
   double kd = 8;                 // Nm s/rad

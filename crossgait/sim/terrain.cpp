@@ -43,7 +43,7 @@ std::vector<Terrain> make_terrains() {
     x.physics.canopy_drag_linear = 80;
     x.physics.canopy_drag_quadratic = 40;
     x.physics.tether_stiffness = 3000;
-    x.physics.tether_yield = 80;
+    x.physics.tether_yield = 120;
     x.physics.stem_height_min = 0.25;
     x.physics.stem_height_max = 0.6;
     x.physics.stems_per_m2 = 20;
