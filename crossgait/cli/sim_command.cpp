@@ -117,7 +117,8 @@ void print_spread(const gait::CostSpread& spread, size_t seeds, const std::strin
     }
     std::cout << "    best " << gait_text(t.best) << " at " << std::fixed << std::setprecision(3) << t.best_mean
               << ", runner-up " << gait_text(t.runner_up) << " at " << t.runner_up_mean << ": margin " << t.margin
-              << (t.clear ? " > " : " <= ") << "spread " << t.spread << (t.clear ? " (clear)" : " (NOT clear)")
+              << (t.clear ? " > " : " <= ") << "its spread over the seeds " << t.margin_spread
+              << (t.clear ? " (clear)" : " (NOT clear)") << ", cost spread " << t.spread
               << std::defaultfloat << "; per seed:";
     for (const auto& g : t.per_seed_best) std::cout << " " << gait_text(g);
     std::cout << "\n";

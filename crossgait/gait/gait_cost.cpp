@@ -141,11 +141,26 @@ CostSpread cost_spread(const std::vector<LabelTable>& tables) {
       ts.runner_up_mean = second->mean;
       ts.margin = second->mean - best->mean;
       ts.spread = std::max(best->std, second->std);
+      std::vector<double> differences;
+      for (const auto& t : tables) {
+        double b = NAN, r = NAN;
+        for (const auto& row : t.rows) {
+          if (row.terms.terrain != terrain) continue;
+          if (same(row.terms.gait, best->gait)) b = row.cost;
+          if (same(row.terms.gait, second->gait)) r = row.cost;
+        }
+        differences.push_back(r - b);  // both are in every seed's table
+      }
+      if (differences.size() > 1) {
+        double sq = 0;
+        for (double d : differences) sq += (d - ts.margin) * (d - ts.margin);
+        ts.margin_spread = std::sqrt(sq / static_cast<double>(differences.size() - 1));
+      }
     } else {
       ts.margin = INFINITY;
       ts.spread = best->std;
     }
-    ts.clear = ts.margin > ts.spread;
+    ts.clear = ts.margin > 0 && ts.margin > ts.margin_spread;
     for (const auto& t : tables) {
       const auto it = t.best.find(terrain);
       if (it != t.best.end()) ts.per_seed_best.push_back(it->second);

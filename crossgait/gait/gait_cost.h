@@ -65,8 +65,12 @@ struct TerrainSpread {
   GaitParameters best, runner_up;  // lowest and second-lowest mean cost among the gaits of every seed
   double best_mean = 0, runner_up_mean = 0;
   double margin = 0;   // runner_up_mean - best_mean (infinite without a runner-up)
-  double spread = 0;   // the larger std of the two
-  bool clear = false;  // margin > spread
+  double spread = 0;   // the larger std of the two costs over the seeds
+  // The std over the seeds of each seed's runner-up cost minus its best cost: the spread of the
+  // margin itself. Where a seed's gaits share one world (sim grid) this is the one to compare:
+  // the world's difficulty moves every gait's cost alike and cancels in the difference.
+  double margin_spread = 0;
+  bool clear = false;  // margin > margin_spread (and > 0)
   std::vector<GaitParameters> per_seed_best;  // each seed's own label
 };
 struct CostSpread {

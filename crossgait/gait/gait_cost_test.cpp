@@ -101,6 +101,7 @@ TEST(GaitCost, SpreadOverSeedsNeedsAGaitInEverySeedAndSaysWhetherTheBestIsClear)
   EXPECT_EQ(soft.runner_up.hip_splay, 0.20);
   EXPECT_NEAR(soft.margin, 0.5, 1e-12);
   EXPECT_NEAR(soft.spread, 0.1, 1e-12);
+  EXPECT_NEAR(soft.margin_spread, 0.0, 1e-12);  // 0.5 in every seed
   EXPECT_TRUE(soft.clear);
   ASSERT_EQ(soft.per_seed_best.size(), 3u);
   EXPECT_EQ(soft.per_seed_best[0].step_height, 0.21);
@@ -108,6 +109,9 @@ TEST(GaitCost, SpreadOverSeedsNeedsAGaitInEverySeedAndSaysWhetherTheBestIsClear)
   EXPECT_EQ(bumpy.best.hip_splay, 0.20);          // mean 1.2 against 4/3
   EXPECT_NEAR(bumpy.margin, 4.0 / 3 - 1.2, 1e-12);
   EXPECT_NEAR(bumpy.spread, std::sqrt(1.0 / 3), 1e-12);  // std of {1, 2, 1}
+  // Differences 1 - 1.2, 2 - 1.3, 1 - 1.1 = -0.2, 0.7, -0.1: mean 2/15, sample std 0.493
+  EXPECT_NEAR(bumpy.margin_spread, std::sqrt(((-0.2 - 2.0 / 15) * (-0.2 - 2.0 / 15) + (0.7 - 2.0 / 15) * (0.7 - 2.0 / 15) +
+                                              (-0.1 - 2.0 / 15) * (-0.1 - 2.0 / 15)) / 2), 1e-12);
   EXPECT_FALSE(bumpy.clear);
   EXPECT_THROW(cost_spread({}), std::invalid_argument);
 }
