@@ -77,10 +77,12 @@ TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool came
 
 namespace {
 
-std::vector<TrialSpec> grid_specs(const std::vector<std::string>& terrains, const SimConfig& config, unsigned seed) {
+// same_world: every gait of a terrain walks one world (stones, dunes, look, lighting, sensor
+// noise), so that the grid compares the gaits alone; else each trial draws its own, so that a
+// dataset sees many worlds of each terrain.
+std::vector<TrialSpec> grid_specs(const std::vector<std::string>& terrains, const SimConfig& config, unsigned seed,
+                                  bool same_world) {
   std::vector<TrialSpec> specs;
-  // Every gait of a terrain walks the same world (stones, dunes, plants, sensor noise): the grid
-  // compares gaits, and a world of its own per gait would add the worlds' differences to theirs.
   unsigned world = 0;
   for (const auto& t : terrains) {
     terrain(t);  // unknown names fail before any work
@@ -88,7 +90,7 @@ std::vector<TrialSpec> grid_specs(const std::vector<std::string>& terrains, cons
     for (double h : config.step_heights) {
       for (double s : config.hip_splays) {
         for (double v : config.speeds) {
-          specs.push_back({t, {h, s}, v, seed * 100003u + world});
+          specs.push_back({t, {h, s}, v, seed * 100003u + (same_world ? world : static_cast<unsigned>(specs.size()))});
         }
       }
     }
@@ -115,7 +117,7 @@ GridResult evaluate_gait_grid(const std::vector<std::string>& terrains, const Si
                               const CostConfig& weights, unsigned seed,
                               const std::function<void(const GridProgress&)>& progress) {
   GridResult r;
-  const auto specs = grid_specs(terrains, config, seed);
+  const auto specs = grid_specs(terrains, config, seed, /*same_world=*/true);
   for (const auto& spec : specs) {
     r.trials.push_back(run_trial(spec, config, false));
     if (progress) progress({r.trials.size(), specs.size(), &r.trials.back()});
@@ -128,7 +130,7 @@ CollectReport collect(const CollectOptions& o) {
   const auto wall_start = std::chrono::steady_clock::now();
   CollectReport report;
   const auto terrains = o.terrains.empty() ? training_terrain_names() : o.terrains;
-  const auto specs = grid_specs(terrains, o.config, o.seed);
+  const auto specs = grid_specs(terrains, o.config, o.seed, /*same_world=*/false);
   std::error_code ec;
   std::filesystem::create_directories(o.out / "bags", ec);
   if (ec || ::access((o.out / "bags").c_str(), W_OK) != 0) {

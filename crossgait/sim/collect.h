@@ -50,6 +50,8 @@ struct GridResult {
 };
 
 // The gait grid (config step_heights x hip_splays) on each terrain at each speed, no camera.
+// Every gait of a terrain walks the same world for a seed, so the costs differ by the gaits
+// alone (collect, by contrast, gives each recording a world of its own).
 GridResult evaluate_gait_grid(const std::vector<std::string>& terrains, const SimConfig& config,
                               const CostConfig& weights, unsigned seed,
                               const std::function<void(const GridProgress&)>& progress = {});

@@ -319,6 +319,15 @@ TEST(SimCollect, WritesBagsAndAManifestThatImportReads) {
   o.config.seconds_per_trial = 5.0;
   const auto report = collect(o);
   EXPECT_EQ(report.written, 4u);
+  // A dataset sees a world per recording; the grid walks every gait of a terrain in one world.
+  ASSERT_EQ(report.grid.trials.size(), 4u);
+  EXPECT_NE(report.grid.trials[0].spec.seed, report.grid.trials[1].spec.seed);
+  auto quick = o.config;
+  quick.seconds_per_trial = 1.0;
+  const auto grid = evaluate_gait_grid({"hard", "grass"}, quick, CostConfig{}, 0);
+  ASSERT_EQ(grid.trials.size(), 4u);
+  EXPECT_EQ(grid.trials[0].spec.seed, grid.trials[1].spec.seed);
+  EXPECT_NE(grid.trials[1].spec.seed, grid.trials[2].spec.seed);  // another terrain, another world
   const auto manifest = data::load_manifest(report.manifest);
   ASSERT_EQ(manifest.recordings.size(), 4u);
   EXPECT_EQ(manifest.terrains(), (std::vector<std::string>{"hard", "grass"}));
