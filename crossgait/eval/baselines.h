@@ -77,10 +77,13 @@ BaselineCalibration calibrate_on_hard_ground(const sim::SimConfig& config, const
                                              unsigned seed = 0, double seconds = 6);
 
 // The switching thresholds (dimensionless: a feature over its hard-ground reference). Set from
-// 8 s walks of each predefined gait on the five training terrains (seed 1): the built-in gait
-// costs about 1.01 on hard ground, 1.11 on pebbles, 1.17 on sand, 1.42 on grass and 1.74 in
-// dense vegetation (where only the high step makes progress); hard ground's camera texture
-// ranges from 0.3 to 1 times the reference with the look, sand and vegetation about 3, pebbles 9.
+// 8 s walks of each predefined gait on the five training terrains (seed 1) with the earlier trot
+// (2.2 Hz, duty 0.6): the built-in gait cost about 1.01 on hard ground, 1.11 on pebbles, 1.17 on
+// sand, 1.42 on grass and 1.74 in dense vegetation (where only the high step makes progress);
+// hard ground's camera texture ranges from 0.3 to 1 times the reference with the look, sand and
+// vegetation about 3, pebbles 9. The walking trot (2 Hz, duty 0.7) gives 1.00, 1.16, 1.10, 1.10
+// and 0.97 (a robot stalled in the stems barely vibrates): these thresholds are still the
+// earlier trot's and must be set again from such walks before Table II is reported.
 struct SwitchingRules {
   double efficient_below = 1.08;  // cost under this: the efficient gait
   double stable_above = 1.3;      // cost over this: the stable gait
