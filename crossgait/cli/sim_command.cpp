@@ -127,7 +127,6 @@ void print_spread(const gait::CostSpread& spread, size_t seeds, const std::strin
   for (const auto& t : spread.terrains) distinct.insert({t.best.step_height, t.best.hip_splay});
   std::cout << distinct.size() << " distinct best gaits for " << spread.terrains.size() << " terrains\n";
   if (!out.empty()) {
-    std::filesystem::create_directories(out);
     util::write_file_atomically(std::filesystem::path(out) / "spread.csv", csv.str());
     std::cout << "spread: " << (std::filesystem::path(out) / "spread.csv").string() << "\n";
   }
@@ -205,6 +204,7 @@ void add_sim_commands(CLI::App& app) {
       ->check(CLI::Range(1, 100));
   grid->callback([go, grid_out, grid_seeds] {
     const auto terrains = go->terrains.empty() ? sim::training_terrain_names() : go->terrains;
+    if (!grid_out->empty()) std::filesystem::create_directories(*grid_out);
     std::vector<gait::LabelTable> tables;
     for (int k = 0; k < *grid_seeds; ++k) {
       const unsigned seed = go->seed + static_cast<unsigned>(k);
@@ -215,13 +215,11 @@ void add_sim_commands(CLI::App& app) {
         if (*grid_seeds > 1) std::cout << "seed " << seed << ": ";
         print_table(r);
         if (!grid_out->empty()) {
-          std::filesystem::create_directories(*grid_out);
           auto files = gait::draw_cost_heatmaps(r.table, *grid_out);
           std::cout << "heat maps (seed " << seed << "): " << files.back().string() << "\n";
         }
       }
       if (!grid_out->empty()) {
-        std::filesystem::create_directories(*grid_out);
         util::write_file_atomically(std::filesystem::path(*grid_out) / ("costs_seed" + std::to_string(seed) + ".csv"),
                                     gait::label_table_csv(r.table));
       }

@@ -9,6 +9,7 @@
 #include <set>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 
 namespace crossgait::gait {
 
@@ -86,6 +87,19 @@ LabelTable compute_labels(const std::vector<TrialTerms>& trials, const CostConfi
   return table;
 }
 
+namespace {
+
+// Mean and sample standard deviation (0 for fewer than two values) of a non-empty list.
+std::pair<double, double> mean_and_sample_std(const std::vector<double>& values) {
+  double mean = 0, sq = 0;
+  for (double v : values) mean += v;
+  mean /= static_cast<double>(values.size());
+  for (double v : values) sq += (v - mean) * (v - mean);
+  return {mean, values.size() > 1 ? std::sqrt(sq / static_cast<double>(values.size() - 1)) : 0.0};
+}
+
+}  // namespace
+
 CostSpread cost_spread(const std::vector<LabelTable>& tables) {
   if (tables.empty()) throw std::invalid_argument("cost_spread: no tables");
   CostSpread out;
@@ -111,14 +125,8 @@ CostSpread cost_spread(const std::vector<LabelTable>& tables) {
           if (r.terms.terrain == terrain && same(r.terms.gait, g)) costs.push_back(r.cost);
         }
       }
-      CellSpread cell{terrain, g, 0, 0, static_cast<int>(costs.size())};
-      for (double v : costs) cell.mean += v;
-      cell.mean /= static_cast<double>(costs.size());
-      if (costs.size() > 1) {
-        for (double v : costs) cell.std += (v - cell.mean) * (v - cell.mean);
-        cell.std = std::sqrt(cell.std / static_cast<double>(costs.size() - 1));
-      }
-      out.cells.push_back(cell);
+      const auto [mean, std] = mean_and_sample_std(costs);
+      out.cells.push_back({terrain, g, mean, std, static_cast<int>(costs.size())});
     }
     TerrainSpread ts;
     ts.terrain = terrain;
@@ -151,11 +159,7 @@ CostSpread cost_spread(const std::vector<LabelTable>& tables) {
         }
         differences.push_back(r - b);  // both are in every seed's table
       }
-      if (differences.size() > 1) {
-        double sq = 0;
-        for (double d : differences) sq += (d - ts.margin) * (d - ts.margin);
-        ts.margin_spread = std::sqrt(sq / static_cast<double>(differences.size() - 1));
-      }
+      ts.margin_spread = mean_and_sample_std(differences).second;
     } else {
       ts.margin = INFINITY;
       ts.spread = best->std;
