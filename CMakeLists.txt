@@ -32,7 +32,7 @@ pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
 find_path(ROSBAG_INCLUDE_DIR rosbag/bag.h REQUIRED)
 set(ROS1_INCLUDE_DIRS ${ROSBAG_INCLUDE_DIR} /usr/include/pluginlib /usr/include/class_loader
     /usr/include/rcpputils /usr/include/rcutils /usr/include/ament_index_cpp)
-foreach(lib rosbag_storage roslz4 roscpp_serialization rostime cpp_common console_bridge
+foreach(lib rosbag_storage roslz4 bz2 roscpp_serialization rostime cpp_common console_bridge
             boost_filesystem)
   find_library(ROS1_LIB_${lib} ${lib} REQUIRED)
   list(APPEND ROS1_LIBRARIES ${ROS1_LIB_${lib}})

@@ -21,6 +21,7 @@ PACKAGES=(
   libzstd-dev liblz4-dev                    # MCAP chunk compression
   librosbag-dev libroscpp-dev libsensor-msgs-dev libstd-msgs-dev libgeometry-msgs-dev
   ros-core python3-rosbag python3-sensor-msgs  # ROS 1 bags (python3-rosbag: the tests' reader)
+  libbz2-dev                                # the bag check decompresses bz2 chunks itself
   libtopic-tools-dev libdiagnostic-msgs-dev python3-diagnostic-msgs  # the ROS 1 node (crossgait node)
   libmujoco-dev libqhull-dev                # the simulator (MuJoCo 2.2.2; its CMake config needs qhull)
   libegl-dev libegl-mesa0 libgl1-mesa-dri libopengl-dev  # headless camera rendering (EGL, Mesa)

@@ -1,5 +1,7 @@
 #include "crossgait/data/ros1_bag_reader.h"
 
+#include <bzlib.h>
+#include <roslz4/lz4s.h>
 #include <rosbag/bag.h>
 #include <rosbag/exceptions.h>
 #include <rosbag/view.h>
@@ -32,6 +34,7 @@ namespace fs = std::filesystem;
 
 constexpr std::string_view kVersionLine = "#ROSBAG V2.0\n";
 // Record opcodes of the V2.0 format.
+constexpr uint8_t kOpMessageData = 0x02;
 constexpr uint8_t kOpFileHeader = 0x03;
 constexpr uint8_t kOpIndexData = 0x04;
 constexpr uint8_t kOpChunk = 0x05;
@@ -41,6 +44,9 @@ constexpr uint8_t kOpConnection = 0x07;
 // keeps a corrupt length from turning into a multi-gigabyte allocation.
 constexpr uint32_t kMaxRecordHeader = 1 << 20;
 constexpr uint32_t kMaxConnectionData = 16 << 20;  // message definitions, some kB
+// rosbag's chunks are 768 kB by default; a chunk claiming more than this is refused before its
+// uncompressed size is allocated.
+constexpr uint32_t kMaxChunkSize = 1u << 30;
 
 constexpr std::string_view kImageType = "sensor_msgs/Image";
 constexpr std::string_view kCompressedImageType = "sensor_msgs/CompressedImage";
@@ -151,17 +157,20 @@ class StructureCheck {
       pos = r.end;
     }
 
-    // Each chunk's header, and the per-connection index records that follow its data.
+    // Each chunk's header and records, and the per-connection index records that follow its
+    // data: rosbag seeks to every offset they hold and trusts the lengths it finds there.
     for (const auto& [chunk_pos, count] : chunks) {
       const auto where = "in the chunk at byte " + std::to_string(chunk_pos);
       Record r = read_record(chunk_pos, where);
       if (r.op() != kOpChunk || r.end > *index_pos) corrupt("no valid chunk " + where);
+      const auto records = chunk_records(chunk_pos, r);
       for (uint32_t i = 0; i < count; ++i) {
         const uint64_t at = r.end;
         r = read_record(at, where);
         if (r.op() != kOpIndexData || r.end > *index_pos) {
           corrupt("expected an index-data record at byte " + std::to_string(at));
         }
+        check_index_entries(at, r, records, chunk_pos);
       }
     }
   }
@@ -217,16 +226,17 @@ class StructureCheck {
   // Fields of u32 length + "name=value", as in record headers and connection records' data.
   std::map<std::string, std::string, std::less<>> parse_fields(std::string_view bytes,
                                                                uint64_t pos) {
+    return parse_fields(bytes, "the record at byte " + std::to_string(pos));
+  }
+  std::map<std::string, std::string, std::less<>> parse_fields(std::string_view bytes,
+                                                               const std::string& record) {
     std::map<std::string, std::string, std::less<>> fields;
     while (!bytes.empty()) {
       const auto len = bytes.size() >= 4 ? read_le32(bytes.data()) : UINT32_MAX;
-      if (len > bytes.size() - 4)
-        corrupt("malformed fields in the record at byte " + std::to_string(pos));
+      if (len > bytes.size() - 4) corrupt("malformed fields in " + record);
       const std::string_view field = bytes.substr(4, len);
       const auto eq = field.find('=');
-      if (eq == std::string_view::npos) {
-        corrupt("malformed fields in the record at byte " + std::to_string(pos));
-      }
+      if (eq == std::string_view::npos) corrupt("malformed fields in " + record);
       fields.emplace(std::string(field.substr(0, eq)), std::string(field.substr(eq + 1)));
       bytes.remove_prefix(4 + len);
     }
@@ -266,6 +276,99 @@ class StructureCheck {
       parse_fields(bytes, pos);
     }
     return r;
+  }
+
+  // A record inside a chunk: its opcode and connection id.
+  struct ChunkRecord {
+    uint8_t op = 0;
+    uint32_t conn = 0;
+  };
+
+  // The chunk's data, uncompressed, walked record by record: offset in the chunk -> record.
+  std::map<uint64_t, ChunkRecord> chunk_records(uint64_t chunk_pos, const Record& chunk) {
+    const auto at = " in the chunk at byte " + std::to_string(chunk_pos);
+    const auto it = chunk.fields.find("compression");
+    const auto size = chunk.number<uint32_t>("size");
+    if (it == chunk.fields.end() || !size) corrupt("a chunk header without compression or size" + at);
+    if (*size > kMaxChunkSize) {
+      corrupt("the chunk at byte " + std::to_string(chunk_pos) + " claims " +
+              std::to_string(*size) + " bytes uncompressed");
+    }
+    const std::string& compression = it->second;
+    std::string stored(chunk.data_len, '\0');
+    read_bytes(chunk.end - chunk.data_len, stored.data(), stored.size());
+    std::string data;
+    if (compression == "none") {
+      if (*size != chunk.data_len) corrupt("an uncompressed chunk whose size field differs from its length" + at);
+      data = std::move(stored);
+    } else if (compression == "bz2" || compression == "lz4") {
+      data.assign(*size, '\0');
+      unsigned int produced = *size;
+      const bool ok =
+          compression == "bz2"
+              ? BZ2_bzBuffToBuffDecompress(data.data(), &produced, stored.data(),
+                                           static_cast<unsigned int>(stored.size()), 0, 0) == BZ_OK
+              : roslz4_buffToBuffDecompress(stored.data(), static_cast<unsigned int>(stored.size()),
+                                            data.data(), &produced) == ROSLZ4_OK;
+      if (!ok || produced != *size) corrupt("the " + compression + " data does not decompress to its size" + at);
+    } else {
+      fail(file_, "chunk compression '" + compression + "'" + at +
+                      " is not supported (ROS 1 bags use none, bz2 or lz4)");
+    }
+
+    std::map<uint64_t, ChunkRecord> records;
+    std::string_view rest = data;
+    uint64_t offset = 0;
+    while (!rest.empty()) {
+      const auto here = " at offset " + std::to_string(offset) + at;
+      if (rest.size() < 8) corrupt("a record cut short" + here);
+      const uint32_t header_len = read_le32(rest.data());
+      if (header_len > rest.size() - 8) corrupt("a record header longer than its chunk" + here);
+      const uint32_t data_len = read_le32(rest.data() + 4 + header_len);
+      if (data_len > rest.size() - 8 - header_len) corrupt("a record longer than its chunk" + here);
+      Record r;
+      r.fields = parse_fields(rest.substr(4, header_len), "the record" + here);
+      const auto op = r.op();
+      const auto conn = r.number<uint32_t>("conn");
+      if (op == kOpMessageData) {
+        if (!conn || !r.number<uint64_t>("time")) corrupt("a message record without conn or time" + here);
+      } else if (op == kOpConnection) {
+        if (!conn || r.fields.find("topic") == r.fields.end()) corrupt("a connection record without conn or topic" + here);
+        parse_fields(rest.substr(8 + header_len, data_len), "the connection record" + here);
+      } else {
+        corrupt("a record that is neither a message nor a connection" + here);
+      }
+      records[offset] = {*op, *conn};
+      const uint64_t length = uint64_t{8} + header_len + data_len;
+      rest.remove_prefix(length);
+      offset += length;
+    }
+    return records;
+  }
+
+  // An index-data record: (time, offset) entries; each offset starts the record rosbag reads,
+  // past connection records, up to a message of the index's connection.
+  void check_index_entries(uint64_t pos, const Record& index,
+                           const std::map<uint64_t, ChunkRecord>& records, uint64_t chunk_pos) {
+    const auto here = " in the index-data record at byte " + std::to_string(pos);
+    const auto ver = index.number<uint32_t>("ver");
+    const auto conn = index.number<uint32_t>("conn");
+    const auto count = index.number<uint32_t>("count");
+    if (!ver || *ver != 1 || !conn || !count || index.data_len != uint64_t{*count} * 12) {
+      corrupt("malformed fields" + here);
+    }
+    std::string entries(index.data_len, '\0');
+    read_bytes(index.end - index.data_len, entries.data(), entries.size());
+    for (uint32_t i = 0; i < *count; ++i) {
+      const uint32_t offset = read_le32(entries.data() + 12 * i + 8);
+      auto it = records.find(offset);
+      while (it != records.end() && it->second.op == kOpConnection) ++it;
+      if (records.find(offset) == records.end() || it == records.end() || it->second.conn != *conn) {
+        corrupt("entry " + std::to_string(i) + here + " points at offset " + std::to_string(offset) +
+                " of the chunk at byte " + std::to_string(chunk_pos) +
+                ", where no message of its connection starts");
+      }
+    }
   }
 
   fs::path file_;

@@ -322,6 +322,67 @@ TEST_P(Ros1BagCompression, TruncatedBagsAreRecordingErrorsAtEveryLength) {
   }
 }
 
+// Where each index-data record's (time, offset) entries start in the file: the bag's records
+// walked from the version line, [u32 length][header][u32 length][data].
+std::vector<std::pair<size_t, uint32_t>> index_entry_blocks(const std::string& bag) {
+  std::vector<std::pair<size_t, uint32_t>> blocks;  // data position, entry count
+  size_t pos = 13;
+  const size_t index = index_pos(bag);
+  while (pos < index) {
+    uint32_t header_len = 0, data_len = 0;
+    std::memcpy(&header_len, bag.data() + pos, 4);
+    const std::string header = bag.substr(pos + 4, header_len);
+    std::memcpy(&data_len, bag.data() + pos + 4 + header_len, 4);
+    if (header.find(std::string("op=\x04", 4)) != std::string::npos) {
+      blocks.emplace_back(pos + 8 + header_len, data_len / 12);
+    }
+    pos += 8 + header_len + data_len;
+  }
+  return blocks;
+}
+
+// rosbag seeks to every offset of the index and trusts the lengths it finds there: an offset
+// damaged to point anywhere but a message of that connection is an error naming the file, not a
+// crash (as a power cut or a bad copy can leave it).
+TEST_P(Ros1BagCompression, DamagedIndexOffsetsAreRecordingErrors) {
+  TempDir dir("offsets");
+  const auto file = dir / "full.bag";
+  write_standard_bag(file, GetParam());
+  const std::string bag = read_file(file);
+  const auto blocks = index_entry_blocks(bag);
+  ASSERT_EQ(blocks.size(), 5u);  // one chunk, five connections
+  const auto damaged = dir / "damaged.bag";
+  std::vector<uint32_t> firsts;  // each connection's first message
+  for (const auto& block : blocks) {
+    ASSERT_GT(block.second, 0u);
+    firsts.push_back(0);
+    std::memcpy(&firsts.back(), bag.data() + block.first + 8, 4);
+  }
+  int cases = 0;
+  for (size_t b = 0; b < blocks.size(); ++b) {
+    const size_t at = blocks[b].first;
+    const uint32_t first = firsts[b];
+    // Far past the chunk, one byte into a message, and another connection's message.
+    for (const uint32_t offset : {first + 0x60000000u, first + 1, firsts[(b + 1) % firsts.size()]}) {
+      SCOPED_TRACE("offset " + std::to_string(first) + " -> " + std::to_string(offset));
+      std::string copy = bag;
+      std::memcpy(copy.data() + at + 8, &offset, 4);
+      write_file(damaged, copy);
+      const std::string error = error_of([&] {
+        auto reader = open_recording(damaged);
+        read_all(*reader);
+      });
+      EXPECT_TRUE(contains(error, damaged.string() + ": corrupt")) << error;
+      EXPECT_TRUE(contains(error, "points at offset " + std::to_string(offset))) << error;
+      ++cases;
+    }
+  }
+  EXPECT_EQ(cases, 15);
+  // The undamaged bag still reads.
+  Ros1BagReader reader(file);
+  EXPECT_EQ(read_all(reader).imu.size(), size_t{kImuCount});
+}
+
 INSTANTIATE_TEST_SUITE_P(AllCompressions, Ros1BagCompression,
                          ::testing::Values(BagCompression::kNone, BagCompression::kBz2,
                                            BagCompression::kLz4),
@@ -533,6 +594,22 @@ TEST(Ros1Bag, NotABagIsARecordingError) {
   EXPECT_TRUE(contains(error_of([&] { Ros1BagReader reader(empty); }), "empty file"));
   EXPECT_TRUE(contains(error_of([&] { open_recording(dir / "absent.bag"); }), "cannot open"));
   EXPECT_TRUE(contains(error_of([&] { Ros1BagReader reader(dir / "absent.bag"); }), "cannot open"));
+}
+
+// The bag that crashed `crossgait import` with four bytes changed (a message's header field
+// length, an index offset): rosbag read a record header there and ran off its buffer (SIGSEGV).
+TEST(Ros1Bag, TheBagWithFourBytesChangedIsAnError) {
+  const fs::path file =
+      fs::path(CROSSGAIT_SOURCE_DIR) / "crossgait/data/testdata/ros1_bag_four_bytes_changed.bag";
+  const std::string error = error_of([&] {
+    auto reader = open_recording(file);
+    read_all(*reader);
+  });
+  EXPECT_TRUE(contains(error, file.string() +
+                                  ": corrupt: malformed fields in the record at offset 122570 in "
+                                  "the chunk at byte 4117"))
+      << error;
+  EXPECT_TRUE(contains(error, "rosbag reindex")) << error;
 }
 
 TEST(Ros1Bag, OpenRecordingPicksTheBagReaderByContent) {
