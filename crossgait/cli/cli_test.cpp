@@ -7,6 +7,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
+#include <vector>
 
 #include "crossgait/models/test_support.h"
 #include "crossgait/util/npy.h"
@@ -96,6 +97,45 @@ INSTANTIATE_TEST_SUITE_P(MaskRatios, MaeEncode,
                            return "ratio" + std::to_string(std::lround(100 * info.param.mask_ratio)) + "_seed" +
                                   std::to_string(info.param.seed);
                          });
+
+// Results on stdout, errors on stderr: `crossgait dataset info d.h5 > info.txt` must not hide an
+// error in the file, and a script reading stdout must never parse an error as data.
+TEST(Cli, ErrorsGoToStderrAndResultsToStdout) {
+  const auto dir = testing::make_temp_dir("streams");
+  auto r = testing::run_command_streams(cli() + " config show --preset small");
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("vision:"), std::string::npos) << r.out;
+  EXPECT_EQ(r.err, "");
+
+  struct Case {
+    std::string args, expected;  // the message names the file and the problem
+  };
+  const auto bag = testing::source_dir() / "crossgait/data/testdata/ros1_bag_four_bytes_changed.bag";
+  std::ofstream(dir / "manifest.yaml")
+      << "defaults:\n  topics: {camera: /camera/image_raw/compressed, imu: /imu, joints: /joint_states}\n"
+      << "recordings:\n  - file: " << bag.string()
+      << "\n    terrain: grass\n    gait: {step_height: 0.12, hip_splay: 0.09}\n";
+  std::ofstream(dir / "bad.yaml") << "vision: [1\n";
+  std::ofstream(dir / "garbage.h5") << "garbage";
+  const std::vector<Case> cases = {
+      {"import --preset small --manifest " + (dir / "manifest.yaml").string() + " --out " +
+           (dir / "d.h5").string(),
+       bag.string() + ": corrupt"},
+      {"config show --config " + (dir / "bad.yaml").string(), "bad.yaml:2: invalid YAML"},
+      {"dataset info " + (dir / "garbage.h5").string(), "garbage.h5: not an HDF5 file"},
+      {"import --manifest " + (dir / "manifest.yaml").string() + " --out x.h5 --no-such-option",
+       "--no-such-option"},
+  };
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.args);
+    r = testing::run_command_streams(cli() + " " + c.args);
+    EXPECT_NE(r.exit_code, 0);
+    EXPECT_EQ(r.out, "");
+    EXPECT_NE(r.err.find(c.expected), std::string::npos) << r.err;
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir / "d.h5"));
+  std::filesystem::remove_all(dir);
+}
 
 TEST(MaeEncodeErrors, WrongArchitectureNamesTheKeyAndShapes) {
   auto dir = testing::make_temp_dir("encode_err");

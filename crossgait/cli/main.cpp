@@ -1,7 +1,9 @@
 // crossgait: the command-line tool. Each subcommand is a thin layer over libcrossgait.
+#include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
 #include <exception>
+#include <memory>
 
 #include "crossgait/cli/common.h"
 #include "crossgait/version.h"
@@ -22,6 +24,10 @@ Config resolve_config(const ConfigChoice& choice) {
 }  // namespace crossgait::cli
 
 int main(int argc, char** argv) {
+  // Results go to stdout, everything logged (progress, warnings, errors) to stderr: a script that
+  // captures a command's output must never read an error as data. (spdlog's default is stdout.)
+  spdlog::set_default_logger(
+      std::make_shared<spdlog::logger>("", std::make_shared<spdlog::sinks::stderr_color_sink_mt>()));
   CLI::App app{"crossgait: terrain-aware gait adaptation for quadruped robots (CROSS-GAiT)"};
   app.set_version_flag("--version", std::string(CROSSGAIT_VERSION));
   app.require_subcommand(1);

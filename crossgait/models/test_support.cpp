@@ -52,6 +52,19 @@ CommandResult run_command(const std::string& command) {
   return result;
 }
 
+CommandStreams run_command_streams(const std::string& command) {
+  const auto dir = make_temp_dir("streams");
+  const auto err = dir / "stderr.txt";
+  // The group's own 2> binds the command's stderr before run_command's 2>&1 applies to the group.
+  const CommandResult r = run_command("{ " + command + " 2>" + shell_quote(err.string()) + "; }");
+  CommandStreams s;
+  s.exit_code = r.exit_code;
+  s.out = r.output;
+  s.err = read_text(err);
+  std::filesystem::remove_all(dir);
+  return s;
+}
+
 std::string read_text(const std::filesystem::path& file) {
   std::ifstream in(file, std::ios::binary);
   if (!in) throw std::runtime_error(file.string() + ": cannot read");

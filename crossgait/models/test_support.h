@@ -32,6 +32,12 @@ struct CommandResult {
   std::string output;
 };
 CommandResult run_command(const std::string& command);
+// The same with the two streams apart.
+struct CommandStreams {
+  int exit_code = -1;
+  std::string out, err;
+};
+CommandStreams run_command_streams(const std::string& command);
 
 // A float32 .npy file as a tensor.
 torch::Tensor read_npy_tensor(const std::filesystem::path& file);
