@@ -5,6 +5,7 @@ option(CROSSGAIT_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(CROSSGAIT_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
 option(CROSSGAIT_WERROR "Treat compiler warnings as errors (CI)" OFF)
 option(CROSSGAIT_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
+option(CROSSGAIT_FUZZ "Build only the parsers' libFuzzer targets (clang; scripts/fuzz.sh)" OFF)
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -14,16 +15,21 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "" FORCE)
 endif()
 
-find_package(Torch REQUIRED)
+# Presets are YAML files in presets/, embedded so the tool works from any directory.
+set(CROSSGAIT_PRESETS paper small)
+set(PRESET_SOURCE "${CMAKE_BINARY_DIR}/generated/crossgait/config/presets_data.cpp")
+set(PRESET_BODY "")
+foreach(preset IN LISTS CROSSGAIT_PRESETS)
+  file(READ "${CMAKE_SOURCE_DIR}/presets/${preset}.yaml" text)
+  string(APPEND PRESET_BODY "    {\"${preset}\", R\"__yaml__(${text})__yaml__\"},\n")
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/presets/${preset}.yaml")
+endforeach()
+configure_file(cmake/presets_data.cpp.in "${PRESET_SOURCE}" @ONLY)
+configure_file(cmake/version.h.in "${CMAKE_BINARY_DIR}/generated/crossgait/version.h" @ONLY)
+configure_file(cmake/source_dir.h.in "${CMAKE_BINARY_DIR}/generated/crossgait/source_dir.h" @ONLY)
+
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 find_package(yaml-cpp REQUIRED)
-find_package(spdlog REQUIRED)
-find_package(CLI11 REQUIRED)
-find_package(HDF5 REQUIRED COMPONENTS C CXX)
-# oneDNN, the copy LibTorch itself links (Debian's libdnnl): the vision encoder's bf16/int8 path.
-find_package(dnnl CONFIG REQUIRED)
-# libgomp (LibTorch's OpenMP): the engine sets each of its threads' team size.
-find_package(OpenMP REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET libzstd)
 pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
@@ -37,6 +43,21 @@ foreach(lib rosbag_storage roslz4 bz2 roscpp_serialization rostime cpp_common co
   find_library(ROS1_LIB_${lib} ${lib} REQUIRED)
   list(APPEND ROS1_LIBRARIES ${ROS1_LIB_${lib}})
 endforeach()
+
+# The parsers' fuzz targets need only what is found above (no LibTorch).
+if(CROSSGAIT_FUZZ)
+  include(cmake/fuzz.cmake)
+  return()
+endif()
+
+find_package(Torch REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(HDF5 REQUIRED COMPONENTS C CXX)
+# oneDNN, the copy LibTorch itself links (Debian's libdnnl): the vision encoder's bf16/int8 path.
+find_package(dnnl CONFIG REQUIRED)
+# libgomp (LibTorch's OpenMP): the engine sets each of its threads' team size.
+find_package(OpenMP REQUIRED)
 # libsvm (Debian libsvm-dev) for Table I's support-vector classifier; no CMake or pkg-config file.
 find_path(LIBSVM_INCLUDE_DIR libsvm/svm.h REQUIRED)
 find_library(LIBSVM_LIBRARY svm REQUIRED)
@@ -53,18 +74,6 @@ if(CROSSGAIT_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
-# Presets are YAML files in presets/, embedded so the tool works from any directory.
-set(CROSSGAIT_PRESETS paper small)
-set(PRESET_SOURCE "${CMAKE_BINARY_DIR}/generated/crossgait/config/presets_data.cpp")
-set(PRESET_BODY "")
-foreach(preset IN LISTS CROSSGAIT_PRESETS)
-  file(READ "${CMAKE_SOURCE_DIR}/presets/${preset}.yaml" text)
-  string(APPEND PRESET_BODY "    {\"${preset}\", R\"__yaml__(${text})__yaml__\"},\n")
-  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${CMAKE_SOURCE_DIR}/presets/${preset}.yaml")
-endforeach()
-configure_file(cmake/presets_data.cpp.in "${PRESET_SOURCE}" @ONLY)
-configure_file(cmake/version.h.in "${CMAKE_BINARY_DIR}/generated/crossgait/version.h" @ONLY)
-configure_file(cmake/source_dir.h.in "${CMAKE_BINARY_DIR}/generated/crossgait/source_dir.h" @ONLY)
 
 add_library(crossgait
   crossgait/config/config.cpp

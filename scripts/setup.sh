@@ -16,6 +16,7 @@ PACKAGES=(
   python3-torch python3-numpy python3-yaml  # the PyTorch reference of the tests and benchmarks
   libopencv-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  clang-14 libfuzzer-14-dev                 # scripts/fuzz.sh: the parsers' libFuzzer targets
   libhdf5-dev python3-h5py                  # datasets (h5py: the tests' independent reader/writer)
   libsvm-dev python3-sklearn                # Table I's SVC (sklearn: the tests' reference)
   libzstd-dev liblz4-dev                    # MCAP chunk compression

@@ -232,8 +232,11 @@ class StructureCheck {
                                                                const std::string& record) {
     std::map<std::string, std::string, std::less<>> fields;
     while (!bytes.empty()) {
-      const auto len = bytes.size() >= 4 ? read_le32(bytes.data()) : UINT32_MAX;
-      if (len > bytes.size() - 4) corrupt("malformed fields in " + record);
+      // (fewer than 4 bytes left: no room for a field's length)
+      if (bytes.size() < 4 || read_le32(bytes.data()) > bytes.size() - 4) {
+        corrupt("malformed fields in " + record);
+      }
+      const uint32_t len = read_le32(bytes.data());
       const std::string_view field = bytes.substr(4, len);
       const auto eq = field.find('=');
       if (eq == std::string_view::npos) corrupt("malformed fields in " + record);

@@ -1,0 +1,37 @@
+# libFuzzer targets for the parsers of untrusted bytes, built on their own (configure with
+# -DCROSSGAIT_FUZZ=ON and clang; scripts/fuzz.sh does both): only the parser sources, compiled
+# with AddressSanitizer and UndefinedBehaviorSanitizer, none of LibTorch. Included from the
+# top-level CMakeLists.txt after it has found OpenCV, yaml-cpp, zstd, lz4 and ROS 1's rosbag.
+if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "CROSSGAIT_FUZZ needs clang (libFuzzer): configure with "
+                      "-DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14, or run scripts/fuzz.sh")
+endif()
+
+# Sanitizers everywhere; -fsanitize=fuzzer-no-link instruments the parsers for coverage.
+set(FUZZ_FLAGS -fsanitize=address,undefined,fuzzer-no-link -fno-sanitize-recover=undefined
+    -fno-omit-frame-pointer -g -O1)
+add_library(crossgait_parsers STATIC
+  crossgait/data/recording.cpp
+  crossgait/data/mcap_reader.cpp
+  crossgait/data/ros1_bag_reader.cpp
+  crossgait/data/ros1_messages.cpp
+  crossgait/data/manifest.cpp
+  crossgait/config/config.cpp
+  crossgait/util/atomic_file.cpp
+  "${PRESET_SOURCE}")
+target_include_directories(crossgait_parsers PUBLIC "${CMAKE_SOURCE_DIR}" "${CMAKE_BINARY_DIR}/generated")
+target_include_directories(crossgait_parsers SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS} ${ROS1_INCLUDE_DIRS})
+target_compile_options(crossgait_parsers PUBLIC ${FUZZ_FLAGS})
+target_link_libraries(crossgait_parsers PUBLIC ${OpenCV_LIBS} yaml-cpp PkgConfig::ZSTD PkgConfig::LZ4
+                      ${ROS1_LIBRARIES})
+
+set(CROSSGAIT_FUZZ_TARGETS recording image_decode manifest config)
+set(fuzz_source_recording crossgait/data/recording_fuzz.cpp)
+set(fuzz_source_image_decode crossgait/data/image_decode_fuzz.cpp)
+set(fuzz_source_manifest crossgait/data/manifest_fuzz.cpp)
+set(fuzz_source_config crossgait/config/config_fuzz.cpp)
+foreach(target IN LISTS CROSSGAIT_FUZZ_TARGETS)
+  add_executable(fuzz_${target} ${fuzz_source_${target}})
+  target_link_libraries(fuzz_${target} PRIVATE crossgait_parsers)
+  target_link_options(fuzz_${target} PRIVATE -fsanitize=address,undefined,fuzzer)
+endforeach()
