@@ -467,6 +467,9 @@ struct Ros1BagReader::Impl {
 
   template <class Msg>
   boost::shared_ptr<Msg> instantiate(const rosbag::MessageInstance& m) {
+    // Every vector element needs at least one byte of the message: a claimed length beyond that
+    // is damage, refused before it is allocated (bad_alloc, reported by guarded()).
+    ros1::AllocationLimit limit(size_t{32} * m.size() + (size_t{1} << 20));
     auto msg = guarded("topic '" + m.getTopic() + "'", [&] { return m.instantiate<Msg>(); });
     if (!msg) {
       fail(file, "topic '" + m.getTopic() + "': the " + m.getDataType() +

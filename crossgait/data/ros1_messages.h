@@ -16,7 +16,10 @@
 #include <sensor_msgs/Imu.h>
 #include <sensor_msgs/JointState.h>
 
+#include <cstddef>
+#include <cstdint>
 #include <memory>
+#include <new>
 #include <ros/time.h>
 #include <string>
 #include <string_view>
@@ -25,6 +28,25 @@
 #include "crossgait/data/recording.h"
 
 namespace crossgait::data::ros1 {
+
+namespace detail {
+inline thread_local size_t allocation_limit = SIZE_MAX;  // bytes, per allocation
+}  // namespace detail
+
+// While one lives, no message container on this thread may allocate more than `bytes` at once
+// (std::bad_alloc instead). ROS 1's deserialiser resizes a vector to the length the message
+// claims before reading it, so a damaged length would otherwise allocate gigabytes; a vector of
+// N elements needs at least N bytes of message, so a few times the message's size is plenty.
+class AllocationLimit {
+ public:
+  explicit AllocationLimit(size_t bytes) : previous_(detail::allocation_limit) { detail::allocation_limit = bytes; }
+  ~AllocationLimit() { detail::allocation_limit = previous_; }
+  AllocationLimit(const AllocationLimit&) = delete;
+  AllocationLimit& operator=(const AllocationLimit&) = delete;
+
+ private:
+  size_t previous_;
+};
 
 template <class T>
 struct Allocator : std::allocator<T> {
@@ -37,6 +59,10 @@ struct Allocator : std::allocator<T> {
   Allocator() noexcept = default;
   template <class U>
   Allocator(const Allocator<U>& /*other*/) noexcept {}  // NOLINT: implicit, like std::allocator
+  T* allocate(size_t n) {
+    if (n > detail::allocation_limit / sizeof(T)) throw std::bad_alloc();
+    return std::allocator<T>::allocate(n);
+  }
 };
 
 template <class T, class U>
