@@ -231,6 +231,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/data/mcap_reader_test.cpp
     crossgait/data/ros1_bag_test.cpp
     crossgait/data/importer_test.cpp
+    crossgait/data/dataset_test.cpp
     crossgait/gait/gait_cost_test.cpp
     crossgait/util/npy_test.cpp
     crossgait/util/atomic_file_test.cpp

@@ -1,6 +1,7 @@
 #include "crossgait/data/dataset.h"
 
 #include "crossgait/data/synchroniser.h"
+#include "crossgait/util/atomic_file.h"
 
 #include <H5Cpp.h>
 #include <unistd.h>
@@ -292,7 +293,11 @@ void DatasetWriter::finish(const std::vector<RecordingRow>& recordings,
     impl_->h5.close();
     return 0;
   });
-  std::filesystem::rename(impl_->tmp, impl_->file);
+  try {
+    util::commit_file(impl_->tmp, impl_->file);
+  } catch (const util::FileWriteError& e) {
+    throw DatasetError(e.what());
+  }
   impl_->finished = true;
 }
 

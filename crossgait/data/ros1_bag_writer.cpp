@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "crossgait/data/ros1_messages.h"
+#include "crossgait/util/atomic_file.h"
 
 namespace crossgait::data {
 namespace {
@@ -199,11 +200,10 @@ void Ros1BagWriter::close() {
     throw RecordingError(d.temporary.string() + ": cannot finish the bag: " + e.what());
   }
   d.open = false;
-  std::error_code ec;
-  fs::rename(d.temporary, d.path, ec);
-  if (ec) {
-    throw RecordingError(d.path.string() + ": cannot rename the finished bag from " +
-                         d.temporary.string() + " (left there): " + ec.message());
+  try {
+    util::commit_file(d.temporary, d.path);
+  } catch (const util::FileWriteError& e) {
+    throw RecordingError(e.what());
   }
 }
 

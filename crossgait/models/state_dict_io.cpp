@@ -1,4 +1,5 @@
 #include "crossgait/models/state_dict_io.h"
+#include "crossgait/util/atomic_file.h"
 
 #include <caffe2/serialize/inline_container.h>
 #include <fcntl.h>
@@ -335,9 +336,12 @@ void write_state_dict(const std::filesystem::path& file, const StateDict& state_
     if (!out) fail("cannot create " + temp.string() + " (" + std::strerror(errno) + ")");
     {
       // The writer must finish (writeEndOfFile) before the stream closes.
+      // A short write must not reach the writer: it throws, and its destructor then finishes the
+      // archive by writing again and throws during the unwinding (std::terminate, a crash on a
+      // full disk). The stream's state is checked once the archive is complete instead.
       caffe2::serialize::PyTorchStreamWriter writer([&out](const void* data, size_t n) -> size_t {
-        out.write(static_cast<const char*>(data), static_cast<std::streamsize>(n));
-        return out ? n : 0;
+        if (out) out.write(static_cast<const char*>(data), static_cast<std::streamsize>(n));
+        return n;
       });
       writer.writeRecord("data.pkl", pickle.bytes().data(), pickle.bytes().size());
       writer.writeRecord("byteorder", "little", 6);
@@ -350,15 +354,9 @@ void write_state_dict(const std::filesystem::path& file, const StateDict& state_
       writer.writeEndOfFile();
     }
     out.close();
-    if (!out) fail("writing " + temp.string() + " failed (disk full?)");
-    // Flush to disk before the rename, or a crash could leave an empty file under the real name.
-    int fd = ::open(temp.c_str(), O_RDONLY);
-    if (fd < 0 || ::fsync(fd) != 0) {
-      if (fd >= 0) ::close(fd);
-      fail("cannot flush " + temp.string() + " (" + std::strerror(errno) + ")");
-    }
-    ::close(fd);
-    std::filesystem::rename(temp, file);
+    if (!out) fail("writing " + temp.string() + " failed (" + std::strerror(errno) + "; disk full?)");
+    // Synced before the rename, or a crash could leave an empty file under the real name.
+    util::commit_file(temp, file);
   } catch (const CheckpointError&) {
     throw;
   } catch (const c10::Error& e) {

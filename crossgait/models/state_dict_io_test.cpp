@@ -11,6 +11,7 @@
 
 #include "crossgait/models/pickle_reader.h"
 #include "crossgait/models/test_support.h"
+#include "crossgait/testing/full_disk.h"
 
 namespace crossgait::models {
 namespace {
@@ -19,6 +20,7 @@ namespace fs = std::filesystem;
 using crossgait::testing::make_temp_dir;
 using crossgait::testing::run_python;
 using crossgait::testing::source_dir;
+using crossgait::testing::with_full_disk;
 
 fs::path reference_script() {
   return source_dir() / "crossgait" / "models" / "state_dict_io_reference.py";
@@ -250,6 +252,25 @@ TEST_F(StateDictIoTest, WritesWhatPythonReads) {
   }
   auto message = checkpoint_error([&] { write_state_dict(dir / "no_such_dir" / "x.pth", sd); });
   EXPECT_NE(message.find("x.pth"), std::string::npos) << message;
+  fs::remove_all(dir);
+}
+
+// A checkpoint or bundle written while the disk fills up: an error naming the file, the previous
+// weights still there and readable, no temporary left; the same write succeeds once there is room.
+TEST_F(StateDictIoTest, AFullDiskLeavesThePreviousWeights) {
+  auto dir = make_temp_dir("state_dict_io_full");
+  const auto path = dir / "weights.pth";
+  const StateDict small = {{"w", torch::arange(4, torch::kFloat32)}};
+  write_state_dict(path, small);
+  const StateDict big = {{"w", torch::ones({1 << 18})}};  // 1 MiB
+  const std::string error = with_full_disk(64 << 10, [&] { write_state_dict(path, big); });
+  EXPECT_NE(error.find("weights.pth"), std::string::npos) << error;
+  expect_same(read_state_dict(path), small);
+  for (const auto& e : fs::directory_iterator(dir)) {
+    EXPECT_EQ(e.path().string().find(".tmp"), std::string::npos) << e.path();
+  }
+  write_state_dict(path, big);
+  expect_same(read_state_dict(path), big);
   fs::remove_all(dir);
 }
 

@@ -16,6 +16,7 @@
 
 #include "crossgait/data/ros1_messages.h"
 #include "crossgait/runtime/engine.h"
+#include "crossgait/util/atomic_file.h"
 
 namespace crossgait::rosnode {
 namespace {
@@ -268,9 +269,16 @@ struct RosNode::Impl {
     const bool ok = std::fflush(log) == 0;
     std::fclose(log);
     log = nullptr;
-    std::error_code ec;
-    if (ok) fs::rename(log_partial, options.tick_log, ec);
-    if (!ok || ec) ROS_ERROR("tick log: could not complete %s (%s)", options.tick_log.c_str(), ec.message().c_str());
+    if (!ok) {
+      ROS_ERROR("tick log: could not complete %s (the rows so far are in %s)", options.tick_log.c_str(),
+                log_partial.c_str());
+      return;
+    }
+    try {
+      util::commit_file(log_partial, options.tick_log);
+    } catch (const util::FileWriteError& e) {
+      ROS_ERROR("tick log: %s", e.what());
+    }
   }
 
   void shutdown() {

@@ -12,6 +12,7 @@
 #include "crossgait/data/ros1_bag_writer.h"
 #include "crossgait/sim/scenario.h"
 #include "crossgait/sim/simulator.h"
+#include "crossgait/util/atomic_file.h"
 
 namespace crossgait::sim {
 
@@ -191,13 +192,11 @@ CollectReport collect(const CollectOptions& o) {
     if (!any) throw SimError(t + ": every gait fell or stalled, so it has no gait label: nothing written to " + o.out.string());
   }
   report.manifest = o.out / "manifest.yaml";
-  const auto tmp = o.out / ("manifest.yaml.tmp-" + std::to_string(::getpid()));
-  {
-    std::ofstream f(tmp);
-    f << manifest.str();
-    if (!f) throw SimError(tmp.string() + ": cannot write the manifest");
+  try {
+    util::write_file_atomically(report.manifest, manifest.str());
+  } catch (const util::FileWriteError& e) {
+    throw SimError(e.what());
   }
-  std::filesystem::rename(tmp, report.manifest);
   report.grid.table = usable_labels(report.grid.trials, o.weights);
   std::filesystem::create_directories(o.out / "labels");
   report.heatmaps = gait::draw_cost_heatmaps(report.grid.table, o.out / "labels");

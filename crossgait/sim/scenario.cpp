@@ -13,6 +13,7 @@
 #include <optional>
 
 #include "crossgait/sim/simulator.h"
+#include "crossgait/util/atomic_file.h"
 
 namespace crossgait::sim {
 
@@ -166,7 +167,7 @@ RunMetrics run_scenario(const Scenario& scenario, GaitSource& source, const RunO
   r.rms_imu_energy_density = imu_samples ? std::sqrt(energy_sum / static_cast<double>(imu_samples)) : 0;
   if (writer) {
     writer->release();
-    std::filesystem::rename(video_tmp, options.video);
+    util::commit_file(video_tmp, options.video);
   }
   r.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   return r;
@@ -211,7 +212,7 @@ void plot_trajectory(const Scenario& scenario, const RunMetrics& metrics, const 
   auto tmp = png;
   tmp.replace_filename(png.stem().string() + ".tmp-" + std::to_string(::getpid()) + ".png");
   if (!cv::imwrite(tmp.string(), img)) throw SimError(png.string() + ": cannot write the plot (is the folder writable?)");
-  std::filesystem::rename(tmp, png);
+  util::commit_file(tmp, png);
 }
 
 double imu_energy_density(const data::ImuSample& sample) {

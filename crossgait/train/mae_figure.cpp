@@ -7,6 +7,7 @@
 
 #include "crossgait/models/vit_mae.h"
 #include "crossgait/train/training_data.h"
+#include "crossgait/util/atomic_file.h"
 
 namespace crossgait::train {
 
@@ -60,7 +61,7 @@ void save_mae_reconstructions(const torch::Tensor& images, const torch::Tensor& 
   }
   const std::filesystem::path tmp = png.string() + ".tmp-" + std::to_string(::getpid()) + ".png";
   if (!cv::imwrite(tmp.string(), canvas)) throw TrainingError(png.string() + ": cannot write");
-  std::filesystem::rename(tmp, png);
+  util::commit_file(tmp, png);
 }
 
 }  // namespace crossgait::train

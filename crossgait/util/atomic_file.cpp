@@ -10,6 +10,20 @@
 
 namespace crossgait::util {
 
+namespace {
+
+// After a rename the folder's entry is what must reach the disk. Best effort: some file systems
+// refuse to sync a folder, and the file itself is already safe.
+void sync_folder_of(const std::filesystem::path& file) {
+  const auto folder = file.has_parent_path() ? file.parent_path() : std::filesystem::path(".");
+  const int fd = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) return;
+  ::fsync(fd);
+  ::close(fd);
+}
+
+}  // namespace
+
 void write_file_atomically(const std::filesystem::path& file, std::string_view contents) {
   write_file_atomically(file, {contents});
 }
@@ -46,6 +60,25 @@ void write_file_atomically(const std::filesystem::path& file,
   }
   if (::close(fd) != 0) fail("close");
   if (::rename(tmp.c_str(), file.c_str()) != 0) fail("replace");
+  sync_folder_of(file);
+}
+
+void commit_file(const std::filesystem::path& temporary, const std::filesystem::path& file) {
+  auto fail = [&](const std::string& what) {
+    const std::string why = std::strerror(errno);
+    ::unlink(temporary.c_str());
+    throw FileWriteError(file.string() + ": cannot " + what + " (" + why +
+                         "; is the folder there and writable, the disk not full?)");
+  };
+  const int fd = ::open(temporary.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) fail("open its temporary " + temporary.string());
+  if (::fsync(fd) != 0) {
+    ::close(fd);
+    fail("sync its temporary " + temporary.string());
+  }
+  ::close(fd);
+  if (::rename(temporary.c_str(), file.c_str()) != 0) fail("replace it with " + temporary.string());
+  sync_folder_of(file);
 }
 
 }  // namespace crossgait::util

@@ -1,6 +1,6 @@
 // Replacing a file so that a crash leaves either the old file or the new one, never half of
 // one: the contents go to a temporary beside it (same folder, so the rename cannot cross file
-// systems), are synced, and the temporary is renamed over the file.
+// systems), are synced, the temporary is renamed over the file and the folder is synced.
 #pragma once
 
 #include <filesystem>
@@ -21,5 +21,11 @@ void write_file_atomically(const std::filesystem::path& file, std::string_view c
 // The same for contents in parts, written one after another (no copy into one buffer).
 void write_file_atomically(const std::filesystem::path& file,
                            std::initializer_list<std::string_view> parts);
+
+// For writers that produce the temporary themselves (HDF5, rosbag, OpenCV, LibTorch): syncs
+// `temporary` to disk, renames it over `file` and syncs the folder, so that after a crash `file`
+// is the old contents or the new, never empty. FileWriteError naming `file` on failure (the
+// temporary is removed then).
+void commit_file(const std::filesystem::path& temporary, const std::filesystem::path& file);
 
 }  // namespace crossgait::util

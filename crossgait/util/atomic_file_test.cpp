@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include "crossgait/testing/full_disk.h"
+
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -61,6 +63,30 @@ TEST(AtomicFile, AFailureNamesTheFileAndLeavesWhatWasThere) {
   EXPECT_THROW(write_file_atomically(dir / "taken", "text"), FileWriteError);
   EXPECT_TRUE(fs::is_directory(dir / "taken" / "inside"));
   EXPECT_EQ(entries(dir), 1u);
+  fs::remove_all(dir);
+}
+
+// A disk that fills up during the write: the error names the file and the reason, the old
+// contents stay, no temporary is left, and the same write succeeds once there is room.
+TEST(AtomicFile, AFullDiskLeavesTheOldFileAndNamesIt) {
+  const auto dir = fresh_dir("full");
+  const auto file = dir / "out.bin";
+  write_file_atomically(file, "old contents");
+  const std::string big(1 << 20, 'n');
+  const std::string error = testing::with_full_disk(64 << 10, [&] { write_file_atomically(file, big); });
+  EXPECT_NE(error.find(file.string() + ": cannot write"), std::string::npos) << error;
+  EXPECT_NE(error.find("File too large"), std::string::npos) << error;
+  EXPECT_EQ(read(file), "old contents");
+  EXPECT_EQ(entries(dir), 1u);
+  // commit_file, for writers that make their own temporary, is all-or-nothing too.
+  const auto tmp = dir / "made_by_a_library.tmp";
+  std::ofstream(tmp) << "new contents";
+  commit_file(tmp, file);
+  EXPECT_EQ(read(file), "new contents");
+  EXPECT_THROW(commit_file(dir / "absent.tmp", file), FileWriteError);
+  EXPECT_EQ(read(file), "new contents");
+  write_file_atomically(file, big);
+  EXPECT_EQ(read(file).size(), big.size());
   fs::remove_all(dir);
 }
 

@@ -1,5 +1,7 @@
 #include "crossgait/util/line_plot.h"
 
+#include "crossgait/util/atomic_file.h"
+
 #include <unistd.h>
 
 #include <algorithm>
@@ -354,29 +356,7 @@ void write_png_atomic(const cv::Mat& image, const std::filesystem::path& png) {
   if (image.empty() || !cv::imencode(".png", image, bytes)) {
     throw std::runtime_error(png.string() + ": cannot encode the image as PNG");
   }
-  static std::atomic<int> counter{0};
-  auto tmp = png;
-  tmp += ".tmp-" + std::to_string(::getpid()) + "-" + std::to_string(counter++);
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out.write(reinterpret_cast<const char*>(bytes.data()),
-              static_cast<std::streamsize>(bytes.size()));
-    out.close();
-    if (!out) {
-      std::error_code ignored;
-      std::filesystem::remove(tmp, ignored);
-      throw std::runtime_error(png.string() +
-                               ": cannot write (does the folder exist and is it "
-                               "writable?)");
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, png, ec);
-  if (ec) {
-    const std::string why = ec.message();
-    std::filesystem::remove(tmp, ec);
-    throw std::runtime_error(png.string() + ": cannot replace with the new plot: " + why);
-  }
+  write_file_atomically(png, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
 }
 
 }  // namespace crossgait::util
