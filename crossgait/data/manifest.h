@@ -26,7 +26,7 @@
 #include <vector>
 
 #include "crossgait/data/recording.h"
-#include "crossgait/gait/dynamic_window.h"
+#include "crossgait/gait/gait_parameters.h"
 
 namespace crossgait::data {
 

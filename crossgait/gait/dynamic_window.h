@@ -6,13 +6,9 @@
 #include <optional>
 
 #include "crossgait/config/config.h"
+#include "crossgait/gait/gait_parameters.h"
 
 namespace crossgait::gait {
-
-struct GaitParameters {
-  double step_height = 0;  // m
-  double hip_splay = 0;    // m
-};
 
 class DynamicWindow {
  public:

@@ -13,7 +13,7 @@
 #include <vector>
 
 #include "crossgait/config/config.h"
-#include "crossgait/gait/dynamic_window.h"
+#include "crossgait/gait/gait_parameters.h"
 
 namespace crossgait::gait {
 

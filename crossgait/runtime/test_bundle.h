@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "crossgait/gait/dynamic_window.h"
+#include "crossgait/gait/gait_parameters.h"
 
 namespace crossgait::testing {
 

@@ -12,7 +12,7 @@
 #include <vector>
 
 #include "crossgait/data/recording.h"
-#include "crossgait/gait/dynamic_window.h"
+#include "crossgait/gait/gait_parameters.h"
 
 namespace crossgait::sim {
 

@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "crossgait/gait/dynamic_window.h"
+#include "crossgait/gait/gait_parameters.h"
 #include "crossgait/sim/gait_source.h"
 #include "crossgait/sim/sim_config.h"
 #include "crossgait/sim/terrain.h"

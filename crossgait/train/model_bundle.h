@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "crossgait/config/config.h"
-#include "crossgait/gait/dynamic_window.h"
+#include "crossgait/gait/gait_parameters.h"
 #include "crossgait/models/causal_cnn.h"
 #include "crossgait/models/fusion.h"
 #include "crossgait/models/regressor.h"

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "crossgait/config/config.h"
-#include "crossgait/gait/dynamic_window.h"
+#include "crossgait/gait/gait_parameters.h"
 
 namespace crossgait::testing {
 
