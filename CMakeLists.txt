@@ -98,7 +98,7 @@ add_library(crossgait
   crossgait/util/atomic_file.cpp
   crossgait/util/system_info.cpp
   crossgait/train/training_data.cpp
-  crossgait/train/model_bundle.cpp
+  crossgait/bundle/model_bundle.cpp
   crossgait/train/mae_figure.cpp
   crossgait/train/trainer.cpp
   crossgait/train/metrics_log.cpp
@@ -231,6 +231,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/train/training_plot_test.cpp
     crossgait/train/test_fixture.cpp
     crossgait/train/trainer_test.cpp
+    crossgait/bundle/model_bundle_test.cpp
     crossgait/eval/metrics_test.cpp
     crossgait/eval/confusion_plot_test.cpp
     crossgait/eval/svc_test.cpp

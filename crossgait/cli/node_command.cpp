@@ -5,9 +5,9 @@
 #include <csignal>
 #include <memory>
 
+#include "crossgait/bundle/model_bundle.h"
 #include "crossgait/cli/common.h"
 #include "crossgait/ros/node.h"
-#include "crossgait/train/model_bundle.h"
 
 namespace crossgait::cli {
 namespace {
@@ -35,7 +35,7 @@ void add_node_command(CLI::App& app) {
   node->allow_extras();  // ROS remappings (/imu:=/robot/imu, __ns:=robot) go to ros::init
   node->footer("Stop with Ctrl-C. Needs a ROS master (roscore; ROS_MASTER_URI).");
   node->callback([a, node] {
-    auto bundle = train::load_model_bundle(a->model);
+    auto bundle = bundle::load_model_bundle(a->model);
     if (!a->config.empty()) {
       const auto merged = rosnode::with_runtime_overrides(bundle.config, a->config);
       bundle.config.runtime = merged.runtime;

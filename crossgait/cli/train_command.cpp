@@ -7,7 +7,7 @@
 #include <iostream>
 
 #include "crossgait/cli/common.h"
-#include "crossgait/train/model_bundle.h"
+#include "crossgait/bundle/model_bundle.h"
 #include "crossgait/train/trainer.h"
 
 namespace crossgait::cli {
@@ -110,8 +110,8 @@ void add_train_commands(CLI::App& app) {
   exporter->add_option("model", model, "Model bundle folder (RUN/model)")->required();
   exporter->add_option("--out", file, "Output .pth (torch.load reads it)")->required();
   exporter->callback([] {
-    const auto bundle = train::load_model_bundle(model);
-    train::export_model_bundle(bundle, file);
+    const auto bundle = bundle::load_model_bundle(model);
+    bundle::export_model_bundle(bundle, file);
     std::cout << "wrote " << file << " and " << file << ".yaml\n";
   });
 }

@@ -9,7 +9,7 @@
 #include <limits>
 
 #include "crossgait/runtime/vision_inference.h"
-#include "crossgait/train/model_bundle.h"
+#include "crossgait/bundle/model_bundle.h"
 #include "crossgait/train/trainer.h"
 #include "crossgait/train/training_data.h"
 
@@ -43,7 +43,7 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 }
 
 // The dataset must be the one the model reads: same classes in the same order, same channels.
-void check_dataset(const train::ModelBundle& bundle, const fs::path& model, const train::TrainingData& data) {
+void check_dataset(const bundle::ModelBundle& bundle, const fs::path& model, const train::TrainingData& data) {
   const auto& info = data.info();
   if (info.classes != bundle.classes) {
     throw EvalError(data.file().string() + ": its classes are [" + join(info.classes) + "] but the model " +
@@ -63,7 +63,7 @@ void check_dataset(const train::ModelBundle& bundle, const fs::path& model, cons
   }
 }
 
-bool same_normalisation(const train::ModelBundle& bundle, const train::TrainingData& data) {
+bool same_normalisation(const bundle::ModelBundle& bundle, const train::TrainingData& data) {
   if (bundle.mean.size() != data.mean().size() || bundle.std.size() != data.std().size()) return false;
   for (size_t i = 0; i < bundle.mean.size(); ++i) {
     const double tolerance = 1e-4 * std::max(1.0, std::abs(static_cast<double>(bundle.std[i])));
@@ -116,8 +116,8 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
   };
   auto load = [](const fs::path& dir) {
     try {
-      return train::load_model_bundle(dir);
-    } catch (const train::TrainingError& e) {
+      return bundle::load_model_bundle(dir);
+    } catch (const bundle::BundleError& e) {
       throw EvalError(e.what());
     }
   };

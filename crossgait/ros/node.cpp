@@ -291,7 +291,7 @@ struct RosNode::Impl {
   }
 };
 
-RosNode::RosNode(train::ModelBundle bundle, NodeOptions options) : impl_(std::make_unique<Impl>()) {
+RosNode::RosNode(bundle::ModelBundle bundle, NodeOptions options) : impl_(std::make_unique<Impl>()) {
   Impl& d = *impl_;
   if (!ros::isInitialized()) throw std::logic_error("RosNode: call init_ros first");
   d.config = bundle.config;

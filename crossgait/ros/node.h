@@ -27,8 +27,8 @@
 #include <string>
 #include <vector>
 
+#include "crossgait/bundle/model_bundle.h"
 #include "crossgait/config/config.h"
-#include "crossgait/train/model_bundle.h"
 
 namespace crossgait::rosnode {
 
@@ -69,7 +69,7 @@ class RosNode {
  public:
   // Subscribes and advertises per bundle.config.ros, and builds the engine per
   // bundle.config.runtime. init_ros first; RosNodeError naming ROS_MASTER_URI if no master answers.
-  RosNode(train::ModelBundle bundle, NodeOptions options = {});
+  RosNode(bundle::ModelBundle bundle, NodeOptions options = {});
   ~RosNode();
   RosNode(const RosNode&) = delete;
   RosNode& operator=(const RosNode&) = delete;

@@ -454,7 +454,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   EXPECT_GT(span, kSeconds - 1.5);
 
   // (b) Finite, inside the dynamic window's bounds and rate limits; the topic carries the log's values.
-  const auto bundle_config = with_runtime_overrides(train::load_model_bundle(model).config, dir / "node.yaml");
+  const auto bundle_config = with_runtime_overrides(bundle::load_model_bundle(model).config, dir / "node.yaml");
   const auto& w = bundle_config.window;
   for (size_t i = 0; i < gaits.size(); ++i) {
     const auto& g = gaits[i].second;
@@ -490,7 +490,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
       first_received(rows, joint_stamps, [](const TickRow& r) { return std::pair{r.joint_messages, r.joints_last}; });
   ASSERT_TRUE(imu_first && joints_first) << "the node lost IMU or joint messages mid-stream";
 
-  auto offline_bundle = train::load_model_bundle(model);
+  auto offline_bundle = bundle::load_model_bundle(model);
   offline_bundle.config.runtime = bundle_config.runtime;
   const int threads = torch::get_num_threads();
   torch::set_num_threads(bundle_config.runtime.threads);  // the node's: the same reduction order

@@ -25,7 +25,7 @@ void use_threads_on_this_thread(int threads) {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // The joint order of the model: its channel names are acc/gyro then "effort/<joint>".
-std::vector<std::string> joint_names_of(const train::ModelBundle& bundle) {
+std::vector<std::string> joint_names_of(const bundle::ModelBundle& bundle) {
   std::vector<std::string> joints;
   for (size_t c = 6; c < bundle.channel_names.size(); ++c) {
     const auto& name = bundle.channel_names[c];
@@ -62,7 +62,7 @@ uint64_t Engine::frame_seed(double stamp) {
   return static_cast<uint64_t>(std::llround(stamp * 1e9));
 }
 
-Engine::Engine(train::ModelBundle bundle, EngineOptions options)
+Engine::Engine(bundle::ModelBundle bundle, EngineOptions options)
     : bundle_(std::move(bundle)),
       runtime_(bundle_.config.runtime),
       proprioception_(joint_names_of(bundle_), bundle_.config.ts.sample_rate_hz, bundle_.config.ts.window,

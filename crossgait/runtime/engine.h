@@ -37,13 +37,13 @@
 #include <mutex>
 #include <thread>
 
+#include "crossgait/bundle/model_bundle.h"
 #include "crossgait/data/recording.h"
 #include "crossgait/gait/dynamic_window.h"
 #include "crossgait/models/cross_attention_fusion.h"
 #include "crossgait/runtime/proprioception_buffer.h"
 #include "crossgait/runtime/tick_network.h"
 #include "crossgait/runtime/vision_inference.h"
-#include "crossgait/train/model_bundle.h"
 
 namespace crossgait::runtime {
 
@@ -80,7 +80,7 @@ struct EngineOptions {
 
 class Engine {
  public:
-  explicit Engine(train::ModelBundle bundle, EngineOptions options = {});
+  explicit Engine(bundle::ModelBundle bundle, EngineOptions options = {});
   ~Engine();
   Engine(const Engine&) = delete;
   Engine& operator=(const Engine&) = delete;
@@ -99,7 +99,7 @@ class Engine {
   void wait_for_vision();
 
   EngineStats stats() const;
-  const train::ModelBundle& bundle() const { return bundle_; }
+  const bundle::ModelBundle& bundle() const { return bundle_; }
 
   // The masking seed of a frame (mask_at_inference: paper): a function of its stamp, so the
   // same frame gives the same tokens online and offline.
@@ -115,7 +115,7 @@ class Engine {
   std::shared_ptr<const VisionResult> encode(const cv::Mat& rgb, double stamp);
   gait::GaitParameters fallback(double dt) const;
 
-  train::ModelBundle bundle_;
+  bundle::ModelBundle bundle_;
   RuntimeConfig runtime_;
   models::CrossAttentionFusionImpl* cross_ = nullptr;  // the fusion when it is cross-attention
   std::unique_ptr<VisionEncoder> vision_encoder_;     // the encoder in runtime.vision_precision

@@ -104,8 +104,8 @@ Health health_at(const Drive& d, double t) {
 }
 
 TEST(Engine, OutputEqualsTheOfflineModelOnTheSameInputs) {
-  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
-  auto offline = train::load_model_bundle(make_bundle());
+  Engine engine(bundle::load_model_bundle(make_bundle()), {.vision_thread = false});
+  auto offline = bundle::load_model_bundle(make_bundle());
   data::SyncOptions sync;
   sync.joint_order = joint_names();
   data::ProprioceptionTrack track(sync);
@@ -140,7 +140,7 @@ TEST(Engine, OutputEqualsTheOfflineModelOnTheSameInputs) {
 }
 
 TEST(Engine, StartsAtTheSafeGaitThenFollowsTheModel) {
-  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  Engine engine(bundle::load_model_bundle(make_bundle()), {.vision_thread = false});
   Drive d;
   const auto& config = engine.bundle().config;
   run(engine, d, 0.0, 6.0, config.window);
@@ -153,7 +153,7 @@ TEST(Engine, StartsAtTheSafeGaitThenFollowsTheModel) {
 }
 
 TEST(Engine, CameraLossFallsBackToTheSafeGaitAndRecovers) {
-  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  Engine engine(bundle::load_model_bundle(make_bundle()), {.vision_thread = false});
   const auto& config = engine.bundle().config;
   Drive d;
   d.drop = [](const char* topic, double t) { return std::string(topic) == "camera" && t > 6.0 && t < 9.0; };
@@ -168,7 +168,7 @@ TEST(Engine, CameraLossFallsBackToTheSafeGaitAndRecovers) {
 }
 
 TEST(Engine, AFrozenCameraCountsAsLost) {
-  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  Engine engine(bundle::load_model_bundle(make_bundle()), {.vision_thread = false});
   Drive d;
   d.frame_of = [](double t) { return t > 6.0 ? 120 : static_cast<int>(std::lround(t * 20)); };
   run(engine, d, 0.0, 8.0, engine.bundle().config.window);
@@ -177,7 +177,7 @@ TEST(Engine, AFrozenCameraCountsAsLost) {
 }
 
 TEST(Engine, StaleOrNonFiniteProprioceptionFallsBackAndRecovers) {
-  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  Engine engine(bundle::load_model_bundle(make_bundle()), {.vision_thread = false});
   Drive d;
   d.drop = [](const char* topic, double t) { return std::string(topic) == "joints" && t > 5.0 && t < 5.5; };
   d.alter_imu = [](data::ImuSample& s) {
@@ -192,7 +192,7 @@ TEST(Engine, StaleOrNonFiniteProprioceptionFallsBackAndRecovers) {
 }
 
 TEST(Engine, StampsGoingBackwardsAreDroppedAndAClockResetRestartsTheHistory) {
-  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  Engine engine(bundle::load_model_bundle(make_bundle()), {.vision_thread = false});
   Drive d;
   run(engine, d, 0.0, 5.0, engine.bundle().config.window);
   engine.on_imu(imu_at(4.5));  // late, out of order
@@ -206,7 +206,7 @@ TEST(Engine, StampsGoingBackwardsAreDroppedAndAClockResetRestartsTheHistory) {
 }
 
 TEST(Engine, TheVisionThreadEncodesFramesOffTheTick) {
-  Engine engine(train::load_model_bundle(make_bundle()));
+  Engine engine(bundle::load_model_bundle(make_bundle()));
   for (int k = 0; k < 10; ++k) engine.on_camera({k * 0.05, picture(k)});
   engine.wait_for_vision();
   const auto stats = engine.stats();
@@ -234,7 +234,7 @@ void feed_until(Engine& engine, double t, int tick_index) {
 
 TEST(EngineAllocation, TheTickAllocatesNoTensorStorageAfterWarmUp) {
   if (!testing::malloc_counter_active()) GTEST_SKIP() << "malloc is not interposed (sanitizer build)";
-  Engine engine(train::load_model_bundle(make_bundle()), {.vision_thread = false});
+  Engine engine(bundle::load_model_bundle(make_bundle()), {.vision_thread = false});
   ASSERT_TRUE(caching_cpu_allocator_installed());
   Drive d;
   run(engine, d, 0.0, 5.0, engine.bundle().config.window);  // history and warm-up
@@ -278,8 +278,8 @@ TEST(EngineAllocation, TheTickAllocatesNoTensorStorageAfterWarmUp) {
 
 TEST(EngineVisionPrecision, Bf16KeepsTheOutputFiniteBoundedAndNearFp32) {
   if (const auto why = vision_precision_unavailable(VisionPrecision::kBf16); !why.empty()) GTEST_SKIP() << why;
-  auto fp32_bundle = train::load_model_bundle(make_bundle());
-  auto bf16_bundle = train::load_model_bundle(make_bundle());
+  auto fp32_bundle = bundle::load_model_bundle(make_bundle());
+  auto bf16_bundle = bundle::load_model_bundle(make_bundle());
   bf16_bundle.config.runtime.vision_precision = "bf16";
   Engine fp32(std::move(fp32_bundle), {.vision_thread = false});
   Engine bf16(std::move(bf16_bundle), {.vision_thread = false});
@@ -301,7 +301,7 @@ TEST(EngineVisionPrecision, Bf16KeepsTheOutputFiniteBoundedAndNearFp32) {
 
 TEST(EngineVisionPrecision, AnUnusablePrecisionIsAnErrorAtConstruction) {
   for (const char* name : {"bf16", "int8"}) {
-    auto bundle = train::load_model_bundle(make_bundle());
+    auto bundle = bundle::load_model_bundle(make_bundle());
     bundle.config.runtime.vision_precision = name;
     const auto why = vision_precision_unavailable(parse_vision_precision(name));
     if (why.empty()) {
@@ -319,11 +319,11 @@ TEST(EngineVisionPrecision, AnUnusablePrecisionIsAnErrorAtConstruction) {
 }
 
 TEST(EngineThreads, TheEngineSetsLibTorchsThreadCount) {
-  auto bundle = train::load_model_bundle(make_bundle());
+  auto bundle = bundle::load_model_bundle(make_bundle());
   bundle.config.runtime.threads = 1;
   { Engine engine(std::move(bundle), {.vision_thread = false}); }
   EXPECT_EQ(at::get_num_threads(), 1);
-  auto two = train::load_model_bundle(make_bundle());
+  auto two = bundle::load_model_bundle(make_bundle());
   two.config.runtime.threads = 2;
   { Engine engine(std::move(two), {.vision_thread = false}); }
   EXPECT_EQ(at::get_num_threads(), 2);

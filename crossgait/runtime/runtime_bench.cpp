@@ -159,7 +159,7 @@ RuntimeFigures measure_engine(const Config& base, int threads, const std::string
   c.runtime.threads = threads;
   c.runtime.camera_timeout_s = 1e6;  // the cached frame stays valid however long the run takes
   torch::manual_seed(0);
-  auto bundle = train::ModelBundle::with_fresh_modules(c);
+  auto bundle = bundle::ModelBundle::with_fresh_modules(c);
   bundle.classes = {"a", "b"};
   bundle.channel_names = data::channel_names(joint_names());
   bundle.mean.assign(static_cast<size_t>(c.ts.input_channels), 0.0f);

@@ -17,7 +17,7 @@ enum class Health;
 
 class EngineGaitSource : public sim::GaitSource {
  public:
-  // Loads the model bundle (train::load_model_bundle); TrainingError naming the folder if bad.
+  // Loads the model bundle (bundle::load_model_bundle); BundleError naming the folder if bad.
   explicit EngineGaitSource(const std::filesystem::path& model_dir);
   ~EngineGaitSource() override;
 

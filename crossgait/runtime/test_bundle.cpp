@@ -1,8 +1,8 @@
 #include "crossgait/runtime/test_bundle.h"
 
+#include "crossgait/bundle/model_bundle.h"
 #include "crossgait/data/synchroniser.h"
 #include "crossgait/sim/robot.h"
-#include "crossgait/train/model_bundle.h"
 
 namespace crossgait::testing {
 
@@ -16,13 +16,13 @@ fusion: {num_heads: 2, head_dim: 8, ffn_dim: 32, num_self_attention: 1, mlp_hidd
          projection_hidden: 16, projection_dim: 8}
 regressor: {hidden: [16]}
 )";
-  auto bundle = train::ModelBundle::with_fresh_modules(parse_config(config_text, "untrained simulator bundle"));
+  auto bundle = bundle::ModelBundle::with_fresh_modules(parse_config(config_text, "untrained simulator bundle"));
   for (const auto& [terrain, gait] : labels) bundle.classes.push_back(terrain);
   bundle.channel_names = data::channel_names(sim::joint_names());
   bundle.mean.assign(bundle.channel_names.size(), 0.0f);
   bundle.std.assign(bundle.channel_names.size(), 10.0f);
   bundle.labels = labels;
-  train::save_model_bundle(bundle, dir / "model");
+  bundle::save_model_bundle(bundle, dir / "model");
   return dir / "model";
 }
 
@@ -39,7 +39,7 @@ runtime: {camera_timeout_s: 0.5, proprioception_timeout_s: 0.2, safe_step_height
 
 std::filesystem::path save_tiny_engine_bundle(const std::filesystem::path& dir,
                                               const std::vector<std::string>& joint_names) {
-  auto b = train::ModelBundle::with_fresh_modules(parse_config(kTinyEngineConfig, "tiny engine bundle"));
+  auto b = bundle::ModelBundle::with_fresh_modules(parse_config(kTinyEngineConfig, "tiny engine bundle"));
   b.classes = {"a", "b"};
   b.channel_names = data::channel_names(joint_names);
   b.mean.assign(b.channel_names.size(), 0.0f);
@@ -52,7 +52,7 @@ std::filesystem::path save_tiny_engine_bundle(const std::filesystem::path& dir,
     if (p.key().find("weight") != std::string::npos) p.value().mul_(0.05);
   }
   params[params.size() - 1].value().copy_(torch::tensor({0.22f, 0.18f}));
-  train::save_model_bundle(b, dir / "model");
+  bundle::save_model_bundle(b, dir / "model");
   return dir / "model";
 }
 

@@ -20,9 +20,9 @@
 #include <memory>
 #include <vector>
 
+#include "crossgait/bundle/model_bundle.h"
 #include "crossgait/models/cross_attention_fusion.h"
 #include "crossgait/runtime/vision_inference.h"
-#include "crossgait/train/model_bundle.h"
 
 namespace crossgait::runtime {
 

@@ -399,9 +399,9 @@ class Trainer {
       result.stages.push_back(run_stage(s));
     }
     if (all_complete()) {
-      auto bundle = assemble_bundle();
+      auto model = assemble_bundle();
       const auto dir = model_dir(options_.out, options_.variant);
-      save_model_bundle(bundle, dir);
+      bundle::save_model_bundle(model, dir);
       message("model bundle: " + dir.string());
       result.model = dir;
     }
@@ -491,8 +491,8 @@ class Trainer {
     for (auto& p : model.parameters()) p.set_requires_grad(false);
   }
 
-  ModelBundle assemble_bundle() const {
-    ModelBundle b = ModelBundle::with_fresh_modules(config_);
+  bundle::ModelBundle assemble_bundle() const {
+    bundle::ModelBundle b = bundle::ModelBundle::with_fresh_modules(config_);
     load_frozen(Stage::kMae, *b.vision);
     load_frozen(Stage::kTimeSeries, *b.ts);
     FusionStageModelImpl fusion_model(b.fusion, config_);
@@ -918,7 +918,7 @@ class Trainer {
 
 TrainResult train(const TrainOptions& options) { return Trainer(options).run(); }
 
-torch::Tensor fused_embeddings(ModelBundle& bundle, const TrainingData& data,
+torch::Tensor fused_embeddings(bundle::ModelBundle& bundle, const TrainingData& data,
                                const std::vector<SampleRef>& refs, uint64_t seed,
                                const std::function<void(int64_t, int64_t)>& on_progress,
                                const ImageEncoder& encode_images) {

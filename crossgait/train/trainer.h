@@ -23,7 +23,7 @@
 #include <vector>
 
 #include "crossgait/config/config.h"
-#include "crossgait/train/model_bundle.h"
+#include "crossgait/bundle/model_bundle.h"
 #include "crossgait/train/training_data.h"
 
 namespace crossgait::train {
@@ -95,7 +95,7 @@ using ImageEncoder =
 // config.vision.mask_at_inference, seeded), [N, fusion output dim]; used by evaluation and by
 // the regressor stage. encode_images replaces the bundle's vision encoder (the evaluation of a
 // runtime precision); empty: the encoder itself.
-torch::Tensor fused_embeddings(ModelBundle& bundle, const TrainingData& data,
+torch::Tensor fused_embeddings(bundle::ModelBundle& bundle, const TrainingData& data,
                                const std::vector<SampleRef>& refs, uint64_t seed,
                                const std::function<void(int64_t, int64_t)>& on_progress = nullptr,
                                const ImageEncoder& encode_images = nullptr);

@@ -1,5 +1,5 @@
 // Training on a small generated dataset: every stage learns, the run resumes bit-exactly after
-// kill -9, the bundle loads and exports, and bad runs fail clearly without touching files.
+// kill -9, the bundle it writes loads, and bad runs fail clearly without touching files.
 #include "crossgait/train/trainer.h"
 
 #include <gtest/gtest.h>
@@ -87,7 +87,7 @@ TEST_F(TrainedRun, EveryStageLowersItsLoss) {
 }
 
 TEST_F(TrainedRun, FusedEmbeddingsSeparateTheTerrainsAndTheRegressorFitsTheLabels) {
-  auto bundle = load_model_bundle(*dir_ / "run" / "model");
+  auto bundle = bundle::load_model_bundle(*dir_ / "run" / "model");
   EXPECT_EQ(bundle.classes, kTinyTerrains);
   EXPECT_NEAR(bundle.labels.at("rough").step_height, 0.21, 1e-12);
   TrainingData data(*dir_ / "data.h5", bundle.config);
@@ -137,25 +137,9 @@ TEST_F(TrainedRun, ResumesAfterKillMinusNineToTheSameWeights) {
   EXPECT_NE(resumed.output.find("resuming after epoch 1 of 2"), std::string::npos) << resumed.output;
   const auto rows_after = read_metrics(run / "mae" / "metrics.csv");
   EXPECT_EQ(rows_after.size(), 2u * (9 + 1));  // the interrupted epoch's rows were replaced
-  const auto a = load_model_bundle(run / "model").state_dict();
-  const auto b = load_model_bundle(*dir_ / "run" / "model").state_dict();
+  const auto a = bundle::load_model_bundle(run / "model").state_dict();
+  const auto b = bundle::load_model_bundle(*dir_ / "run" / "model").state_dict();
   EXPECT_TRUE(same_weights(a, b));
-}
-
-TEST_F(TrainedRun, ExportWritesWeightsPyTorchReads) {
-  auto bundle = load_model_bundle(*dir_ / "run" / "model");
-  const auto file = *dir_ / "exported.pth";
-  export_model_bundle(bundle, file);
-  const auto expected = bundle.regressor->named_parameters()["layers.0.weight"];
-  auto script = *dir_ / "check_export.py";
-  std::ofstream(script) << "import sys, torch\n"
-                           "d = torch.load(sys.argv[1], map_location='cpu')['model']\n"
-                           "assert 'vision.patch_embed.proj.weight' in d and 'fusion.cross.norm1.weight' in d, list(d)[:8]\n"
-                           "assert d['normalisation.mean'].shape == (18,)\n"
-                           "print(repr(float(d['regressor.layers.0.weight'][3, 5])))\n";
-  const auto out = testing::run_python(script, {file.string()});
-  EXPECT_NEAR(std::stod(out), expected[3][5].item<double>(), 1e-7) << out;
-  EXPECT_TRUE(fs::exists(file.string() + ".yaml"));
 }
 
 TEST_F(TrainedRun, AnArchitectureChangeOrACorruptCheckpointIsAClearErrorAndTouchesNothing) {
@@ -210,7 +194,7 @@ TEST_F(TrainedRun, EveryVariantTrainsIntoItsOwnFolderAndSharesTheEncoders) {
     EXPECT_EQ(result.stages[2].epochs_run, 6) << name;
     ASSERT_TRUE(result.model.has_value()) << name;
     EXPECT_EQ(*result.model, *dir_ / "run" / "variants" / name / "model");
-    auto bundle = load_model_bundle(*result.model);
+    auto bundle = bundle::load_model_bundle(*result.model);
     EXPECT_EQ(bundle.config.fusion.variant, fusion);
     TrainingData data(*dir_ / "data.h5", bundle.config);
     const auto z = fused_embeddings(bundle, data, data.split(data::Split::kTest), 5);
@@ -219,7 +203,7 @@ TEST_F(TrainedRun, EveryVariantTrainsIntoItsOwnFolderAndSharesTheEncoders) {
     EXPECT_TRUE(torch::isfinite(z).all().item<bool>()) << name;
   }
   // The CROSS-GAiT bundle is untouched by its variants.
-  EXPECT_EQ(load_model_bundle(*dir_ / "run" / "model").config.fusion.variant, "cross_attention");
+  EXPECT_EQ(bundle::load_model_bundle(*dir_ / "run" / "model").config.fusion.variant, "cross_attention");
 }
 
 TEST(Train, ADatasetOfAnotherFormatVersionIsRefused) {
@@ -266,7 +250,7 @@ TEST(Train, TheMaeStartsFromInitMaeCheckpointWhenSet) {
   const auto result = train(options);
   ASSERT_TRUE(result.model.has_value());
   EXPECT_NE(messages.find("initialised " + std::to_string(encoder_only.size()) + " tensors"), std::string::npos) << messages;
-  auto bundle = load_model_bundle(*result.model);
+  auto bundle = bundle::load_model_bundle(*result.model);
   const auto loaded = models::module_state_dict(*bundle.vision);
   for (const auto& [name, tensor] : encoder_only) {
     const auto it = std::find_if(loaded.begin(), loaded.end(), [&](const auto& p) { return p.first == name; });

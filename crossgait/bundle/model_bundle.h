@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -27,7 +28,13 @@
 #include "crossgait/models/state_dict_io.h"
 #include "crossgait/models/vit_mae.h"
 
-namespace crossgait::train {
+namespace crossgait::bundle {
+
+// A bundle that cannot be read or written; the message names the file and what to do.
+class BundleError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
 
 constexpr int kModelBundleFormatVersion = 1;
 
@@ -50,13 +57,14 @@ struct ModelBundle {
   void to(const torch::Device& device);
 };
 
+// BundleError naming the file it cannot write.
 void save_model_bundle(const ModelBundle& bundle, const std::filesystem::path& dir);
-// TrainingError (training_data.h) naming the folder for a missing file, another format version,
-// or weights that do not fit the config.
+// BundleError naming the folder for a missing file, another format version or a bad
+// bundle.yaml; models::CheckpointError for weights that do not fit the config.
 ModelBundle load_model_bundle(const std::filesystem::path& dir);
 
 // Writes the bundle's weights and normalisation (as tensors normalisation.mean/std) into one
 // PyTorch-readable file, plus `<file>.yaml` with the config and labels.
 void export_model_bundle(const ModelBundle& bundle, const std::filesystem::path& file);
 
-}  // namespace crossgait::train
+}  // namespace crossgait::bundle

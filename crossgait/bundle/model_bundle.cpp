@@ -1,4 +1,4 @@
-#include "crossgait/train/model_bundle.h"
+#include "crossgait/bundle/model_bundle.h"
 
 #include <yaml-cpp/yaml.h>
 #include <unistd.h>
@@ -6,11 +6,10 @@
 #include <fstream>
 #include <sstream>
 
-#include "crossgait/train/training_data.h"
 #include "crossgait/util/atomic_file.h"
 #include "crossgait/version.h"
 
-namespace crossgait::train {
+namespace crossgait::bundle {
 
 namespace fs = std::filesystem;
 
@@ -76,11 +75,11 @@ void write_text(const fs::path& file, const std::string& text) {
   std::ofstream out(file);
   out << text;
   out.close();
-  if (!out) throw TrainingError(file.string() + ": cannot write");
+  if (!out) throw BundleError(file.string() + ": cannot write");
 }
 
 [[noreturn]] void bad_bundle(const fs::path& dir, const std::string& what) {
-  throw TrainingError(dir.string() + ": " + what);
+  throw BundleError(dir.string() + ": " + what);
 }
 
 }  // namespace
@@ -169,8 +168,8 @@ void export_model_bundle(const ModelBundle& bundle, const fs::path& file) {
   try {
     util::write_file_atomically(meta, bundle_yaml(bundle) + "config:\n" + indented);
   } catch (const util::FileWriteError& e) {
-    throw TrainingError(e.what());
+    throw BundleError(e.what());
   }
 }
 
-}  // namespace crossgait::train
+}  // namespace crossgait::bundle
