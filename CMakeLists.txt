@@ -106,12 +106,6 @@ add_library(crossgait
   crossgait/util/line_plot.cpp
   crossgait/runtime/proprioception_buffer.cpp
   crossgait/runtime/engine.cpp
-  crossgait/runtime/sim_client.cpp
-  crossgait/eval/svc.cpp
-  crossgait/eval/metrics.cpp
-  crossgait/eval/confusion_plot.cpp
-  crossgait/eval/embedding_report.cpp
-  crossgait/eval/embedding_eval.cpp
   crossgait/runtime/vision_inference.cpp
   crossgait/runtime/vision_kernels.cpp
   crossgait/runtime/dnnl_support.cpp
@@ -125,10 +119,9 @@ target_include_directories(crossgait PUBLIC
   "$<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/generated>")
 target_link_libraries(crossgait PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} yaml-cpp spdlog::spdlog
   ${HDF5_LIBRARIES} PkgConfig::ZSTD PkgConfig::LZ4 ${ROS1_LIBRARIES} ${CMAKE_DL_LIBS})
-target_link_libraries(crossgait PRIVATE ${LIBSVM_LIBRARY} DNNL::dnnl ${OpenMP_CXX_LIBRARIES})
+target_link_libraries(crossgait PRIVATE DNNL::dnnl ${OpenMP_CXX_LIBRARIES})
 target_include_directories(crossgait SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS}
   ${ROS1_INCLUDE_DIRS})
-target_include_directories(crossgait SYSTEM PRIVATE ${LIBSVM_INCLUDE_DIR})
 target_compile_options(crossgait PRIVATE ${CROSSGAIT_WARNINGS})
 # The int8 quantisation splits its loops over the calling thread's OpenMP team.
 set_source_files_properties(crossgait/runtime/vision_kernels.cpp PROPERTIES COMPILE_OPTIONS "${OpenMP_CXX_FLAGS}")
@@ -145,8 +138,6 @@ set_source_files_properties(
   crossgait/runtime/dnnl_support.cpp
   crossgait/train/training_plot.cpp crossgait/util/line_plot.cpp
   crossgait/runtime/proprioception_buffer.cpp crossgait/runtime/caching_allocator.cpp
-  crossgait/eval/svc.cpp crossgait/eval/metrics.cpp crossgait/eval/confusion_plot.cpp
-  crossgait/eval/embedding_report.cpp
   PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 # The MuJoCo simulator (crossgait/sim): its own library, so MuJoCo's and EGL's headers and
@@ -161,13 +152,32 @@ add_library(crossgait_sim STATIC
   crossgait/sim/gait_source.cpp
   crossgait/sim/scenario.cpp
   crossgait/sim/collect.cpp
-  # Table II's closed loop needs the simulator, so its evaluation lives in the simulator's library.
-  crossgait/eval/baselines.cpp
-  crossgait/eval/scenario_eval.cpp
 )
 add_library(crossgait::sim ALIAS crossgait_sim)
 target_link_libraries(crossgait_sim PUBLIC crossgait::crossgait PRIVATE mujoco::mujoco OpenGL::EGL OpenGL::OpenGL)
 target_compile_options(crossgait_sim PRIVATE ${CROSSGAIT_WARNINGS})
+
+# The evaluation (crossgait/eval): Table I on the trained models, Table II in the simulator with
+# the runtime engine as a gait source; libsvm links only here.
+add_library(crossgait_eval STATIC
+  crossgait/eval/svc.cpp
+  crossgait/eval/metrics.cpp
+  crossgait/eval/confusion_plot.cpp
+  crossgait/eval/embedding_report.cpp
+  crossgait/eval/embedding_eval.cpp
+  crossgait/eval/engine_gait_source.cpp
+  crossgait/eval/baselines.cpp
+  crossgait/eval/scenario_eval.cpp
+)
+add_library(crossgait::eval ALIAS crossgait_eval)
+target_link_libraries(crossgait_eval PUBLIC crossgait::sim PRIVATE ${LIBSVM_LIBRARY})
+target_include_directories(crossgait_eval SYSTEM PRIVATE ${LIBSVM_INCLUDE_DIR})
+target_compile_options(crossgait_eval PRIVATE ${CROSSGAIT_WARNINGS})
+target_precompile_headers(crossgait_eval REUSE_FROM crossgait)
+set_source_files_properties(
+  crossgait/eval/svc.cpp crossgait/eval/metrics.cpp crossgait/eval/confusion_plot.cpp
+  crossgait/eval/embedding_report.cpp crossgait/eval/baselines.cpp crossgait/eval/scenario_eval.cpp
+  PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 # The ROS 1 node (crossgait/ros): its own library, so roscpp and what it needs link only into
 # the tool and the tests. Found by name, like the bag libraries above.
@@ -196,7 +206,7 @@ add_executable(crossgait_cli
   crossgait/cli/bench_command.cpp
 )
 set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
-target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim crossgait::ros CLI11::CLI11)
+target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim crossgait::eval crossgait::ros CLI11::CLI11)
 target_compile_options(crossgait_cli PRIVATE ${CROSSGAIT_WARNINGS})
 target_precompile_headers(crossgait_cli REUSE_FROM crossgait)
 set_source_files_properties(crossgait/cli/sim_command.cpp crossgait/cli/eval_scenarios_command.cpp
@@ -237,7 +247,6 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/eval/svc_test.cpp
     crossgait/eval/embedding_eval_test.cpp
     crossgait/runtime/engine_test.cpp
-    crossgait/runtime/sim_client_test.cpp
     crossgait/runtime/test_bundle.cpp
     crossgait/runtime/vision_inference_test.cpp
     crossgait/runtime/tick_network_test.cpp
@@ -245,12 +254,13 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/runtime/malloc_counter.cpp
     crossgait/sim/sim_test.cpp
     crossgait/eval/scenario_eval_test.cpp
+    crossgait/eval/engine_gait_source_test.cpp
     crossgait/ros/node_test.cpp
   )
   set_source_files_properties(crossgait/sim/sim_test.cpp crossgait/train/test_fixture.cpp
     crossgait/eval/confusion_plot_test.cpp crossgait/runtime/malloc_counter.cpp
     PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
-  target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim crossgait::ros GTest::gtest GTest::gtest_main)
+  target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim crossgait::eval crossgait::ros GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})
   target_compile_definitions(crossgait_tests PRIVATE
     CROSSGAIT_SOURCE_DIR="${CMAKE_SOURCE_DIR}"

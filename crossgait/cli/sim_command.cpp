@@ -9,8 +9,8 @@
 #include <set>
 #include <sstream>
 
-#include "crossgait/runtime/sim_client.h"
 #include "crossgait/cli/common.h"
+#include "crossgait/eval/engine_gait_source.h"
 #include "crossgait/sim/collect.h"
 #include "crossgait/sim/scenario.h"
 #include "crossgait/sim/simulator.h"
@@ -250,7 +250,7 @@ void add_sim_commands(CLI::App& app) {
     const auto& scenario = sim::scenario(ra->scenario);
     std::unique_ptr<sim::GaitSource> source;
     if (!ra->model.empty()) {
-      source = std::make_unique<runtime::EngineGaitSource>(ra->model);
+      source = std::make_unique<eval::EngineGaitSource>(ra->model);
     } else if (ra->oracle) {
       source = std::make_unique<sim::TerrainOracleGait>(sim::default_oracle_table(), gait::GaitParameters{0.12, 0.09});
     } else if (!ra->gait.empty()) {

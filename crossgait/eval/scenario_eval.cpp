@@ -15,8 +15,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "crossgait/eval/engine_gait_source.h"
 #include "crossgait/eval/metrics.h"
-#include "crossgait/runtime/sim_client.h"
 #include "crossgait/sim/terrain.h"
 #include "crossgait/util/atomic_file.h"
 #include "crossgait/util/line_plot.h"
@@ -514,7 +514,7 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
         if (method == "pronav") return std::make_unique<ProNavLikeGait>(*calibration, gaits);
         return std::make_unique<AmcoLikeGait>(*calibration, gaits);
       }
-      auto engine = std::make_unique<runtime::EngineGaitSource>(model_of(o, method));
+      auto engine = std::make_unique<EngineGaitSource>(model_of(o, method));
       if (labels.empty()) labels = engine->labels();
       return engine;
     };
@@ -551,7 +551,7 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
   if (labels.empty()) {
     for (const auto& m : methods) {
       if (is_learned(m)) {
-        labels = runtime::EngineGaitSource(model_of(o, m)).labels();
+        labels = EngineGaitSource(model_of(o, m)).labels();
         break;
       }
     }

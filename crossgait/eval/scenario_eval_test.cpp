@@ -12,6 +12,7 @@
 
 #include "crossgait/models/test_support.h"
 #include "crossgait/runtime/test_bundle.h"
+#include "crossgait/sim/robot.h"
 
 namespace crossgait::eval {
 namespace {
@@ -123,7 +124,7 @@ TEST(TableII, SuccessRateOverAllTrialsAndMeansOverTheSuccessfulOnes) {
 }
 
 std::filesystem::path tiny_bundle(const std::filesystem::path& run) {
-  return testing::save_untrained_simulator_bundle(run, {{"hard", {0.03, 0.09}}, {"pebbles", {0.03, 0.13}}});
+  return testing::save_untrained_simulator_bundle(run, sim::joint_names(), {{"hard", {0.03, 0.09}}, {"pebbles", {0.03, 0.13}}});
 }
 
 int count_lines(const std::filesystem::path& file) {

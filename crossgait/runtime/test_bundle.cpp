@@ -2,11 +2,11 @@
 
 #include "crossgait/bundle/model_bundle.h"
 #include "crossgait/data/synchroniser.h"
-#include "crossgait/sim/robot.h"
 
 namespace crossgait::testing {
 
 std::filesystem::path save_untrained_simulator_bundle(const std::filesystem::path& dir,
+                                                      const std::vector<std::string>& joint_names,
                                                       const std::map<std::string, gait::GaitParameters>& labels) {
   const char* config_text = R"(
 vision: {image_size: 32, patch_size: 8, embed_dim: 32, depth: 2, num_heads: 2,
@@ -18,7 +18,7 @@ regressor: {hidden: [16]}
 )";
   auto bundle = bundle::ModelBundle::with_fresh_modules(parse_config(config_text, "untrained simulator bundle"));
   for (const auto& [terrain, gait] : labels) bundle.classes.push_back(terrain);
-  bundle.channel_names = data::channel_names(sim::joint_names());
+  bundle.channel_names = data::channel_names(joint_names);
   bundle.mean.assign(bundle.channel_names.size(), 0.0f);
   bundle.std.assign(bundle.channel_names.size(), 10.0f);
   bundle.labels = labels;

@@ -1,5 +1,5 @@
 // Test helpers: untrained model bundles (tiny configs) for the tests of the engine and its
-// clients (the ROS node, the simulator gait source, the scenario evaluation). What they test is
+// clients (the ROS node, the engine as the simulator's gait source, the scenario evaluation). What they test is
 // the plumbing, not what the model learned.
 #pragma once
 
@@ -12,8 +12,10 @@
 
 namespace crossgait::testing {
 
-// Saves the simulator's 18-channel bundle to `dir`/model and returns that folder.
+// Saves a bundle for the simulator's images and joints (`joint_names`: sim::joint_names()) to
+// `dir`/model and returns that folder.
 std::filesystem::path save_untrained_simulator_bundle(const std::filesystem::path& dir,
+                                                      const std::vector<std::string>& joint_names,
                                                       const std::map<std::string, gait::GaitParameters>& labels);
 
 // The engine tests' config: a tiny model, short timeouts, a safe gait of (0.12, 0.13) m.

@@ -11,9 +11,11 @@
 #include "crossgait/sim/gait_source.h"
 
 namespace crossgait::runtime {
-
 class Engine;
 enum class Health;
+}  // namespace crossgait::eval
+
+namespace crossgait::eval {
 
 class EngineGaitSource : public sim::GaitSource {
  public:
@@ -31,7 +33,7 @@ class EngineGaitSource : public sim::GaitSource {
   gait::GaitParameters gait(const sim::GaitQuery& query) override;
 
   // The engine's health at the last tick, and how many ticks were nominal.
-  Health last_health() const { return last_health_; }
+  runtime::Health last_health() const { return last_health_; }
   uint64_t nominal_ticks() const { return nominal_ticks_; }
   // The training labels of the bundle: each seen terrain's gait.
   std::map<std::string, gait::GaitParameters> labels() const;
@@ -40,9 +42,9 @@ class EngineGaitSource : public sim::GaitSource {
   std::filesystem::path model_dir_;
   std::string name_;
   bool needs_camera_ = true;
-  std::unique_ptr<Engine> engine_;
-  Health last_health_;
+  std::unique_ptr<runtime::Engine> engine_;
+  runtime::Health last_health_;
   uint64_t nominal_ticks_ = 0;
 };
 
-}  // namespace crossgait::runtime
+}  // namespace crossgait::eval

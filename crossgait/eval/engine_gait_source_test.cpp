@@ -1,21 +1,22 @@
 // The simulator drives the runtime engine through the GaitSource interface.
-#include "crossgait/runtime/sim_client.h"
+#include "crossgait/eval/engine_gait_source.h"
 
 #include <gtest/gtest.h>
 
 #include "crossgait/models/test_support.h"
 #include "crossgait/runtime/engine.h"
 #include "crossgait/runtime/test_bundle.h"
+#include "crossgait/sim/robot.h"
 #include "crossgait/sim/scenario.h"
 
-namespace crossgait::runtime {
+namespace crossgait::eval {
 namespace {
 
 TEST(EngineGaitSource, WalksAScenarioOnTheEnginesGaitFromItsSensors) {
   // What is tested is the plumbing: the engine sees the bags' stream, becomes nominal after
   // 4 s, the gait stays in bounds.
-  const auto dir = testing::make_temp_dir("sim_client");
-  const auto model = testing::save_untrained_simulator_bundle(dir, {{"hard", {0.03, 0.09}}, {"rocks", {0.03, 0.20}}});
+  const auto dir = testing::make_temp_dir("engine_gait_source");
+  const auto model = testing::save_untrained_simulator_bundle(dir, sim::joint_names(), {{"hard", {0.03, 0.09}}, {"rocks", {0.03, 0.20}}});
 
   EngineGaitSource source(model);
   EXPECT_TRUE(source.needs_camera());
@@ -33,8 +34,8 @@ TEST(EngineGaitSource, WalksAScenarioOnTheEnginesGaitFromItsSensors) {
     ASSERT_LE(p.gait.hip_splay, w.hip_splay_max + 1e-12);
   }
   EXPECT_GT(source.nominal_ticks(), 10u);  // camera and proprioception reached the model
-  EXPECT_EQ(source.last_health(), Health::kNominal);
+  EXPECT_EQ(source.last_health(), runtime::Health::kNominal);
 }
 
 }  // namespace
-}  // namespace crossgait::runtime
+}  // namespace crossgait::eval

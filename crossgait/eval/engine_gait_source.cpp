@@ -1,8 +1,12 @@
-#include "crossgait/runtime/sim_client.h"
+#include "crossgait/eval/engine_gait_source.h"
 
 #include "crossgait/runtime/engine.h"
 
-namespace crossgait::runtime {
+namespace crossgait::eval {
+
+using runtime::Engine;
+using runtime::EngineOptions;
+using runtime::Health;
 
 EngineGaitSource::EngineGaitSource(const std::filesystem::path& model_dir)
     : model_dir_(model_dir), last_health_(Health::kStarting) {
@@ -38,4 +42,4 @@ gait::GaitParameters EngineGaitSource::gait(const sim::GaitQuery& query) {
 
 std::map<std::string, gait::GaitParameters> EngineGaitSource::labels() const { return engine_->bundle().labels; }
 
-}  // namespace crossgait::runtime
+}  // namespace crossgait::eval
