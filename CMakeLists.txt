@@ -68,6 +68,7 @@ configure_file(cmake/source_dir.h.in "${CMAKE_BINARY_DIR}/generated/crossgait/so
 
 add_library(crossgait
   crossgait/config/config.cpp
+  crossgait/config/methods.cpp
   "${PRESET_SOURCE}"
   crossgait/gait/dynamic_window.cpp
   crossgait/models/state_dict_io.cpp
@@ -75,8 +76,10 @@ add_library(crossgait
   crossgait/models/vit_mae.cpp
   crossgait/models/causal_cnn.cpp
   crossgait/models/triplet_loss.cpp
+  crossgait/models/fusion.cpp
   crossgait/models/cross_attention_fusion.cpp
   crossgait/models/mlp_fusion.cpp
+  crossgait/models/sterling_fusion.cpp
   crossgait/models/projection_head.cpp
   crossgait/models/regressor.cpp
   crossgait/models/supcon_loss.cpp
@@ -129,7 +132,7 @@ set_source_files_properties(crossgait/runtime/vision_kernels.cpp PROPERTIES COMP
 target_precompile_headers(crossgait PRIVATE <torch/torch.h> <vector> <string> <memory>)
 # Sources that do not use LibTorch compile faster without its header.
 set_source_files_properties(
-  crossgait/config/config.cpp crossgait/gait/dynamic_window.cpp crossgait/gait/gait_cost.cpp
+  crossgait/config/config.cpp crossgait/config/methods.cpp crossgait/gait/dynamic_window.cpp crossgait/gait/gait_cost.cpp
   crossgait/data/image_crop.cpp crossgait/data/recording.cpp crossgait/data/ros1_bag_reader.cpp
   crossgait/data/ros1_bag_writer.cpp crossgait/data/ros1_messages.cpp crossgait/data/mcap_reader.cpp
   crossgait/data/manifest.cpp
@@ -219,6 +222,7 @@ if(CROSSGAIT_BUILD_TESTS)
   find_package(GTest REQUIRED)
   add_executable(crossgait_tests
     crossgait/config/config_test.cpp
+    crossgait/config/methods_test.cpp
     crossgait/gait/dynamic_window_test.cpp
     crossgait/models/test_support.cpp
     crossgait/models/state_dict_io_test.cpp
@@ -257,7 +261,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/eval/engine_gait_source_test.cpp
     crossgait/ros/node_test.cpp
   )
-  set_source_files_properties(crossgait/sim/sim_test.cpp crossgait/train/test_fixture.cpp
+  set_source_files_properties(crossgait/sim/sim_test.cpp crossgait/train/test_fixture.cpp crossgait/config/methods_test.cpp
     crossgait/eval/confusion_plot_test.cpp crossgait/runtime/malloc_counter.cpp
     PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
   target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim crossgait::eval crossgait::ros GTest::gtest GTest::gtest_main)

@@ -3,6 +3,7 @@
 #include <sstream>
 
 #include "crossgait/cli/common.h"
+#include "crossgait/config/methods.h"
 #include "crossgait/eval/scenario_eval.h"
 
 namespace crossgait::cli {
@@ -54,7 +55,7 @@ void add_eval_scenarios_command(CLI::App& eval) {
                   "Trials use seeds N, N+1, ... (default 0): tune on some seeds, report on seeds not looked at");
   cmd->add_option("--scenarios", a->scenarios, "Scenario ids, comma-separated (default 1,2,3,4)");
   std::string keys;
-  for (const auto& m : eval::scenario_methods()) keys += (keys.empty() ? "" : ", ") + m.key;
+  for (const auto& m : table_ii_methods()) keys += (keys.empty() ? "" : ", ") + m.key;
   cmd->add_option("--methods", a->methods, "Methods, comma-separated (default all): " + keys);
   cmd->add_option("--fixed-gait", a->fixed_gait, "The fixed built-in gait STEP,SPLAY in m (default 0.12,0.09)");
   cmd->add_option("--speed", a->speed, "Forward speed command, m/s (default 0.5)")->check(CLI::Range(0.05, 1.5));

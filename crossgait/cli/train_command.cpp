@@ -6,8 +6,9 @@
 #include <cstdio>
 #include <iostream>
 
-#include "crossgait/cli/common.h"
 #include "crossgait/bundle/model_bundle.h"
+#include "crossgait/cli/common.h"
+#include "crossgait/config/methods.h"
 #include "crossgait/train/trainer.h"
 
 namespace crossgait::cli {
@@ -67,15 +68,15 @@ void add_train_commands(CLI::App& app) {
   auto* train = app.add_subcommand(
       "train", "Train the model: MAE, causal CNN, fusion, regressor (resumes an interrupted run)");
   static ConfigChoice choice;
-  static std::string data, out, stage, variant = "cross_gait";
+  static std::string data, out, stage, variant = std::string(kCrossGait);
   static int threads = 0;
   add_config_options(*train, choice);
   train->add_option("--data", data, "Dataset from `crossgait import` (HDF5)")->required()->check(CLI::ExistingFile);
   train->add_option("--out", out, "Run folder (checkpoints, metrics, model bundle)")->required();
   train->add_option("--stage", stage, "Only this stage")->check(CLI::IsMember({"mae", "ts", "fusion", "regressor"}));
   std::vector<std::string> variant_names;
-  for (const auto& v : train::variants()) variant_names.push_back(v.name);
-  train->add_option("--variant", variant, "cross_gait, or a Table I ablation/baseline")
+  for (const auto& m : learned_methods()) variant_names.push_back(m.key);
+  train->add_option("--variant", variant, std::string(kCrossGait) + ", or a Table I ablation/baseline")
       ->check(CLI::IsMember(variant_names));
   train->add_option("--threads", threads, "Intra-op threads (overrides train.threads)")->check(CLI::Range(1, 256));
   train->callback([] {

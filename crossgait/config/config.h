@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "crossgait/config/methods.h"
+
 namespace crossgait {
 
 // Bad configuration input: the message names the file and the key.
@@ -94,7 +96,8 @@ struct TimeSeriesConfig {
 // Fusion of Z_ts (query) with Z_img (keys/values), and the SupCon projection head.
 struct FusionConfig {
   // "cross_attention" (CROSS-GAiT), or a Table I ablation/baseline: "mlp" (concat-MLP fusion),
-  // "ts_only" (w/o vision), "image_only" (w/o proprioception), "sterling" (VICReg, STERLING).
+  // "ts_only" (w/o vision), "image_only" (w/o proprioception), "sterling" (VICReg, STERLING);
+  // the methods that train each are in methods.h.
   std::string variant = "cross_attention";
   int num_heads = 4;            // n_h
   int head_dim = 160;           // d_k = d_v, per head
@@ -110,8 +113,7 @@ struct FusionConfig {
 
   template <class V>
   void visit(V& v) {
-    v("variant", variant, "fusion architecture",
-      std::vector<std::string>{"cross_attention", "mlp", "ts_only", "image_only", "sterling"});
+    v("variant", variant, "fusion architecture", fusion_kinds());
     v("num_heads", num_heads, "n_h, attention heads", Range{1, 64});
     v("head_dim", head_dim, "d_k = d_v per head", Range{1, 4096});
     v("ffn_dim", ffn_dim, "feed-forward hidden width", Range{1, 16384});

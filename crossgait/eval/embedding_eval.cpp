@@ -8,8 +8,8 @@
 #include <cstdio>
 #include <limits>
 
-#include "crossgait/runtime/vision_inference.h"
 #include "crossgait/bundle/model_bundle.h"
+#include "crossgait/runtime/vision_inference.h"
 #include "crossgait/train/trainer.h"
 #include "crossgait/train/training_data.h"
 
@@ -124,12 +124,10 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
 
   // Which variant the given bundle is, and where the run's other variants are.
   auto first = load(given);
-  std::string given_method = "cross_gait";
-  for (const auto& v : train::variants()) {
-    if (v.fusion_variant == first.config.fusion.variant) given_method = v.name;
-  }
+  const Method* given_as = method_of_fusion(first.config.fusion.variant);
+  const std::string given_method = given_as ? given_as->key : std::string(kCrossGait);
   fs::path run = given.parent_path();
-  if (given_method != "cross_gait" && run.parent_path().filename() == "variants") run = run.parent_path().parent_path();
+  if (given_method != kCrossGait && run.parent_path().filename() == "variants") run = run.parent_path().parent_path();
 
   std::unique_ptr<train::TrainingData> data;
   try {
@@ -188,14 +186,14 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
   for (const auto& r : test_refs) e.test.push_back({r.cls, r.index});
   torch::set_num_threads(o.threads > 0 ? o.threads : std::max(1, first.config.train.threads));
 
-  for (const auto& method : table_methods()) {
-    const fs::path dir = method.name == given_method ? given : train::model_dir(run, method.name);
+  for (const auto& method : table_i_methods()) {
+    const fs::path dir = method.key == given_method ? given : train::model_dir(run, method.key);
     if (!fs::exists(dir / "bundle.yaml")) {
-      e.missing.push_back(method.name + " (" + dir.string() + ")");
-      message(method.name + ": not trained in this run (no " + (dir / "bundle.yaml").string() + "), left out");
+      e.missing.push_back(method.key + " (" + dir.string() + ")");
+      message(method.key + ": not trained in this run (no " + (dir / "bundle.yaml").string() + "), left out");
       continue;
     }
-    auto bundle = method.name == given_method ? std::move(first) : load(dir);
+    auto bundle = method.key == given_method ? std::move(first) : load(dir);
     check_dataset(bundle, dir, *data);
     const bool images = bundle.fusion->uses_image();
     std::unique_ptr<runtime::VisionEncoder> encoder;
@@ -210,7 +208,7 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
       if ((masked && !o.masked) || (!masked && !o.unmasked)) continue;
       bundle.config.vision.mask_at_inference = masked ? "paper" : "none";
       MethodRun run_result;
-      run_result.method = method.name;
+      run_result.method = method.key;
       run_result.masked = masked;
       // Without masking (or without images) the embeddings do not depend on the seed.
       const bool seeded = masked && images;
@@ -223,7 +221,7 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
             return to_matrix(train::fused_embeddings(
                 bundle, *data, refs, seed,
                 [&](int64_t done, int64_t total) {
-                  if (o.on_progress) o.on_progress({method.name, masked, seed, split, done, total});
+                  if (o.on_progress) o.on_progress({method.key, masked, seed, split, done, total});
                 },
                 encode_images));
           };
@@ -231,7 +229,7 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
           z_test = embed(test_refs, "test");
         }
         const double embed_s = seconds_since(t0);
-        if (o.on_progress) o.on_progress({method.name, masked, seed, "svc", 0, 0});
+        if (o.on_progress) o.on_progress({method.key, masked, seed, "svc", 0, 0});
         const auto t1 = std::chrono::steady_clock::now();
         auto svc_options = o.svc;
         svc_options.seed = seed;
@@ -254,7 +252,7 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
         std::snprintf(line, sizeof line,
                       "%-10s %-8s seed %d: SVC C=%g gamma=%.3g (%d-fold CV%s accuracy %.1f %%), test accuracy %.1f %%, "
                       "macro F1 %.1f %%  [embed %.1f s, SVC %.1f s]",
-                      method.name.c_str(), masked ? "masked" : "unmasked", s, r.c, r.gamma, fitted.folds,
+                      method.key.c_str(), masked ? "masked" : "unmasked", s, r.c, r.gamma, fitted.folds,
                       fitted.grouped ? " by recording" : "",
                       100 * r.cv_accuracy, 100 * r.metrics.accuracy, 100 * r.metrics.f1, embed_s, seconds_since(t1));
         message(line);

@@ -1,5 +1,5 @@
 // Table I: how well a trained model's fused embeddings Z_comb separate the terrains. For
-// CROSS-GAiT and each ablation/baseline trained in the same run (train::variants()), the
+// CROSS-GAiT and each ablation/baseline trained in the same run (table_i_methods()), the
 // embeddings of the training split fit an SVC (svc.h) and those of the test split are scored
 // (metrics.h), with the paper's masking at inference and without, repeated over seeds.
 // The header is LibTorch-free, so the command-line layer compiles without it.
@@ -17,7 +17,7 @@
 namespace crossgait::eval {
 
 struct EmbeddingEvalProgress {
-  std::string method;  // MethodInfo::name
+  std::string method;  // Method::key
   bool masked = true;
   uint64_t seed = 0;
   std::string split;   // "train" or "test" (embedding), "svc" (fitting: done = total = 0)

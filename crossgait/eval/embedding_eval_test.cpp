@@ -51,15 +51,15 @@ class EvalEmbeddings : public ::testing::Test {
     const auto start = std::chrono::steady_clock::now();
     dir_ = new fs::path(testing::make_temp_dir("eval_embeddings"));
     testing::write_tiny_dataset(*dir_ / "data.h5");
-    for (const auto& v : train::variants()) {
+    for (const auto& v : learned_methods()) {
       train::TrainOptions options;
       options.config = testing::tiny_config();
       options.data = *dir_ / "data.h5";
       options.out = *dir_ / "run";
-      options.variant = v.name;
-      ASSERT_TRUE(train::train(options).model.has_value()) << v.name;
+      options.variant = v.key;
+      ASSERT_TRUE(train::train(options).model.has_value()) << v.key;
     }
-    std::printf("[ fixture  ] trained CROSS-GAiT and %zu variants in %.1f s\n", train::variants().size() - 1,
+    std::printf("[ fixture  ] trained CROSS-GAiT and %zu variants in %.1f s\n", learned_methods().size() - 1,
                 std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
   }
   static void TearDownTestSuite() { delete dir_; }
@@ -86,10 +86,10 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
   ASSERT_NE(table.find("## Masked"), std::string::npos) << table;
   ASSERT_NE(unmasked_at, std::string::npos) << table;
   const std::regex number(R"((\d+\.\d\d) ± (\d+\.\d\d))");
-  for (const auto& m : table_methods()) {
+  for (const auto& m : table_i_methods()) {
     for (const size_t from : {size_t{0}, unmasked_at}) {
-      const auto at = table.find("| " + m.label + " ", from);
-      ASSERT_NE(at, std::string::npos) << m.label << "\n" << table;
+      const auto at = table.find("| " + m.table_i_label + " ", from);
+      ASSERT_NE(at, std::string::npos) << m.table_i_label << "\n" << table;
       const auto line = table.substr(at, table.find('\n', at) - at);
       int found = 0;
       for (auto it = std::sregex_iterator(line.begin(), line.end(), number); it != std::sregex_iterator(); ++it) {
@@ -143,8 +143,8 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
   EXPECT_LT(worst, 1e-9);
 
   // A confusion-matrix picture per method: blue cells, text, a sensible size.
-  for (const auto& m : table_methods()) {
-    const auto png = out / ("confusion_" + m.name + ".png");
+  for (const auto& m : table_i_methods()) {
+    const auto png = out / ("confusion_" + m.key + ".png");
     const cv::Mat image = cv::imread(png.string());
     ASSERT_FALSE(image.empty()) << png;
     EXPECT_GT(image.cols, 400) << png;  // masked and unmasked side by side

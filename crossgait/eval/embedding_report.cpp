@@ -16,24 +16,11 @@ namespace crossgait::eval {
 
 namespace fs = std::filesystem;
 
-const std::vector<MethodInfo>& table_methods() {
-  static const std::vector<MethodInfo> methods = {
-      {"sterling", "STERLING"},
-      {"no_vision", "CROSS-GAiT w/o Vision"},
-      {"no_proprio", "CROSS-GAiT w/o Prop."},
-      {"mlp", "CROSS-GAiT w MLP"},
-      {"cross_gait", "CROSS-GAiT (ours)"},
-  };
-  return methods;
-}
-
 namespace {
 
 std::string label_of(const std::string& method) {
-  for (const auto& m : table_methods()) {
-    if (m.name == method) return m.label;
-  }
-  return method;
+  const Method* m = find_method(method);
+  return m && m->table_i_row > 0 ? m->table_i_label : method;
 }
 
 std::string format(const char* pattern, double a, double b) {
@@ -73,9 +60,9 @@ MeanStd mean_std(const std::vector<double>& values) {
 std::string format_table(const EmbeddingEvaluation& e, bool masked) {
   std::vector<std::vector<std::string>> rows = {
       {"Method", "Accuracy (%)", "Precision (%)", "Recall (%)", "F1-Score (%)", "CV accuracy (%)"}};
-  for (const auto& m : table_methods()) {
+  for (const auto& m : table_i_methods()) {
     for (const auto& run : e.runs) {
-      if (run.method != m.name || run.masked != masked) continue;
+      if (run.method != m.key || run.masked != masked) continue;
       std::vector<double> values[5];
       for (const auto& s : run.seeds) {
         if (std::isfinite(s.cv_accuracy)) values[4].push_back(100 * s.cv_accuracy);
@@ -84,7 +71,7 @@ std::string format_table(const EmbeddingEvaluation& e, bool masked) {
         values[2].push_back(100 * s.metrics.recall);
         values[3].push_back(100 * s.metrics.f1);
       }
-      std::vector<std::string> row = {m.label};
+      std::vector<std::string> row = {m.table_i_label};
       for (const auto& v : values) {
         const auto ms = mean_std(v);
         row.push_back(v.empty() ? "–" : format("%.2f ± %.2f", ms.mean, ms.std));
@@ -209,11 +196,11 @@ std::vector<fs::path> write_embedding_report(const EmbeddingEvaluation& e, const
   write_text_atomic(dir / "predictions.csv", predictions.str());
   written.push_back(dir / "predictions.csv");
 
-  for (const auto& m : table_methods()) {
+  for (const auto& m : table_i_methods()) {
     std::vector<cv::Mat> panels;
     for (bool masked : {true, false}) {
       for (const auto& run : e.runs) {
-        if (run.method != m.name || run.masked != masked || run.seeds.empty()) continue;
+        if (run.method != m.key || run.masked != masked || run.seeds.empty()) continue;
         const size_t k = e.classes.size();
         std::vector<std::vector<int64_t>> sum(k, std::vector<int64_t>(k, 0));
         std::vector<double> accuracy;
@@ -224,14 +211,14 @@ std::vector<fs::path> write_embedding_report(const EmbeddingEvaluation& e, const
           }
         }
         const auto ms = mean_std(accuracy);
-        const std::string title = m.label + (masked ? ", masked at inference" : ", unmasked") + "\n" +
+        const std::string title = m.table_i_label + (masked ? ", masked at inference" : ", unmasked") + "\n" +
                                   std::to_string(run.seeds.size()) + " seed" + (run.seeds.size() == 1 ? "" : "s") +
                                   " summed, accuracy " + format("%.1f +/- %.1f %%", ms.mean, ms.std);
         panels.push_back(render_confusion_matrix(sum, e.classes, title));
       }
     }
     if (panels.empty()) continue;
-    const auto png = dir / ("confusion_" + m.name + ".png");
+    const auto png = dir / ("confusion_" + m.key + ".png");
     util::write_png_atomic(util::render_grid(panels, 2), png);
     written.push_back(png);
   }

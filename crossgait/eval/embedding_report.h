@@ -7,16 +7,10 @@
 #include <string>
 #include <vector>
 
+#include "crossgait/config/methods.h"
 #include "crossgait/eval/metrics.h"
 
 namespace crossgait::eval {
-
-// Table I's rows in the paper's order: STERLING, w/o vision, w/o proprioception, MLP, ours.
-struct MethodInfo {
-  std::string name;   // the training variant: sterling, no_vision, no_proprio, mlp, cross_gait
-  std::string label;  // the paper's row name
-};
-const std::vector<MethodInfo>& table_methods();
 
 // One SVC fit and score: a method, a masking, a seed.
 struct SeedRun {
@@ -31,7 +25,7 @@ struct SeedRun {
 };
 
 struct MethodRun {
-  std::string method;  // MethodInfo::name
+  std::string method;  // Method::key, a row of table_i_methods()
   bool masked = true;  // vision.mask_at_inference: paper (masked) or none
   int64_t dim = 0;     // embedding width
   std::vector<SeedRun> seeds;

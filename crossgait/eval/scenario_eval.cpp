@@ -24,25 +24,15 @@
 namespace crossgait::eval {
 namespace fs = std::filesystem;
 
-const std::vector<ScenarioMethod>& scenario_methods() {
-  static const std::vector<ScenarioMethod> m = {
-      {"pronav", "ProNav-like"},
-      {"amco", "AMCO-like"},
-      {"no_proprio", "CROSS-GAiT w/o proprioception"},
-      {"no_vision", "CROSS-GAiT w/o vision"},
-      {"cross_gait", "CROSS-GAiT"},
-      {"fixed", "fixed built-in gait"},
-      {"oracle", "terrain oracle (ground truth)"},
-  };
-  return m;
-}
-
 namespace {
 
-bool is_learned(const std::string& key) { return key == "cross_gait" || key == "no_vision" || key == "no_proprio"; }
+bool is_learned(const std::string& key) {
+  const Method* m = find_method(key);
+  return m && m->learned();
+}
 
 fs::path model_of(const ScenarioEvalOptions& o, const std::string& key) {
-  if (key == "cross_gait") return o.model;
+  if (key == kCrossGait) return o.model;
   return o.model.parent_path() / "variants" / key / "model";
 }
 
@@ -233,11 +223,11 @@ std::string format_stat(const Stats& s, int precision) {
 }
 
 const std::string& label_of(const std::string& key) {
-  for (const auto& m : scenario_methods()) {
-    if (m.key == key) return m.label;
+  for (const auto& m : table_ii_methods()) {
+    if (m.key == key) return m.table_ii_label;
   }
   std::string keys;
-  for (const auto& m : scenario_methods()) keys += (keys.empty() ? "" : ", ") + m.key;
+  for (const auto& m : table_ii_methods()) keys += (keys.empty() ? "" : ", ") + m.key;
   throw ScenarioEvalError("unknown method '" + key + "': use " + keys);
 }
 
@@ -323,7 +313,7 @@ cv::Mat gait_panel(const sim::Scenario& scenario, const Traces& traces, bool ste
   for (const auto& [key, trace] : traces) {
     util::Series s;
     s.label = label_of(key);
-    s.thickness = key == "cross_gait" ? 3 : 1;
+    s.thickness = key == kCrossGait ? 3 : 1;
     for (const auto& p : trace) {
       s.x.push_back(p.x);
       s.y.push_back(step_height ? p.gait.step_height : p.gait.hip_splay);
@@ -463,12 +453,12 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
   for (const auto& k : o.methods) label_of(k);  // unknown keys are errors
   std::vector<std::string> methods;
   const bool all = o.methods.empty();
-  for (const auto& m : scenario_methods()) {
+  for (const auto& m : table_ii_methods()) {
     const bool wanted = all || std::find(o.methods.begin(), o.methods.end(), m.key) != o.methods.end();
     if (!wanted) continue;
     if (is_learned(m.key) && !fs::exists(model_of(o, m.key) / "bundle.yaml")) {
-      const std::string why = m.label + ": no model bundle at " + model_of(o, m.key).string() +
-                              (m.key == "cross_gait" ? " (train one with crossgait train)"
+      const std::string why = m.table_ii_label + ": no model bundle at " + model_of(o, m.key).string() +
+                              (m.key == kCrossGait ? " (train one with crossgait train)"
                                                      : " (train it with crossgait train --variant " + m.key + ")");
       if (!all) throw ScenarioEvalError(why);
       say("skipping " + why);
@@ -527,8 +517,8 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
         sim::RunOptions ro;
         ro.seed = seed;
         ro.forward_speed = o.forward_speed;
-        if (o.video && method == "cross_gait" && seed == o.first_seed) {
-          ro.video = o.out / "videos" / ("scenario" + std::to_string(s->id) + "_cross_gait.mp4");
+        if (o.video && method == kCrossGait && seed == o.first_seed) {
+          ro.video = o.out / "videos" / ("scenario" + std::to_string(s->id) + "_" + method + ".mp4");
         }
         const auto m = sim::run_scenario(course, *source, ro);
         write_trace(trace_path(o.out, s->id, method, ro.seed), m);
@@ -599,12 +589,15 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
     util::write_png_atomic(util::render_grid({gait_panel(*s, traces, true), gait_panel(*s, traces, false)}, 1), png);
     result.files.push_back(png);
     // Over time for CROSS-GAiT (else the first learned method, else the oracle).
-    const Traces::value_type* chosen = nullptr;
-    for (const auto* key : {"cross_gait", "no_proprio", "no_vision", "oracle"}) {
+    auto first_trace = [&](const std::function<bool(const std::string&)>& wanted) -> const Traces::value_type* {
       for (const auto& t : traces) {
-        if (!chosen && t.first == key) chosen = &t;
+        if (wanted(t.first)) return &t;
       }
-    }
+      return nullptr;
+    };
+    const auto* chosen = first_trace([](const std::string& key) { return key == kCrossGait; });
+    if (!chosen) chosen = first_trace(is_learned);
+    if (!chosen) chosen = first_trace([](const std::string& key) { return key == "oracle"; });
     if (chosen) {
       const auto time_png = o.out / ("gait_over_time_scenario" + std::to_string(s->id) + ".png");
       util::write_png_atomic(time_panel(*s, chosen->first, chosen->second), time_png);

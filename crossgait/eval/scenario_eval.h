@@ -1,9 +1,10 @@
 // Table II: the paper's four closed-loop scenarios in the simulator, several trials (seeds) per
 // method, the learned models driven through the same runtime engine the robot runs.
 //
-// Methods, in the table's order: ProNav-like and AMCO-like (eval/baselines.h), CROSS-GAiT w/o
-// proprioception, w/o vision, CROSS-GAiT, and two reference rows: the robot's built-in fixed gait
-// and the terrain oracle (each terrain's best gait from the cost grid, known ground truth).
+// Methods, table_ii_methods() (config/methods.h) in the table's order: ProNav-like and AMCO-like
+// (eval/baselines.h), CROSS-GAiT w/o proprioception, w/o vision, CROSS-GAiT, and two reference
+// rows: the robot's built-in fixed gait and the terrain oracle (each terrain's best gait from the
+// cost grid, known ground truth).
 //
 // An output folder holds
 //   results.csv       one row per trial, appended as each trial ends (a re-run skips the trials
@@ -27,17 +28,11 @@
 #include <string>
 #include <vector>
 
+#include "crossgait/config/methods.h"
 #include "crossgait/eval/baselines.h"
 #include "crossgait/sim/scenario.h"
 
 namespace crossgait::eval {
-
-struct ScenarioMethod {
-  std::string key;    // fixed, pronav, amco, no_proprio, no_vision, cross_gait, oracle
-  std::string label;  // the table's row
-};
-// Every method, in Table II's order.
-const std::vector<ScenarioMethod>& scenario_methods();
 
 struct ScenarioEvalOptions {
   std::filesystem::path model;        // RUN/model; the ablations are read from RUN/variants/<name>/model
@@ -45,7 +40,7 @@ struct ScenarioEvalOptions {
   std::vector<int> scenarios = {1, 2, 3, 4};
   int trials = 10;                    // per scenario and method: seeds first_seed .. first_seed+trials-1
   unsigned first_seed = 0;            // tune on some seeds, report on others never looked at
-  std::vector<std::string> methods;   // keys; empty: all (learned ones whose bundle exists)
+  std::vector<std::string> methods;   // keys of table_ii_methods(); empty: all (learned ones whose bundle exists)
   gait::GaitParameters fixed_gait = PredefinedGaits{}.normal;
   double forward_speed = 0.5;         // m/s
   bool video = false;                 // a video of the first CROSS-GAiT trial per scenario

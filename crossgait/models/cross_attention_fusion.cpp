@@ -2,8 +2,6 @@
 
 #include <cmath>
 
-#include "crossgait/models/mlp_fusion.h"
-
 namespace crossgait::models {
 
 namespace nn = torch::nn;
@@ -94,21 +92,6 @@ torch::Tensor CrossAttentionFusionImpl::forward(const torch::Tensor& z_ts,
               "fusion expects z_ts [B, d_m] and z_img [B, N, d_e], got ", z_ts.sizes(), " and ",
               z_img.sizes());
   return forward_cached(z_ts, image_kv(z_img));
-}
-
-std::shared_ptr<FusionModule> make_fusion(const Config& config) {
-  const auto& variant = config.fusion.variant;
-  const int dim = config.ts.out_dim, image_dim = config.vision.embed_dim;
-  if (variant == "mlp") return std::make_shared<MlpFusionImpl>(dim, image_dim, config.fusion);
-  if (variant == "ts_only") {
-    return std::make_shared<MlpFusionImpl>(dim, image_dim, config.fusion, FusionInputs::kTimeSeriesOnly);
-  }
-  if (variant == "image_only") {
-    return std::make_shared<MlpFusionImpl>(dim, image_dim, config.fusion, FusionInputs::kImageOnly);
-  }
-  if (variant == "sterling") return std::make_shared<SterlingFusionImpl>(dim, image_dim, config.fusion);
-  return std::make_shared<CrossAttentionFusionImpl>(config.ts.out_dim, config.vision.embed_dim,
-                                                    config.fusion);
 }
 
 }  // namespace crossgait::models

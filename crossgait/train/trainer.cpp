@@ -15,10 +15,10 @@
 #include <sstream>
 
 #include "crossgait/models/projection_head.h"
+#include "crossgait/models/sterling_fusion.h"
 #include "crossgait/models/supcon_loss.h"
 #include "crossgait/models/triplet_loss.h"
 #include "crossgait/models/vicreg_loss.h"
-#include "crossgait/models/mlp_fusion.h"
 #include "crossgait/train/mae_figure.h"
 #include "crossgait/train/metrics_log.h"
 
@@ -44,33 +44,24 @@ std::optional<Stage> parse_stage(const std::string& name) {
   return std::nullopt;
 }
 
-const std::vector<Variant>& variants() {
-  static const std::vector<Variant> all = {{"cross_gait", "cross_attention"},
-                                           {"no_vision", "ts_only"},
-                                           {"no_proprio", "image_only"},
-                                           {"mlp", "mlp"},
-                                           {"sterling", "sterling"}};
-  return all;
-}
-
-const Variant& find_variant(const std::string& name) {
+const Method& find_variant(const std::string& name) {
   std::string list;
-  for (const auto& v : variants()) {
-    if (v.name == name) return v;
-    list += (list.empty() ? "" : ", ") + v.name;
+  for (const auto& m : learned_methods()) {
+    if (m.key == name) return m;
+    list += (list.empty() ? "" : ", ") + m.key;
   }
   throw TrainingError("unknown variant '" + name + "' (known: " + list + ")");
 }
 
 fs::path stage_dir(const fs::path& run, Stage stage, const std::string& variant) {
-  if (stage == Stage::kMae || stage == Stage::kTimeSeries || variant == "cross_gait") {
+  if (stage == Stage::kMae || stage == Stage::kTimeSeries || variant == kCrossGait) {
     return run / stage_name(stage);
   }
   return run / "variants" / variant / stage_name(stage);
 }
 
 fs::path model_dir(const fs::path& run, const std::string& variant) {
-  return variant == "cross_gait" ? run / "model" : run / "variants" / variant / "model";
+  return variant == kCrossGait ? run / "model" : run / "variants" / variant / "model";
 }
 
 // Parameters split as MAE's optim_factory does: no weight decay on biases and norms (ndim <= 1).
@@ -129,7 +120,7 @@ std::string architecture_yaml(Config c) {
   c.window = WindowConfig{};
   c.cost = CostConfig{};
   c.runtime = RuntimeConfig{};
-  c.fusion.variant = "cross_attention";
+  c.fusion.variant = FusionConfig{}.variant;  // variants share a run folder
   return to_yaml(c);
 }
 
@@ -384,7 +375,7 @@ class Trainer {
   explicit Trainer(const TrainOptions& options)
       : options_(options), config_(options.config), device_(training_device(options.config)),
         data_(options.data, options.config) {
-    config_.fusion.variant = find_variant(options.variant).fusion_variant;
+    config_.fusion.variant = find_variant(options.variant).fusion;
   }
 
   TrainResult run() {
@@ -439,7 +430,7 @@ class Trainer {
       }
     }
     Config to_store = config_;
-    to_store.fusion.variant = "cross_attention";  // variants are chosen with --variant
+    to_store.fusion.variant = FusionConfig{}.variant;  // variants are chosen with --variant
     save_config(to_store, file);
   }
 

@@ -22,8 +22,9 @@
 #include <string>
 #include <vector>
 
-#include "crossgait/config/config.h"
 #include "crossgait/bundle/model_bundle.h"
+#include "crossgait/config/config.h"
+#include "crossgait/config/methods.h"
 #include "crossgait/train/training_data.h"
 
 namespace crossgait::train {
@@ -32,14 +33,9 @@ enum class Stage { kMae, kTimeSeries, kFusion, kRegressor };
 const char* stage_name(Stage stage);                    // mae, ts, fusion, regressor
 std::optional<Stage> parse_stage(const std::string& name);
 
-// Table I's models, trained by the same command: the variant sets fusion.variant.
-struct Variant {
-  std::string name;            // cross_gait, no_vision, no_proprio, mlp, sterling
-  std::string fusion_variant;  // cross_attention, ts_only, image_only, mlp, sterling
-};
-const std::vector<Variant>& variants();
-// TrainingError listing the names for an unknown one.
-const Variant& find_variant(const std::string& name);
+// Table I's models, trained by the same command: a variant is a learned method (methods.h),
+// whose fusion sets fusion.variant. TrainingError listing the names for an unknown one.
+const Method& find_variant(const std::string& name);
 
 struct TrainProgress {
   Stage stage = Stage::kMae;
@@ -56,7 +52,7 @@ struct TrainOptions {
   std::filesystem::path data;
   std::filesystem::path out;
   std::optional<Stage> only_stage;   // else all four
-  std::string variant = "cross_gait";
+  std::string variant = std::string(kCrossGait);  // a learned method's key
   std::function<void(const TrainProgress&)> on_progress;
   std::function<void(const std::string&)> on_message;  // "stage mae: resumed at epoch 3", ...
 };
