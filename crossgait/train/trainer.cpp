@@ -134,15 +134,6 @@ std::string first_difference(const std::string& a, const std::string& b) {
   }
 }
 
-// Kills the process after this many optimiser steps (tests of resume after kill -9).
-int64_t kill_after_steps() {
-  static const int64_t n = [] {
-    const char* v = std::getenv("CROSSGAIT_KILL_AFTER_STEPS");
-    return v ? std::atoll(v) : int64_t{-1};
-  }();
-  return n;
-}
-
 struct Checkpoint {
   int epoch = 0;
   int64_t step = 0;
@@ -547,7 +538,6 @@ class Trainer {
     const auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
     const int64_t steps_total_left = (hp.epochs - meta.epoch) * spec.steps_per_epoch;
     int64_t steps_done_here = 0;
-    static int64_t process_steps = 0;
     for (int epoch = meta.epoch; epoch < hp.epochs; ++epoch) {
       spec.model->train();
       double loss_sum = 0;
@@ -578,7 +568,7 @@ class Trainer {
                               " at step " + std::to_string(meta.step) + ": lower " + "train." + stage_name(s) +
                               ".lr (now " + std::to_string(hp.lr) + ")");
         }
-        if (++process_steps == kill_after_steps()) std::raise(SIGKILL);
+        if (++steps_this_call_ == options_.kill_after_steps) std::raise(SIGKILL);
       };
       spec.train_epoch(rng, begin_step, end_step);
       spec.model->eval();
@@ -903,6 +893,7 @@ class Trainer {
   Config config_;
   torch::Device device_;
   TrainingData data_;
+  int64_t steps_this_call_ = 0;  // optimiser steps over every stage, for kill_after_steps
 };
 
 }  // namespace

@@ -55,6 +55,9 @@ struct TrainOptions {
   std::string variant = std::string(kCrossGait);  // a learned method's key
   std::function<void(const TrainProgress&)> on_progress;
   std::function<void(const std::string&)> on_message;  // "stage mae: resumed at epoch 3", ...
+  // Tests of resuming after kill -9: > 0 raises SIGKILL after this many optimiser steps (all
+  // stages of this call together).
+  int64_t kill_after_steps = 0;
 };
 
 struct StageResult {

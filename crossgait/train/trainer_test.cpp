@@ -3,9 +3,13 @@
 #include "crossgait/train/trainer.h"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
+#include <csignal>
+#include <cstdio>
 #include <fstream>
 #include <map>
 
@@ -57,7 +61,6 @@ class TrainedRun : public ::testing::Test {
   static void SetUpTestSuite() {
     dir_ = new fs::path(testing::make_temp_dir("train"));
     write_dataset(*dir_ / "data.h5");
-    std::ofstream(*dir_ / "tiny.yaml") << testing::kTinyConfigYaml;
     TrainOptions options;
     options.config = tiny_config();
     options.data = *dir_ / "data.h5";
@@ -123,18 +126,36 @@ TEST_F(TrainedRun, FusedEmbeddingsSeparateTheTerrainsAndTheRegressorFitsTheLabel
 
 TEST_F(TrainedRun, ResumesAfterKillMinusNineToTheSameWeights) {
   const auto run = *dir_ / "killed";
-  const std::string command = testing::cli_path().string() + " train --config " + (*dir_ / "tiny.yaml").string() +
-                              " --data " + (*dir_ / "data.h5").string() + " --out " + run.string();
-  // 9 MAE steps per epoch: step 13 is inside the second epoch.
-  auto killed = testing::run_command("CROSSGAIT_KILL_AFTER_STEPS=13 " + command);
-  EXPECT_NE(killed.exit_code, 0) << killed.output;
+  TrainOptions options;
+  options.config = tiny_config();
+  options.data = *dir_ / "data.h5";
+  options.out = run;
+  // A child process trains and is killed with SIGKILL (no destructors, no exit handlers) at
+  // step 13: 9 MAE steps per epoch, so inside the second epoch.
+  std::fflush(nullptr);
+  const pid_t child = ::fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) {
+    auto killed = options;
+    killed.kill_after_steps = 13;
+    try {
+      train(killed);
+    } catch (...) {
+      // an error ends the child with an exit, which the parent reports as not killed
+    }
+    ::_exit(1);
+  }
+  int status = 0;
+  ASSERT_EQ(::waitpid(child, &status, 0), child);
+  ASSERT_TRUE(WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL) << "child status " << status;
   ASSERT_TRUE(fs::exists(run / "mae" / "checkpoint.pt"));
   EXPECT_FALSE(fs::exists(run / "model"));
   const auto rows_before = read_metrics(run / "mae" / "metrics.csv");
   EXPECT_EQ(rows_before.size(), 13u + 1u);  // 9 + 1 val rows of epoch 0, then 4 steps of epoch 1
-  auto resumed = testing::run_command(command);
-  ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
-  EXPECT_NE(resumed.output.find("resuming after epoch 1 of 2"), std::string::npos) << resumed.output;
+  std::string messages;
+  options.on_message = [&](const std::string& m) { messages += m + "\n"; };
+  ASSERT_TRUE(train(options).model.has_value());
+  EXPECT_NE(messages.find("resuming after epoch 1 of 2"), std::string::npos) << messages;
   const auto rows_after = read_metrics(run / "mae" / "metrics.csv");
   EXPECT_EQ(rows_after.size(), 2u * (9 + 1));  // the interrupted epoch's rows were replaced
   const auto a = bundle::load_model_bundle(run / "model").state_dict();
