@@ -15,10 +15,10 @@
 #include <sstream>
 
 #include "crossgait/models/projection_head.h"
+#include "crossgait/models/sterling_fusion.h"
 #include "crossgait/models/supcon_loss.h"
 #include "crossgait/models/triplet_loss.h"
 #include "crossgait/models/vicreg_loss.h"
-#include "crossgait/models/mlp_fusion.h"
 #include "crossgait/train/mae_figure.h"
 #include "crossgait/train/metrics_log.h"
 
@@ -44,33 +44,24 @@ std::optional<Stage> parse_stage(const std::string& name) {
   return std::nullopt;
 }
 
-const std::vector<Variant>& variants() {
-  static const std::vector<Variant> all = {{"cross_gait", "cross_attention"},
-                                           {"no_vision", "ts_only"},
-                                           {"no_proprio", "image_only"},
-                                           {"mlp", "mlp"},
-                                           {"sterling", "sterling"}};
-  return all;
-}
-
-const Variant& find_variant(const std::string& name) {
+const Method& find_variant(const std::string& name) {
   std::string list;
-  for (const auto& v : variants()) {
-    if (v.name == name) return v;
-    list += (list.empty() ? "" : ", ") + v.name;
+  for (const auto& m : learned_methods()) {
+    if (m.key == name) return m;
+    list += (list.empty() ? "" : ", ") + m.key;
   }
   throw TrainingError("unknown variant '" + name + "' (known: " + list + ")");
 }
 
 fs::path stage_dir(const fs::path& run, Stage stage, const std::string& variant) {
-  if (stage == Stage::kMae || stage == Stage::kTimeSeries || variant == "cross_gait") {
+  if (stage == Stage::kMae || stage == Stage::kTimeSeries || variant == kCrossGait) {
     return run / stage_name(stage);
   }
   return run / "variants" / variant / stage_name(stage);
 }
 
 fs::path model_dir(const fs::path& run, const std::string& variant) {
-  return variant == "cross_gait" ? run / "model" : run / "variants" / variant / "model";
+  return variant == kCrossGait ? run / "model" : run / "variants" / variant / "model";
 }
 
 // Parameters split as MAE's optim_factory does: no weight decay on biases and norms (ndim <= 1).
@@ -129,7 +120,7 @@ std::string architecture_yaml(Config c) {
   c.window = WindowConfig{};
   c.cost = CostConfig{};
   c.runtime = RuntimeConfig{};
-  c.fusion.variant = "cross_attention";
+  c.fusion.variant = FusionConfig{}.variant;  // variants share a run folder
   return to_yaml(c);
 }
 
@@ -141,15 +132,6 @@ std::string first_difference(const std::string& a, const std::string& b) {
     if (!gx && !gy) return "";
     if (lx != ly || gx != gy) return "'" + lx + "' became '" + ly + "'";
   }
-}
-
-// Kills the process after this many optimiser steps (tests of resume after kill -9).
-int64_t kill_after_steps() {
-  static const int64_t n = [] {
-    const char* v = std::getenv("CROSSGAIT_KILL_AFTER_STEPS");
-    return v ? std::atoll(v) : int64_t{-1};
-  }();
-  return n;
 }
 
 struct Checkpoint {
@@ -384,7 +366,7 @@ class Trainer {
   explicit Trainer(const TrainOptions& options)
       : options_(options), config_(options.config), device_(training_device(options.config)),
         data_(options.data, options.config) {
-    config_.fusion.variant = find_variant(options.variant).fusion_variant;
+    config_.fusion.variant = find_variant(options.variant).fusion;
   }
 
   TrainResult run() {
@@ -399,9 +381,9 @@ class Trainer {
       result.stages.push_back(run_stage(s));
     }
     if (all_complete()) {
-      auto bundle = assemble_bundle();
+      auto model = assemble_bundle();
       const auto dir = model_dir(options_.out, options_.variant);
-      save_model_bundle(bundle, dir);
+      bundle::save_model_bundle(model, dir);
       message("model bundle: " + dir.string());
       result.model = dir;
     }
@@ -439,7 +421,7 @@ class Trainer {
       }
     }
     Config to_store = config_;
-    to_store.fusion.variant = "cross_attention";  // variants are chosen with --variant
+    to_store.fusion.variant = FusionConfig{}.variant;  // variants are chosen with --variant
     save_config(to_store, file);
   }
 
@@ -491,8 +473,8 @@ class Trainer {
     for (auto& p : model.parameters()) p.set_requires_grad(false);
   }
 
-  ModelBundle assemble_bundle() const {
-    ModelBundle b = ModelBundle::with_fresh_modules(config_);
+  bundle::ModelBundle assemble_bundle() const {
+    bundle::ModelBundle b = bundle::ModelBundle::with_fresh_modules(config_);
     load_frozen(Stage::kMae, *b.vision);
     load_frozen(Stage::kTimeSeries, *b.ts);
     FusionStageModelImpl fusion_model(b.fusion, config_);
@@ -556,7 +538,6 @@ class Trainer {
     const auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
     const int64_t steps_total_left = (hp.epochs - meta.epoch) * spec.steps_per_epoch;
     int64_t steps_done_here = 0;
-    static int64_t process_steps = 0;
     for (int epoch = meta.epoch; epoch < hp.epochs; ++epoch) {
       spec.model->train();
       double loss_sum = 0;
@@ -587,7 +568,7 @@ class Trainer {
                               " at step " + std::to_string(meta.step) + ": lower " + "train." + stage_name(s) +
                               ".lr (now " + std::to_string(hp.lr) + ")");
         }
-        if (++process_steps == kill_after_steps()) std::raise(SIGKILL);
+        if (++steps_this_call_ == options_.kill_after_steps) std::raise(SIGKILL);
       };
       spec.train_epoch(rng, begin_step, end_step);
       spec.model->eval();
@@ -912,13 +893,14 @@ class Trainer {
   Config config_;
   torch::Device device_;
   TrainingData data_;
+  int64_t steps_this_call_ = 0;  // optimiser steps over every stage, for kill_after_steps
 };
 
 }  // namespace
 
 TrainResult train(const TrainOptions& options) { return Trainer(options).run(); }
 
-torch::Tensor fused_embeddings(ModelBundle& bundle, const TrainingData& data,
+torch::Tensor fused_embeddings(bundle::ModelBundle& bundle, const TrainingData& data,
                                const std::vector<SampleRef>& refs, uint64_t seed,
                                const std::function<void(int64_t, int64_t)>& on_progress,
                                const ImageEncoder& encode_images) {

@@ -22,8 +22,9 @@
 #include <string>
 #include <vector>
 
+#include "crossgait/bundle/model_bundle.h"
 #include "crossgait/config/config.h"
-#include "crossgait/train/model_bundle.h"
+#include "crossgait/config/methods.h"
 #include "crossgait/train/training_data.h"
 
 namespace crossgait::train {
@@ -32,14 +33,9 @@ enum class Stage { kMae, kTimeSeries, kFusion, kRegressor };
 const char* stage_name(Stage stage);                    // mae, ts, fusion, regressor
 std::optional<Stage> parse_stage(const std::string& name);
 
-// Table I's models, trained by the same command: the variant sets fusion.variant.
-struct Variant {
-  std::string name;            // cross_gait, no_vision, no_proprio, mlp, sterling
-  std::string fusion_variant;  // cross_attention, ts_only, image_only, mlp, sterling
-};
-const std::vector<Variant>& variants();
-// TrainingError listing the names for an unknown one.
-const Variant& find_variant(const std::string& name);
+// Table I's models, trained by the same command: a variant is a learned method (methods.h),
+// whose fusion sets fusion.variant. TrainingError listing the names for an unknown one.
+const Method& find_variant(const std::string& name);
 
 struct TrainProgress {
   Stage stage = Stage::kMae;
@@ -56,9 +52,12 @@ struct TrainOptions {
   std::filesystem::path data;
   std::filesystem::path out;
   std::optional<Stage> only_stage;   // else all four
-  std::string variant = "cross_gait";
+  std::string variant = std::string(kCrossGait);  // a learned method's key
   std::function<void(const TrainProgress&)> on_progress;
   std::function<void(const std::string&)> on_message;  // "stage mae: resumed at epoch 3", ...
+  // Tests of resuming after kill -9: > 0 raises SIGKILL after this many optimiser steps (all
+  // stages of this call together).
+  int64_t kill_after_steps = 0;
 };
 
 struct StageResult {
@@ -95,7 +94,7 @@ using ImageEncoder =
 // config.vision.mask_at_inference, seeded), [N, fusion output dim]; used by evaluation and by
 // the regressor stage. encode_images replaces the bundle's vision encoder (the evaluation of a
 // runtime precision); empty: the encoder itself.
-torch::Tensor fused_embeddings(ModelBundle& bundle, const TrainingData& data,
+torch::Tensor fused_embeddings(bundle::ModelBundle& bundle, const TrainingData& data,
                                const std::vector<SampleRef>& refs, uint64_t seed,
                                const std::function<void(int64_t, int64_t)>& on_progress = nullptr,
                                const ImageEncoder& encode_images = nullptr);

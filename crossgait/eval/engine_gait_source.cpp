@@ -1,8 +1,12 @@
-#include "crossgait/runtime/sim_client.h"
+#include "crossgait/eval/engine_gait_source.h"
 
 #include "crossgait/runtime/engine.h"
 
-namespace crossgait::runtime {
+namespace crossgait::eval {
+
+using runtime::Engine;
+using runtime::EngineOptions;
+using runtime::Health;
 
 EngineGaitSource::EngineGaitSource(const std::filesystem::path& model_dir)
     : model_dir_(model_dir), last_health_(Health::kStarting) {
@@ -12,7 +16,7 @@ EngineGaitSource::EngineGaitSource(const std::filesystem::path& model_dir)
 EngineGaitSource::~EngineGaitSource() = default;
 
 void EngineGaitSource::reset() {
-  engine_ = std::make_unique<Engine>(train::load_model_bundle(model_dir_), EngineOptions{.vision_thread = false});
+  engine_ = std::make_unique<Engine>(bundle::load_model_bundle(model_dir_), EngineOptions{.vision_thread = false});
   const auto& config = engine_->bundle().config;
   name_ = "cross-gait (" + config.fusion.variant + ")";
   needs_camera_ = engine_->bundle().fusion->uses_image();
@@ -38,4 +42,4 @@ gait::GaitParameters EngineGaitSource::gait(const sim::GaitQuery& query) {
 
 std::map<std::string, gait::GaitParameters> EngineGaitSource::labels() const { return engine_->bundle().labels; }
 
-}  // namespace crossgait::runtime
+}  // namespace crossgait::eval
