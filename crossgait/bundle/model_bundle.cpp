@@ -72,10 +72,11 @@ std::string bundle_yaml(const ModelBundle& b) {
 }
 
 void write_text(const fs::path& file, const std::string& text) {
-  std::ofstream out(file);
-  out << text;
-  out.close();
-  if (!out) throw BundleError(file.string() + ": cannot write");
+  try {
+    util::write_file_atomically(file, text);
+  } catch (const util::FileWriteError& e) {
+    throw BundleError(e.what());
+  }
 }
 
 [[noreturn]] void bad_bundle(const fs::path& dir, const std::string& what) {
@@ -89,13 +90,22 @@ void save_model_bundle(const ModelBundle& bundle, const fs::path& dir) {
   const fs::path tmp = target.string() + ".tmp-" + std::to_string(::getpid());
   fs::remove_all(tmp);
   fs::create_directories(tmp);
-  write_text(tmp / "bundle.yaml", bundle_yaml(bundle));
-  save_config(bundle.config, tmp / "config.yaml");
-  models::write_state_dict(tmp / "weights.pth", bundle.state_dict());
+  try {
+    write_text(tmp / "bundle.yaml", bundle_yaml(bundle));
+    save_config(bundle.config, tmp / "config.yaml");
+    models::write_state_dict(tmp / "weights.pth", bundle.state_dict());
+  } catch (const std::exception& e) {
+    // A full disk or a lost folder: the old bundle stays, and nothing half-written is left.
+    std::error_code ignored;
+    fs::remove_all(tmp, ignored);
+    throw BundleError(target.string() + ": cannot write the model bundle (" + e.what() +
+                      "); the previous bundle, if any, is unchanged");
+  }
   // Swap in: the old bundle stays until the new one is complete.
   const fs::path old = target.string() + ".old-" + std::to_string(::getpid());
   if (fs::exists(target)) fs::rename(target, old);
   fs::rename(tmp, target);
+  util::sync_folder_of(target);
   fs::remove_all(old);
 }
 

@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include "crossgait/models/test_support.h"
+#include "crossgait/testing/full_disk.h"
 
 namespace crossgait::bundle {
 namespace {
@@ -57,6 +58,24 @@ TEST(ModelBundle, LoadsBackWhatWasSaved) {
     EXPECT_EQ(a[i].first, b[i].first);
     EXPECT_TRUE(torch::equal(a[i].second, b[i].second)) << a[i].first;
   }
+}
+
+// A bundle written while the disk fills up: an error naming the bundle, the previous bundle
+// loads as before, nothing half-written is left beside it.
+TEST(ModelBundle, AFullDiskLeavesThePreviousBundle) {
+  const auto parent = testing::make_temp_dir("model_bundle_full");
+  const auto dir = parent / "model";
+  auto first = small_bundle();
+  save_model_bundle(first, dir);
+  auto second = small_bundle();
+  second.classes = {"mulch", "rocks"};
+  const std::string error = testing::with_full_disk(4 << 10, [&] { save_model_bundle(second, dir); });
+  EXPECT_NE(error.find(dir.string() + ": cannot write the model bundle"), std::string::npos) << error;
+  EXPECT_EQ(load_model_bundle(dir).classes, first.classes);
+  EXPECT_EQ(std::distance(fs::directory_iterator(parent), fs::directory_iterator()), 1);
+  save_model_bundle(second, dir);
+  EXPECT_EQ(load_model_bundle(dir).classes, second.classes);
+  fs::remove_all(parent);
 }
 
 TEST(ModelBundle, ExportWritesWeightsPyTorchReads) {

@@ -21,6 +21,7 @@
 #include "crossgait/models/vicreg_loss.h"
 #include "crossgait/train/mae_figure.h"
 #include "crossgait/train/metrics_log.h"
+#include "crossgait/util/atomic_file.h"
 
 namespace crossgait::train {
 
@@ -163,8 +164,15 @@ void save_checkpoint(const fs::path& file, Stage stage, const Checkpoint& meta, 
   archive.write("model", model_archive);
   archive.write("optimizer", optimizer_archive);
   const fs::path tmp = file.string() + ".tmp-" + std::to_string(::getpid());
-  archive.save_to(tmp.string());
-  fs::rename(tmp, file);  // atomic: a crash leaves the previous epoch's checkpoint
+  try {
+    archive.save_to(tmp.string());
+    util::commit_file(tmp, file);  // synced, then renamed: a crash leaves the previous epoch's checkpoint
+  } catch (const std::exception& e) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    throw TrainingError(file.string() + ": cannot write the checkpoint (" + e.what() +
+                        "); the previous one is kept, and re-running resumes from it once there is room");
+  }
 }
 
 std::string read_string(torch::serialize::InputArchive& archive, const char* key, const fs::path& file) {

@@ -17,6 +17,7 @@
 #include "crossgait/models/state_dict_io.h"
 #include "crossgait/models/test_support.h"
 #include "crossgait/models/vit_mae.h"
+#include "crossgait/testing/full_disk.h"
 #include "crossgait/train/metrics_log.h"
 #include "crossgait/train/test_fixture.h"
 
@@ -58,14 +59,19 @@ bool same_weights(const models::StateDict& a, const models::StateDict& b) {
 
 class TrainedRun : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    dir_ = new fs::path(testing::make_temp_dir("train"));
-    write_dataset(*dir_ / "data.h5");
+  // The tiny config on the suite's dataset, written to `out`.
+  static TrainOptions tiny_options(const fs::path& out) {
     TrainOptions options;
     options.config = tiny_config();
     options.data = *dir_ / "data.h5";
-    options.out = *dir_ / "run";
-    result_ = new TrainResult(train(options));
+    options.out = out;
+    return options;
+  }
+
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(testing::make_temp_dir("train"));
+    write_dataset(*dir_ / "data.h5");
+    result_ = new TrainResult(train(tiny_options(*dir_ / "run")));
   }
   static void TearDownTestSuite() {
     delete result_;
@@ -126,10 +132,7 @@ TEST_F(TrainedRun, FusedEmbeddingsSeparateTheTerrainsAndTheRegressorFitsTheLabel
 
 TEST_F(TrainedRun, ResumesAfterKillMinusNineToTheSameWeights) {
   const auto run = *dir_ / "killed";
-  TrainOptions options;
-  options.config = tiny_config();
-  options.data = *dir_ / "data.h5";
-  options.out = run;
+  TrainOptions options = tiny_options(run);
   // A child process trains and is killed with SIGKILL (no destructors, no exit handlers) at
   // step 13: 9 MAE steps per epoch, so inside the second epoch.
   std::fflush(nullptr);
@@ -158,6 +161,25 @@ TEST_F(TrainedRun, ResumesAfterKillMinusNineToTheSameWeights) {
   EXPECT_NE(messages.find("resuming after epoch 1 of 2"), std::string::npos) << messages;
   const auto rows_after = read_metrics(run / "mae" / "metrics.csv");
   EXPECT_EQ(rows_after.size(), 2u * (9 + 1));  // the interrupted epoch's rows were replaced
+  const auto a = bundle::load_model_bundle(run / "model").state_dict();
+  const auto b = bundle::load_model_bundle(*dir_ / "run" / "model").state_dict();
+  EXPECT_TRUE(same_weights(a, b));
+}
+
+// Training while the disk fills up: training stops with an error naming the file it could not
+// write (no crash, nothing half-written left), and re-running once there is room finishes the
+// run with the same weights as the run that never saw a full disk.
+TEST_F(TrainedRun, AFullDiskStopsTrainingCleanlyAndAReRunFinishes) {
+  const auto run = *dir_ / "full_disk";
+  TrainOptions options = tiny_options(run);
+  std::fflush(nullptr);
+  const std::string error = testing::with_full_disk(48 << 10, [&] { train(options); });
+  EXPECT_NE(error.find(run.string()), std::string::npos) << error;
+  EXPECT_EQ(error.find("signal"), std::string::npos) << error;
+  for (const auto& e : fs::recursive_directory_iterator(run)) {
+    EXPECT_EQ(e.path().filename().string().find(".tmp"), std::string::npos) << "left behind: " << e.path();
+  }
+  ASSERT_TRUE(train(options).model.has_value());
   const auto a = bundle::load_model_bundle(run / "model").state_dict();
   const auto b = bundle::load_model_bundle(*dir_ / "run" / "model").state_dict();
   EXPECT_TRUE(same_weights(a, b));

@@ -10,19 +10,6 @@
 
 namespace crossgait::util {
 
-namespace {
-
-// After a rename the folder's entry is what must reach the disk. Best effort: some file systems
-// refuse to sync a folder, and the file itself is already safe.
-void sync_folder_of(const std::filesystem::path& file) {
-  const auto folder = file.has_parent_path() ? file.parent_path() : std::filesystem::path(".");
-  const int fd = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd < 0) return;
-  ::fsync(fd);
-  ::close(fd);
-}
-
-}  // namespace
 
 void write_file_atomically(const std::filesystem::path& file, std::string_view contents) {
   write_file_atomically(file, {contents});
@@ -61,6 +48,14 @@ void write_file_atomically(const std::filesystem::path& file,
   if (::close(fd) != 0) fail("close");
   if (::rename(tmp.c_str(), file.c_str()) != 0) fail("replace");
   sync_folder_of(file);
+}
+
+void sync_folder_of(const std::filesystem::path& path) {
+  const auto folder = path.has_parent_path() ? path.parent_path() : std::filesystem::path(".");
+  const int fd = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) return;
+  ::fsync(fd);
+  ::close(fd);
 }
 
 void commit_file(const std::filesystem::path& temporary, const std::filesystem::path& file) {

@@ -28,4 +28,8 @@ void write_file_atomically(const std::filesystem::path& file,
 // temporary is removed then).
 void commit_file(const std::filesystem::path& temporary, const std::filesystem::path& file);
 
+// Syncs the folder holding `path`, so that a rename into it survives a power cut. Best effort:
+// some file systems refuse to sync a folder.
+void sync_folder_of(const std::filesystem::path& path);
+
 }  // namespace crossgait::util

@@ -259,8 +259,8 @@ TEST(LinePlot, SavedPngIsTheRenderedImage) {
     save_line_plot(plot, dir / "missing" / "b.png");
     FAIL() << "expected std::runtime_error";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("missing/b.png: cannot write"), std::string::npos)
-        << e.what();
+    EXPECT_NE(std::string(e.what()).find("missing/b.png: cannot"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("is the folder there"), std::string::npos) << e.what();
   }
   std::filesystem::remove_all(dir);
 }
