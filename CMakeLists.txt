@@ -246,6 +246,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/data/ros1_bag_test.cpp
     crossgait/data/importer_test.cpp
     crossgait/data/dataset_test.cpp
+    crossgait/data/recording_test.cpp
     crossgait/gait/gait_cost_test.cpp
     crossgait/util/npy_test.cpp
     crossgait/util/atomic_file_test.cpp
@@ -300,6 +301,11 @@ if(CROSSGAIT_BUILD_BENCHMARKS)
   target_link_libraries(crossgait_bench_train PRIVATE crossgait::crossgait)
   target_compile_options(crossgait_bench_train PRIVATE ${CROSSGAIT_WARNINGS})
   target_precompile_headers(crossgait_bench_train REUSE_FROM crossgait)
-  set_target_properties(crossgait_bench_modules crossgait_bench_import crossgait_bench_train PROPERTIES
+  # The runtime's soak (docs/reliability.md): a program that runs for minutes, not a benchmark.
+  add_executable(crossgait_soak_runtime bench/runtime_soak.cpp)
+  target_link_libraries(crossgait_soak_runtime PRIVATE crossgait::crossgait)
+  target_compile_options(crossgait_soak_runtime PRIVATE ${CROSSGAIT_WARNINGS})
+  target_precompile_headers(crossgait_soak_runtime REUSE_FROM crossgait)
+  set_target_properties(crossgait_bench_modules crossgait_bench_import crossgait_bench_train crossgait_soak_runtime PROPERTIES
     RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
 endif()

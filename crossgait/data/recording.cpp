@@ -10,6 +10,7 @@
 #include <map>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <system_error>
 
 #include "crossgait/data/mcap_reader.h"
@@ -89,6 +90,45 @@ cv::Mat raw_image_to_rgb(const std::string& encoding, uint32_t width, uint32_t h
   return rgb;
 }
 
+namespace {
+
+// Camera pictures are at most this wide or tall; a header claiming more is damage, refused
+// before the decoder allocates for it.
+constexpr uint32_t kMaxImageSide = 8192;
+
+uint32_t big_endian(const uint8_t* p, int bytes) {
+  uint32_t v = 0;
+  for (int i = 0; i < bytes; ++i) v = (v << 8) | p[i];
+  return v;
+}
+
+// The width and height a PNG or JPEG header claims; invalid_argument for anything else, so that
+// none of OpenCV's other decoders ever sees the bytes.
+std::pair<uint32_t, uint32_t> claimed_size(const uint8_t* data, size_t size) {
+  static const uint8_t kPng[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (size >= 24 && std::equal(kPng, kPng + 8, data)) {
+    return {big_endian(data + 16, 4), big_endian(data + 20, 4)};  // IHDR, the first chunk
+  }
+  if (size >= 4 && data[0] == 0xFF && data[1] == 0xD8) {
+    // JPEG: markers until a start-of-frame (SOF0-SOF15 but DHT, JPG and DAC) gives the size.
+    for (size_t i = 2; i + 3 < size;) {
+      if (data[i] != 0xFF) break;
+      const uint8_t marker = data[i + 1];
+      if (marker == 0xFF) { ++i; continue; }  // fill byte
+      if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD7)) { i += 2; continue; }
+      const size_t length = big_endian(data + i + 2, 2);
+      const bool sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
+      if (sof && length >= 7 && i + 9 <= size) return {big_endian(data + i + 7, 2), big_endian(data + i + 5, 2)};
+      if (length < 2) break;
+      i += 2 + length;
+    }
+    throw std::invalid_argument("JPEG data without a frame header (" + std::to_string(size) + " bytes)");
+  }
+  throw std::invalid_argument("the image data is neither PNG nor JPEG (" + std::to_string(size) + " bytes)");
+}
+
+}  // namespace
+
 cv::Mat compressed_image_to_rgb(const std::string& format, const uint8_t* data, size_t size) {
   std::string lower = format;
   std::transform(lower.begin(), lower.end(), lower.begin(),
@@ -98,8 +138,14 @@ cv::Mat compressed_image_to_rgb(const std::string& format, const uint8_t* data, 
     throw std::invalid_argument("unsupported CompressedImage format '" + format +
                                 "' (supported: jpeg, png colour or mono images)");
   }
+  const auto [width, height] = claimed_size(data, size);
+  if (width == 0 || height == 0 || width > kMaxImageSide || height > kMaxImageSide) {
+    throw std::invalid_argument("the '" + format + "' image claims " + std::to_string(width) + " x " +
+                                std::to_string(height) + " pixels (at most " + std::to_string(kMaxImageSide) +
+                                " a side): damaged data");
+  }
   cv::Mat bgr;
-  if (size > 0 && size <= INT_MAX) {
+  if (size <= INT_MAX) {
     try {
       const cv::Mat bytes(1, static_cast<int>(size), CV_8UC1, const_cast<uint8_t*>(data));
       bgr = cv::imdecode(bytes, cv::IMREAD_COLOR);
