@@ -17,6 +17,7 @@ add_library(crossgait_parsers STATIC
   crossgait/data/ros1_messages.cpp
   crossgait/data/manifest.cpp
   crossgait/config/config.cpp
+  crossgait/config/methods.cpp
   crossgait/util/atomic_file.cpp
   "${PRESET_SOURCE}")
 target_include_directories(crossgait_parsers PUBLIC "${CMAKE_SOURCE_DIR}" "${CMAKE_BINARY_DIR}/generated")

@@ -255,9 +255,16 @@ Config parse_config(const std::string& yaml_text, const std::string& source) {
     throw ConfigError(source + ":" + std::to_string(e.mark.line + 1) + ": invalid YAML: " + e.msg);
   }
   Config config;
-  YamlReader reader(root, source, "");
-  config.visit(reader);
-  reader.reject_unknown();
+  try {
+    YamlReader reader(root, source, "");
+    config.visit(reader);
+    reader.reject_unknown();
+  } catch (const YAML::Exception& e) {
+    // A node of another kind than a key needs (a complex key, a list where a number belongs
+    // and the reader did not catch it): yaml-cpp's conversions throw.
+    throw ConfigError(source + ":" + std::to_string(e.mark.line + 1) + ": unexpected YAML here (" + e.msg +
+                      "); `crossgait config show` prints a valid config");
+  }
   validate(config, source);
   return config;
 }

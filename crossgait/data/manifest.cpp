@@ -109,7 +109,10 @@ class ManifestParser {
       r.file = node["file"].as<std::string>();
       context_ = "recording " + std::to_string(i) + " (" + r.file.string() + "): ";
       if (r.file.is_relative()) r.file = folder / r.file;
-      if (!std::filesystem::exists(r.file)) fail(node["file"], "file does not exist: " + r.file.string());
+      std::error_code ec;  // a name too long or unreadable is "not there" too, not an exception
+      if (!std::filesystem::exists(r.file, ec)) {
+        fail(node["file"], "file does not exist: " + r.file.string() + (ec ? " (" + ec.message() + ")" : ""));
+      }
       if (!node["terrain"]) fail(node, "missing 'terrain'");
       r.terrain = node["terrain"].as<std::string>();
       if (r.terrain.empty()) fail(node["terrain"], "'terrain' is empty");
@@ -157,7 +160,16 @@ class ManifestParser {
 
 }  // namespace
 
-Manifest load_manifest(const std::filesystem::path& file) { return ManifestParser(file).parse(); }
+Manifest load_manifest(const std::filesystem::path& file) {
+  try {
+    return ManifestParser(file).parse();
+  } catch (const YAML::Exception& e) {
+    // A node of another kind than the field needs (a list or map where a name belongs, a
+    // complex key): yaml-cpp's conversions throw; the checks above name the usual mistakes.
+    throw RecordingError(file.string() + ":" + std::to_string(e.mark.line + 1) +
+                         ": unexpected YAML here (" + e.msg + "); see docs/data.md for the manifest's layout");
+  }
+}
 
 std::vector<Split> assign_splits(const Manifest& manifest, unsigned seed) {
   std::vector<Split> splits(manifest.recordings.size(), Split::kTrain);
