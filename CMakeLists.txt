@@ -101,6 +101,7 @@ add_library(crossgait
   crossgait/data/ros1_bag_writer.cpp
   crossgait/data/ros1_messages.cpp
   crossgait/data/mcap_reader.cpp
+  crossgait/data/ros2_messages.cpp
   crossgait/data/manifest.cpp
   crossgait/data/synchroniser.cpp
   crossgait/data/dataset.cpp
@@ -143,7 +144,7 @@ target_precompile_headers(crossgait PRIVATE <torch/torch.h> <vector> <string> <m
 set_source_files_properties(
   crossgait/config/config.cpp crossgait/config/methods.cpp crossgait/gait/dynamic_window.cpp crossgait/gait/gait_cost.cpp
   crossgait/data/image_crop.cpp crossgait/data/recording.cpp crossgait/data/ros1_bag_reader.cpp
-  crossgait/data/ros1_bag_writer.cpp crossgait/data/ros1_messages.cpp crossgait/data/mcap_reader.cpp
+  crossgait/data/ros1_bag_writer.cpp crossgait/data/ros1_messages.cpp crossgait/data/mcap_reader.cpp crossgait/data/ros2_messages.cpp
   crossgait/data/manifest.cpp
   crossgait/data/synchroniser.cpp crossgait/data/dataset.cpp crossgait/data/importer.cpp
   crossgait/util/npy.cpp crossgait/util/atomic_file.cpp crossgait/train/metrics_log.cpp crossgait/runtime/vision_kernels.cpp
@@ -243,6 +244,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/data/manifest_test.cpp
     crossgait/data/synchroniser_test.cpp
     crossgait/data/mcap_reader_test.cpp
+    crossgait/data/ros2_messages_test.cpp
     crossgait/data/ros1_bag_test.cpp
     crossgait/data/importer_test.cpp
     crossgait/data/dataset_test.cpp

@@ -13,6 +13,7 @@ set(FUZZ_FLAGS -fsanitize=address,undefined,fuzzer-no-link -fno-sanitize-recover
 add_library(crossgait_parsers STATIC
   crossgait/data/recording.cpp
   crossgait/data/mcap_reader.cpp
+  crossgait/data/ros2_messages.cpp
   crossgait/data/ros1_bag_reader.cpp
   crossgait/data/ros1_messages.cpp
   crossgait/data/manifest.cpp

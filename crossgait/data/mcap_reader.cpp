@@ -1,5 +1,7 @@
 #include "crossgait/data/mcap_reader.h"
 
+#include "crossgait/data/ros2_messages.h"
+
 #include <lz4frame.h>
 #include <zstd.h>
 
@@ -13,8 +15,7 @@
 #include <fstream>
 #include <limits>
 #include <map>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
+#include <opencv2/core.hpp>
 #include <optional>
 #include <set>
 #include <span>
@@ -148,173 +149,6 @@ class ByteCursor {
   Bytes bytes_;
   size_t pos_ = 0;
 };
-
-// Plain CDR (XCDR1) as ROS 2 writes it: a 4-byte encapsulation header, then each primitive
-// aligned to its own size, counted from the end of that header.
-class CdrCursor {
- public:
-  explicit CdrCursor(Bytes message) {
-    if (message.size() < 4) {
-      throw Malformed(cat("the message has ", message.size(),
-                          " bytes, too few for the CDR encapsulation header"));
-    }
-    if (message[0] != 0 || message[1] > 1) {
-      throw Malformed(cat("CDR encapsulation ", static_cast<int>(message[0]), ",",
-                          static_cast<int>(message[1]),
-                          " is not supported (only plain CDR, 0,1 little- or 0,0 big-endian)"));
-    }
-    big_endian_ = message[1] == 0;
-    body_ = message.subspan(4);
-  }
-
-  size_t remaining() const { return body_.size() - pos_; }
-
-  Bytes take(uint64_t n, std::string_view field) {
-    if (n > remaining()) {
-      throw Malformed(cat("field '", field, "' needs ", n, " bytes at CDR byte ", pos_,
-                          " but the message has ", remaining(), " left"));
-    }
-    const Bytes out = body_.subspan(pos_, n);
-    pos_ += n;
-    return out;
-  }
-
-  template <class T>
-  T read(std::string_view field) {
-    static_assert(std::is_arithmetic_v<T>);
-    align(sizeof(T), field);
-    const Bytes b = take(sizeof(T), field);
-    uint64_t bits = 0;
-    for (size_t i = 0; i < sizeof(T); ++i) {
-      const size_t byte = big_endian_ ? i : sizeof(T) - 1 - i;
-      bits = bits << 8 | b[byte];
-    }
-    using Unsigned = std::conditional_t<
-        sizeof(T) == 1, uint8_t,
-        std::conditional_t<sizeof(T) == 2, uint16_t,
-                           std::conditional_t<sizeof(T) == 4, uint32_t, uint64_t>>>;
-    return std::bit_cast<T>(static_cast<Unsigned>(bits));
-  }
-
-  std::string string(std::string_view field) {
-    Bytes b = take(read<uint32_t>(field), field);
-    if (!b.empty() && b.back() == 0) b = b.first(b.size() - 1);  // the length counts the NUL
-    return {b.begin(), b.end()};
-  }
-
-  // A sequence's element count, checked against the bytes left so that a corrupt count cannot
-  // make us allocate or loop past the message.
-  uint32_t count(std::string_view field, size_t min_element_size) {
-    const uint32_t n = read<uint32_t>(field);
-    if (uint64_t{n} * min_element_size > remaining()) {
-      throw Malformed(cat("sequence '", field, "' claims ", n, " elements but the message has ",
-                          remaining(), " bytes left"));
-    }
-    return n;
-  }
-
-  // n float64 values; an empty array is not aligned (as Fast-CDR writes it).
-  void doubles(double* out, size_t n, std::string_view field) {
-    for (size_t i = 0; i < n; ++i) out[i] = read<double>(field);
-  }
-  std::vector<double> double_sequence(std::string_view field) {
-    std::vector<double> values(count(field, sizeof(double)));
-    doubles(values.data(), values.size(), field);
-    return values;
-  }
-  Bytes octet_sequence(std::string_view field) { return take(count(field, 1), field); }
-
- private:
-  void align(size_t size, std::string_view field) { take((size - pos_ % size) % size, field); }
-
-  Bytes body_;
-  size_t pos_ = 0;
-  bool big_endian_ = false;
-};
-
-// --- sensor_msgs decoding -------------------------------------------------------------------
-
-double read_header_stamp(CdrCursor& cdr) {
-  const auto sec = cdr.read<int32_t>("header.stamp.sec");
-  const auto nanosec = cdr.read<uint32_t>("header.stamp.nanosec");
-  cdr.string("header.frame_id");
-  return static_cast<double>(sec) + static_cast<double>(nanosec) * 1e-9;
-}
-
-ImuSample decode_imu(Bytes data) {
-  CdrCursor cdr(data);
-  ImuSample sample;
-  sample.stamp = read_header_stamp(cdr);
-  std::array<double, 9> unused{};
-  cdr.doubles(unused.data(), 4, "orientation");
-  cdr.doubles(unused.data(), 9, "orientation_covariance");
-  cdr.doubles(sample.angular_velocity.data(), 3, "angular_velocity");
-  cdr.doubles(unused.data(), 9, "angular_velocity_covariance");
-  cdr.doubles(sample.linear_acceleration.data(), 3, "linear_acceleration");
-  cdr.doubles(unused.data(), 9, "linear_acceleration_covariance");
-  return sample;
-}
-
-JointStateSample decode_joint_state(Bytes data) {
-  CdrCursor cdr(data);
-  JointStateSample sample;
-  sample.stamp = read_header_stamp(cdr);
-  const uint32_t names = cdr.count("name", sizeof(uint32_t));
-  sample.names.reserve(names);
-  for (uint32_t i = 0; i < names; ++i) sample.names.push_back(cdr.string("name"));
-  cdr.double_sequence("position");
-  cdr.double_sequence("velocity");
-  sample.effort = cdr.double_sequence("effort");
-  if (!sample.effort.empty() && sample.effort.size() != sample.names.size()) {
-    throw Malformed(cat(sample.effort.size(), " efforts for ", sample.names.size(),
-                        " joint names (effort must match name, or be empty)"));
-  }
-  return sample;
-}
-
-// geometry_msgs/msg/Vector3Stamped: x = step height, y = hip splay (m).
-GaitSample decode_gait(Bytes data) {
-  CdrCursor cdr(data);
-  GaitSample sample;
-  sample.stamp = read_header_stamp(cdr);
-  std::array<double, 3> v{};
-  cdr.doubles(v.data(), 3, "vector");
-  sample.step_height = v[0];
-  sample.hip_splay = v[1];
-  return sample;
-}
-
-CameraFrame decode_image(Bytes data) {
-  CdrCursor cdr(data);
-  CameraFrame frame;
-  frame.stamp = read_header_stamp(cdr);
-  const auto height = cdr.read<uint32_t>("height");
-  const auto width = cdr.read<uint32_t>("width");
-  const std::string encoding = cdr.string("encoding");
-  cdr.read<uint8_t>("is_bigendian");  // only 8-bit encodings are read: byte order is moot
-  const auto step = cdr.read<uint32_t>("step");
-  const Bytes pixels = cdr.octet_sequence("data");
-  try {
-    frame.rgb = raw_image_to_rgb(encoding, width, height, step, pixels.data(), pixels.size());
-  } catch (const std::invalid_argument& e) {
-    throw Malformed(e.what());
-  }
-  return frame;
-}
-
-CameraFrame decode_compressed_image(Bytes data) {
-  CdrCursor cdr(data);
-  CameraFrame frame;
-  frame.stamp = read_header_stamp(cdr);
-  const std::string format = cdr.string("format");
-  const Bytes bytes = cdr.octet_sequence("data");
-  try {
-    frame.rgb = compressed_image_to_rgb(format, bytes.data(), bytes.size());
-  } catch (const std::invalid_argument& e) {
-    throw Malformed(e.what());
-  }
-  return frame;
-}
 
 // --- MCAP records -----------------------------------------------------------------------------
 
@@ -823,6 +657,9 @@ auto decode_or_fail(const McapFile& file, const ChannelInfo& channel, const Cata
                     const Where& where, Decode&& decode) {
   try {
     return decode();
+  } catch (const CdrError& e) {
+    file.fail(where,
+              cat("topic '", channel.topic, "' (", catalogue.type_of(channel), "): ", e.what()));
   } catch (const Malformed& e) {
     file.fail(where,
               cat("topic '", channel.topic, "' (", catalogue.type_of(channel), "): ", e.what()));
@@ -950,19 +787,19 @@ void McapRecordingReader::read(const TopicNames& topics, const RecordingVisitor&
     };
     switch (role) {
       case Role::kImage:
-        if (visitor.on_camera) visitor.on_camera(decode(decode_image));
+        if (visitor.on_camera) visitor.on_camera(decode(ros2::decode_image));
         break;
       case Role::kCompressedImage:
-        if (visitor.on_camera) visitor.on_camera(decode(decode_compressed_image));
+        if (visitor.on_camera) visitor.on_camera(decode(ros2::decode_compressed_image));
         break;
       case Role::kImu:
-        if (visitor.on_imu) visitor.on_imu(decode(decode_imu));
+        if (visitor.on_imu) visitor.on_imu(decode(ros2::decode_imu));
         break;
       case Role::kJoints:
-        if (visitor.on_joints) visitor.on_joints(decode(decode_joint_state));
+        if (visitor.on_joints) visitor.on_joints(decode(ros2::decode_joint_state));
         break;
       case Role::kGait:
-        if (visitor.on_gait) visitor.on_gait(decode(decode_gait));
+        if (visitor.on_gait) visitor.on_gait(decode(ros2::decode_gait));
         break;
       case Role::kNone:
         break;
