@@ -162,6 +162,7 @@ add_library(crossgait_sim STATIC
   crossgait/sim/robot.cpp
   crossgait/sim/gait_controller.cpp
   crossgait/sim/simulator.cpp
+  crossgait/sim/world_builder.cpp
   crossgait/sim/gait_source.cpp
   crossgait/sim/scenario.cpp
   crossgait/sim/collect.cpp
@@ -269,12 +270,21 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/runtime/tick_network_test.cpp
     # Interposes malloc in the test binary (counts allocations in the engine's tick).
     crossgait/runtime/malloc_counter.cpp
-    crossgait/sim/sim_test.cpp
+    crossgait/sim/robot_test.cpp
+    crossgait/sim/terrain_test.cpp
+    crossgait/sim/gait_controller_test.cpp
+    crossgait/sim/simulator_test.cpp
+    crossgait/sim/world_builder_test.cpp
+    crossgait/sim/gait_source_test.cpp
+    crossgait/sim/scenario_test.cpp
+    crossgait/sim/collect_test.cpp
     crossgait/eval/scenario_eval_test.cpp
     crossgait/eval/engine_gait_source_test.cpp
     crossgait/ros/node_test.cpp
   )
-  set_source_files_properties(crossgait/sim/sim_test.cpp crossgait/train/test_fixture.cpp crossgait/config/methods_test.cpp
+  set_source_files_properties(crossgait/sim/robot_test.cpp crossgait/sim/terrain_test.cpp
+    crossgait/sim/gait_controller_test.cpp crossgait/sim/simulator_test.cpp crossgait/sim/world_builder_test.cpp
+    crossgait/sim/gait_source_test.cpp crossgait/sim/scenario_test.cpp crossgait/sim/collect_test.cpp crossgait/train/test_fixture.cpp crossgait/config/methods_test.cpp
     crossgait/eval/confusion_plot_test.cpp crossgait/runtime/malloc_counter.cpp
     PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
   target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim crossgait::eval crossgait::ros GTest::gtest GTest::gtest_main)

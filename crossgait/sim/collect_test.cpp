@@ -1,0 +1,144 @@
+// Collection and the gait grid: terrains give different best gaits, bags and a manifest that
+// import reads, stalled walks kept as data but never as labels, an unwritable --out.
+#include "crossgait/sim/collect.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <set>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "crossgait/config/config.h"
+#include "crossgait/data/importer.h"
+#include "crossgait/data/manifest.h"
+#include "crossgait/sim/terrain.h"
+
+namespace crossgait::sim {
+namespace {
+
+TEST(SimTerrain, BestGaitsDifferAcrossTerrainsAndVegetationNeedsTheHighestSteps) {
+  SimConfig c;
+  c.seconds_per_trial = 4;
+  c.settle_seconds = 1.5;
+  c.speeds = {0.5};
+  const auto terrains = training_terrain_names();
+  auto r = evaluate_gait_grid(terrains, c, CostConfig{}, 0);
+  std::set<std::pair<double, double>> distinct;
+  double highest_elsewhere = 0;
+  for (const auto& t : terrains) {
+    ASSERT_TRUE(r.table.best.count(t)) << t << ": every gait fell or stalled";
+    const auto& b = r.table.best.at(t);
+    distinct.insert({b.step_height, b.hip_splay});
+    if (t != "vegetation") highest_elsewhere = std::max(highest_elsewhere, b.step_height);
+    std::cout << "  best on " << t << ": (" << b.step_height << ", " << b.hip_splay << ")\n";
+  }
+  EXPECT_GE(distinct.size(), 3u);
+  EXPECT_GT(r.table.best.at("vegetation").step_height, highest_elsewhere);
+  EXPECT_EQ(r.table.best.at("hard").step_height, 0.03);
+  // Low steps get stuck in the vegetation, never on hard ground.
+  for (const auto& t : r.trials) {
+    if (t.spec.terrain == "vegetation" && t.spec.gait.step_height == 0.03) {
+      EXPECT_TRUE(t.stalled);
+    }
+    if (t.spec.terrain == "hard") {
+      EXPECT_TRUE(t.usable()) << t.spec.gait.step_height << "," << t.spec.gait.hip_splay;
+    }
+  }
+}
+
+TEST(SimCollect, WritesBagsAndAManifestThatImportReads) {
+  const auto dir = std::filesystem::temp_directory_path() / ("crossgait_sim_collect_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  CollectOptions o;
+  o.out = dir;
+  o.terrains = {"hard", "grass"};
+  o.config.step_heights = {0.03};
+  o.config.hip_splays = {0.05, 0.13};
+  o.config.speeds = {0.5};
+  o.config.settle_seconds = 1.0;
+  o.config.seconds_per_trial = 5.0;
+  const auto report = collect(o);
+  EXPECT_EQ(report.written, 4u);
+  // A dataset sees a world per recording; the grid walks every gait of a terrain in one world.
+  ASSERT_EQ(report.grid.trials.size(), 4u);
+  EXPECT_NE(report.grid.trials[0].spec.seed, report.grid.trials[1].spec.seed);
+  auto quick = o.config;
+  quick.seconds_per_trial = 1.0;
+  const auto grid = evaluate_gait_grid({"hard", "grass"}, quick, CostConfig{}, 0);
+  ASSERT_EQ(grid.trials.size(), 4u);
+  EXPECT_EQ(grid.trials[0].spec.seed, grid.trials[1].spec.seed);
+  EXPECT_NE(grid.trials[1].spec.seed, grid.trials[2].spec.seed);  // another terrain, another world
+  const auto manifest = data::load_manifest(report.manifest);
+  ASSERT_EQ(manifest.recordings.size(), 4u);
+  EXPECT_EQ(manifest.terrains(), (std::vector<std::string>{"hard", "grass"}));
+  auto config = load_preset("small");
+  const auto imported = data::import_dataset(manifest, dir / "dataset.h5", {config, {}});
+  // Windows need 4 s of history: frames from 4 s to 6 s of each 6 s recording, at 20 Hz.
+  EXPECT_GE(imported.windows, 4u * 30);
+  for (const auto& r : imported.recordings) EXPECT_EQ(r.sync.joint_missing_effort, 0u) << r.file;
+  std::filesystem::remove_all(dir);
+}
+
+// A low step stalls in the vegetation: its recording is kept as vegetation data, marked as no
+// gait-cost trial, so the label comes from the high step that got through; a terrain with only
+// such recordings would have no label, which import refuses.
+TEST(SimCollect, KeepsAStalledWalkAsDataButNeverAsALabel) {
+  const auto dir = std::filesystem::temp_directory_path() / ("crossgait_sim_stall_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  CollectOptions o;
+  o.out = dir;
+  o.terrains = {"vegetation"};
+  o.config.step_heights = {0.03, 0.21};
+  o.config.hip_splays = {0.20};
+  o.config.speeds = {0.5};
+  o.config.settle_seconds = 1.0;
+  o.config.seconds_per_trial = 5.0;
+  const auto report = collect(o);
+  ASSERT_EQ(report.written, 2u);
+  EXPECT_EQ(report.stalled, 1u);
+  EXPECT_EQ(report.skipped, 0u);
+  const auto manifest = data::load_manifest(report.manifest);
+  ASSERT_EQ(manifest.recordings.size(), 2u);
+  EXPECT_EQ(manifest.recordings[0].gait.step_height, 0.03);
+  EXPECT_FALSE(manifest.recordings[0].gait_cost);
+  EXPECT_TRUE(manifest.recordings[1].gait_cost);
+  auto config = load_preset("small");
+  const auto imported = data::import_dataset(manifest, dir / "dataset.h5", {config, {}});
+  ASSERT_EQ(imported.recordings.size(), 2u);
+  EXPECT_GT(imported.recordings[0].windows, 0u) << "the stalled walk's windows are data";
+  ASSERT_EQ(imported.labels.rows.size(), 1u);
+  EXPECT_EQ(imported.labels.best.at("vegetation").step_height, 0.21);
+  // Only the stalled walk: no label for the terrain, a clear error.
+  std::ofstream(dir / "stalled_only.yaml") << "recordings:\n  - file: bags/" << manifest.recordings[0].file.filename().string()
+                                            << "\n    terrain: vegetation\n    gait: {step_height: 0.03, hip_splay: 0.2}\n"
+                                               "    gait_cost: false\n";
+  try {
+    data::import_dataset(data::load_manifest(dir / "stalled_only.yaml"), dir / "d2.h5", {config, {}});
+    FAIL() << "a terrain without a gait-cost trial was imported";
+  } catch (const data::RecordingError& e) {
+    EXPECT_NE(std::string(e.what()).find("'vegetation' has no gait-cost trial"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(dir);
+}
+
+
+TEST(SimCollect, AnUnwritableOutNamesTheFolder) {
+  CollectOptions o;
+  o.out = "/proc/crossgait_cannot_write_here";
+  try {
+    collect(o);
+    FAIL();
+  } catch (const SimError& e) {
+    EXPECT_NE(std::string(e.what()).find("/proc/crossgait_cannot_write_here"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("writable --out"), std::string::npos);
+  }
+}
+
+}  // namespace
+}  // namespace crossgait::sim

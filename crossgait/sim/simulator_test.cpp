@@ -1,0 +1,110 @@
+// The simulator: statics against a hand estimate, the accelerometer at rest, determinism per seed.
+#include "crossgait/sim/simulator.h"
+
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cmath>
+#include <vector>
+
+#include "crossgait/sim/collect.h"
+
+namespace crossgait::sim {
+namespace {
+
+constexpr double kG = 9.81;
+
+// Stands still (the trot never starts) and averages the sensor stream over the last second.
+struct StandingAverages {
+  RobotState state;
+  std::array<double, 3> acc{}, gyro{};
+  std::array<double, kJoints> effort{};
+};
+StandingAverages stand(double seconds) {
+  SimulatorOptions o;
+  o.camera = false;
+  o.config.controller.stand_seconds = 1e9;
+  Simulator sim(single_terrain_course("hard", -2, 4), o);
+  StandingAverages a;
+  int n_imu = 0, n_joint = 0;
+  data::RecordingVisitor v;
+  v.on_imu = [&](const data::ImuSample& s) {
+    if (s.stamp < seconds - 1) return;
+    for (int k = 0; k < 3; ++k) a.acc[k] += s.linear_acceleration[k], a.gyro[k] += s.angular_velocity[k];
+    ++n_imu;
+  };
+  v.on_joints = [&](const data::JointStateSample& s) {
+    if (s.stamp < seconds - 1) return;
+    for (int j = 0; j < kJoints; ++j) a.effort[j] += s.effort[j];
+    ++n_joint;
+  };
+  while (sim.time() < seconds) sim.step(v);
+  for (int k = 0; k < 3; ++k) a.acc[k] /= n_imu, a.gyro[k] /= n_imu;
+  for (auto& e : a.effort) e /= n_joint;
+  a.state = sim.state();
+  return a;
+}
+
+TEST(SimPhysics, StandingHeightAndKneeTorquesMatchAHandEstimate) {
+  const auto a = stand(2.0);
+  const RobotGeometry g;
+  const ControllerConfig c;
+  // PD with a gravity feed-forward: the torso stays at the commanded hip height.
+  EXPECT_NEAR(a.state.position[2], c.stand_height, 0.015);
+  // Hand estimate: each foot carries a quarter of the weight (symmetric robot); the knee sits
+  // sqrt(l^2 - (L/2)^2) in front of the hip-foot line (equal segments, leg-plane length L), so
+  // the knee holds F times that lever; the hip flexion joint, with the foot under it, almost
+  // nothing.
+  const double foot_load = g.total_mass() * kG / 4;
+  const double depth = c.stand_height - g.foot_radius, splay = 0.05;
+  const double plane = std::hypot(depth, splay);
+  const double lever = std::sqrt(g.thigh_length * g.thigh_length - plane * plane / 4);
+  const double knee = foot_load * lever;  // about 25 Nm
+  for (int leg = 0; leg < kLegs; ++leg) {
+    EXPECT_NEAR(std::abs(a.effort[3 * leg + 2]), knee, 0.12 * knee) << joint_names()[3 * leg + 2];
+    EXPECT_LT(std::abs(a.effort[3 * leg + 1]), 0.15 * knee) << joint_names()[3 * leg + 1];
+  }
+}
+
+TEST(SimPhysics, AccelerometerReadsGravityAtRest) {
+  const auto a = stand(2.0);
+  EXPECT_NEAR(a.acc[0], 0, 0.05);
+  EXPECT_NEAR(a.acc[1], 0, 0.05);
+  EXPECT_NEAR(a.acc[2], kG, 0.05);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(a.gyro[k], 0, 0.01);
+}
+
+TEST(SimDeterminism, SameSeedSameRecordingOtherSeedOtherRecording) {
+  SimConfig c;
+  c.settle_seconds = 0.5;
+  c.seconds_per_trial = 0.5;
+  struct Stream {
+    std::vector<double> values;
+    std::vector<cv::Mat> frames;
+  };
+  auto record = [&](unsigned seed) {
+    Stream s;
+    data::RecordingVisitor v;
+    v.on_imu = [&](const data::ImuSample& x) {
+      s.values.push_back(x.stamp);
+      for (double a : x.linear_acceleration) s.values.push_back(a);
+      for (double w : x.angular_velocity) s.values.push_back(w);
+    };
+    v.on_joints = [&](const data::JointStateSample& x) { s.values.insert(s.values.end(), x.effort.begin(), x.effort.end()); };
+    v.on_camera = [&](data::CameraFrame&& f) { s.frames.push_back(f.rgb.clone()); };
+    run_trial({"pebbles", {0.12, 0.09}, 0.5, seed}, c, true, v);
+    return s;
+  };
+  const auto a = record(3), b = record(3), other = record(4);
+  ASSERT_EQ(a.values.size(), b.values.size());
+  EXPECT_EQ(a.values, b.values);
+  ASSERT_EQ(a.frames.size(), 20u);  // 1 s at 20 Hz
+  ASSERT_EQ(a.frames.size(), b.frames.size());
+  for (size_t i = 0; i < a.frames.size(); ++i) EXPECT_EQ(cv::norm(a.frames[i], b.frames[i], cv::NORM_INF), 0) << i;
+  EXPECT_NE(a.values, other.values);
+  EXPECT_EQ(a.frames[0].cols, c.camera_width);
+  EXPECT_EQ(a.frames[0].rows, c.camera_height);
+}
+
+}  // namespace
+}  // namespace crossgait::sim
