@@ -124,7 +124,6 @@ add_library(crossgait
   crossgait/runtime/dnnl_support.cpp
   crossgait/runtime/tick_network.cpp
   crossgait/runtime/caching_allocator.cpp
-  crossgait/runtime/runtime_bench.cpp
 )
 add_library(crossgait::crossgait ALIAS crossgait)
 target_include_directories(crossgait PUBLIC
@@ -207,6 +206,7 @@ target_precompile_headers(crossgait_ros REUSE_FROM crossgait)
 
 add_executable(crossgait_cli
   crossgait/cli/main.cpp
+  crossgait/cli/common.cpp
   crossgait/cli/info_command.cpp
   crossgait/cli/model_command.cpp
   crossgait/cli/mae_command.cpp
@@ -218,6 +218,8 @@ add_executable(crossgait_cli
   crossgait/cli/eval_command.cpp
   crossgait/cli/node_command.cpp
   crossgait/cli/bench_command.cpp
+  # The runtime benchmark belongs to the tool, not the library (it runs python3).
+  bench/runtime_bench.cpp
 )
 set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
 target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim crossgait::eval crossgait::ros CLI11::CLI11)

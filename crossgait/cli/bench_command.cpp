@@ -1,10 +1,10 @@
-// crossgait bench runtime: the engine's latency, C++ against PyTorch eager (runtime/runtime_bench.h).
+// crossgait bench runtime: the engine's latency, C++ against PyTorch eager (bench/runtime_bench.h).
 #include <filesystem>
 #include <iostream>
 #include <memory>
 
 #include "crossgait/cli/common.h"
-#include "crossgait/runtime/runtime_bench.h"
+#include "bench/runtime_bench.h"
 
 namespace crossgait::cli {
 

@@ -1,4 +1,4 @@
-#include "crossgait/runtime/runtime_bench.h"
+#include "bench/runtime_bench.h"
 
 #include <opencv2/core.hpp>
 
