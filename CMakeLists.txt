@@ -255,6 +255,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/gait/gait_cost_test.cpp
     crossgait/util/npy_test.cpp
     crossgait/util/atomic_file_test.cpp
+    crossgait/util/check_test.cpp
     crossgait/cli/cli_test.cpp
     crossgait/util/line_plot_test.cpp
     crossgait/train/metrics_log_test.cpp

@@ -633,7 +633,8 @@ TEST(Ros1Bag, WriterIsAtomic) {
     w.close();
     EXPECT_TRUE(fs::exists(file));
     EXPECT_FALSE(fs::exists(w.temporary_path()));
-    EXPECT_THROW(w.write_imu("/imu", imu_sample(11)), std::logic_error);
+    GTEST_FLAG_SET(death_test_style, "threadsafe");
+    EXPECT_DEATH(w.write_imu("/imu", imu_sample(11)), "broken invariant: open: Ros1BagWriter: a write after close");
     w.close();  // again: nothing
   }
   Ros1BagReader reader(file);

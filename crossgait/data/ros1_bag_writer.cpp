@@ -16,6 +16,7 @@
 
 #include "crossgait/data/ros1_messages.h"
 #include "crossgait/util/atomic_file.h"
+#include "crossgait/util/check.h"
 
 namespace crossgait::data {
 namespace {
@@ -52,7 +53,7 @@ struct Ros1BagWriter::Impl {
 
   template <class Msg>
   void write(const std::string& topic, const ros::Time& stamp, const Msg& msg) {
-    if (!open) throw std::logic_error("Ros1BagWriter: " + path.string() + " is already closed");
+    CROSSGAIT_DEMAND(open, "Ros1BagWriter: a write after close()");
     if (topic.empty()) throw std::invalid_argument("Ros1BagWriter: empty topic name");
     // rosbag refuses log time 0, a legal header stamp.
     const ros::Time log_time = stamp < ros::TIME_MIN ? ros::TIME_MIN : stamp;

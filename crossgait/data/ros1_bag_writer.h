@@ -44,7 +44,7 @@ class Ros1BagWriter {
   void write_gait(const std::string& topic, double stamp, double step_height, double hip_splay);
 
   // Writes the index and renames the file to `path`; RecordingError if that fails. Further
-  // writes are a std::logic_error; a second close() does nothing.
+  // writes are a bug (CROSSGAIT_DEMAND aborts); a second close() does nothing.
   void close();
 
   const std::filesystem::path& path() const;

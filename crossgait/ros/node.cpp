@@ -17,6 +17,7 @@
 #include "crossgait/data/ros1_messages.h"
 #include "crossgait/runtime/engine.h"
 #include "crossgait/util/atomic_file.h"
+#include "crossgait/util/check.h"
 
 namespace crossgait::rosnode {
 namespace {
@@ -301,7 +302,7 @@ struct RosNode::Impl {
 
 RosNode::RosNode(bundle::ModelBundle bundle, NodeOptions options) : impl_(std::make_unique<Impl>()) {
   Impl& d = *impl_;
-  if (!ros::isInitialized()) throw std::logic_error("RosNode: call init_ros first");
+  CROSSGAIT_DEMAND(ros::isInitialized(), "RosNode needs init_ros first");
   d.config = bundle.config;
   d.options = std::move(options);
   const auto& r = d.config.ros;

@@ -9,6 +9,7 @@
 #include "crossgait/data/image_crop.h"
 #include "crossgait/data/image_preprocess.h"
 #include "crossgait/runtime/caching_allocator.h"
+#include "crossgait/util/check.h"
 
 namespace crossgait::runtime {
 
@@ -195,9 +196,13 @@ void Engine::vision_loop() {
     }
     try {
       encode_pending_frame();
-    } catch (const std::exception&) {
+    } catch (const data::ImageError&) {
+      // Bad input that on_camera's checks let through: counted; the camera timeout takes over.
       std::lock_guard<std::mutex> s(stats_mutex_);
-      ++stats_.frames_rejected;  // the tick's camera timeout takes over
+      ++stats_.frames_rejected;
+    } catch (const std::exception& e) {
+      // Anything else is a bug in the encoder (or memory exhausted): no fallback may hide it.
+      util::invariant_broken("the vision encoder threw", e.what(), __FILE__, __LINE__);
     }
   }
 }

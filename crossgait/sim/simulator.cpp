@@ -1,6 +1,7 @@
 #include "crossgait/sim/simulator.h"
 
 #include "crossgait/sim/world_builder.h"
+#include "crossgait/util/check.h"
 
 #include <EGL/egl.h>
 #include <mujoco/mujoco.h>
@@ -299,7 +300,7 @@ void Simulator::Impl::apply_terrain_forces() {
 }
 
 cv::Mat Simulator::Impl::render_camera(const mjvCamera& camera, int width, int height) {
-  if (!render) throw std::logic_error("Simulator: rendering needs SimulatorOptions::camera = true");
+  CROSSGAIT_DEMAND(render, "rendering needs SimulatorOptions::camera = true");
   width = std::min(width, context.offWidth);
   height = std::min(height, context.offHeight);
   mjrRect viewport{0, 0, width, height};

@@ -1,5 +1,6 @@
 #include "crossgait/train/metrics_log.h"
 #include "crossgait/util/atomic_file.h"
+#include "crossgait/util/check.h"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -204,7 +205,7 @@ MetricsLog& MetricsLog::operator=(MetricsLog&& other) noexcept {
 }
 
 void MetricsLog::append(const MetricsRow& row) {
-  if (fd_ < 0) throw std::logic_error("MetricsLog::append on a moved-from log");
+  CROSSGAIT_DEMAND(fd_ >= 0, "MetricsLog::append on a moved-from log");
   write_all(fd_, format_metrics_row(row), path_);
 }
 
