@@ -114,6 +114,9 @@ add_library(crossgait
   crossgait/bundle/model_bundle.cpp
   crossgait/train/mae_figure.cpp
   crossgait/train/trainer.cpp
+  crossgait/train/checkpoint.cpp
+  crossgait/train/optimiser.cpp
+  crossgait/train/embeddings.cpp
   crossgait/train/metrics_log.cpp
   crossgait/train/training_plot.cpp
   crossgait/util/line_plot.cpp

@@ -31,6 +31,7 @@
 #include <vector>
 
 #include "crossgait/config/config.h"
+#include "crossgait/train/optimiser.h"
 #include "crossgait/train/trainer.h"
 #include "crossgait/models/fusion.h"
 #include "crossgait/models/projection_head.h"

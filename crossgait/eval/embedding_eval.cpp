@@ -10,6 +10,7 @@
 
 #include "crossgait/bundle/model_bundle.h"
 #include "crossgait/runtime/vision_inference.h"
+#include "crossgait/train/embeddings.h"
 #include "crossgait/train/trainer.h"
 #include "crossgait/train/training_data.h"
 

@@ -19,8 +19,11 @@
 #include "crossgait/models/supcon_loss.h"
 #include "crossgait/models/triplet_loss.h"
 #include "crossgait/models/vicreg_loss.h"
+#include "crossgait/train/checkpoint.h"
+#include "crossgait/train/embeddings.h"
 #include "crossgait/train/mae_figure.h"
 #include "crossgait/train/metrics_log.h"
+#include "crossgait/train/optimiser.h"
 #include "crossgait/util/atomic_file.h"
 
 namespace crossgait::train {
@@ -65,203 +68,9 @@ fs::path model_dir(const fs::path& run, const std::string& variant) {
   return variant == kCrossGait ? run / "model" : run / "variants" / variant / "model";
 }
 
-// Parameters split as MAE's optim_factory does: no weight decay on biases and norms (ndim <= 1).
 namespace {
 
-std::vector<torch::optim::OptimizerParamGroup> parameter_groups(nn::Module& model) {
-  std::vector<torch::Tensor> decay, no_decay;
-  for (auto& p : model.parameters()) {
-    if (!p.requires_grad()) continue;
-    (p.dim() <= 1 ? no_decay : decay).push_back(p);
-  }
-  std::vector<torch::optim::OptimizerParamGroup> groups;
-  groups.emplace_back(decay);
-  if (!no_decay.empty()) groups.emplace_back(no_decay);
-  return groups;
-}
-
-}  // namespace
-
-std::unique_ptr<torch::optim::Optimizer> make_optimizer(nn::Module& model, const StageConfig& hp,
-                                                        bool mae_betas) {
-  auto groups = parameter_groups(model);
-  if (hp.optimizer == "adam") {
-    auto o = std::make_unique<torch::optim::Adam>(groups, torch::optim::AdamOptions(hp.lr).weight_decay(hp.weight_decay));
-    return o;
-  }
-  torch::optim::AdamWOptions options(hp.lr);
-  options.weight_decay(hp.weight_decay);
-  if (mae_betas) options.betas({0.9, 0.95});
-  auto o = std::make_unique<torch::optim::AdamW>(groups, options);
-  if (o->param_groups().size() > 1) {
-    auto& no_decay = static_cast<torch::optim::AdamWOptions&>(o->param_groups()[1].options());
-    no_decay.weight_decay(0.0);
-  }
-  return o;
-}
-
-namespace {
-
-constexpr int kCheckpointFormatVersion = 1;
-constexpr int kEncodeBatch = 32;
 constexpr size_t kMaxValidationSamples = 512;
-
-uint64_t mix(uint64_t a, uint64_t b) {  // splitmix64 of a combination: independent streams
-  uint64_t z = a * 0x9E3779B97F4A7C15ull + b + 0x632BE59BD9B4E019ull;
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-
-// What must stay equal between the runs that share a folder: everything that shapes weights or
-// embeddings (training hyper-parameters may change, e.g. more epochs).
-std::string architecture_yaml(Config c) {
-  c.train = TrainConfig{};
-  c.init = InitConfig{};
-  c.window = WindowConfig{};
-  c.cost = CostConfig{};
-  c.runtime = RuntimeConfig{};
-  c.fusion.variant = FusionConfig{}.variant;  // variants share a run folder
-  return to_yaml(c);
-}
-
-std::string first_difference(const std::string& a, const std::string& b) {
-  std::istringstream x(a), y(b);
-  std::string lx, ly;
-  while (true) {
-    const bool gx = static_cast<bool>(std::getline(x, lx)), gy = static_cast<bool>(std::getline(y, ly));
-    if (!gx && !gy) return "";
-    if (lx != ly || gx != gy) return "'" + lx + "' became '" + ly + "'";
-  }
-}
-
-struct Checkpoint {
-  int epoch = 0;
-  int64_t step = 0;
-  std::string config_yaml;
-};
-
-void save_checkpoint(const fs::path& file, Stage stage, const Checkpoint& meta, nn::Module& model,
-                     torch::optim::Optimizer& optimizer, const std::mt19937_64& rng) {
-  torch::serialize::OutputArchive archive;
-  archive.write("format", c10::IValue(std::string("crossgait-checkpoint")));
-  archive.write("format_version", c10::IValue(int64_t{kCheckpointFormatVersion}));
-  archive.write("stage", c10::IValue(std::string(stage_name(stage))));
-  archive.write("epoch", c10::IValue(int64_t{meta.epoch}));
-  archive.write("step", c10::IValue(meta.step));
-  archive.write("config", c10::IValue(meta.config_yaml));
-  std::ostringstream rng_text;
-  rng_text << rng;
-  archive.write("sampling_rng", c10::IValue(rng_text.str()));
-  {
-    auto generator = at::detail::getDefaultCPUGenerator();
-    std::lock_guard<std::mutex> lock(generator.mutex());
-    archive.write("torch_rng", generator.get_state());
-  }
-  torch::serialize::OutputArchive model_archive, optimizer_archive;
-  model.save(model_archive);
-  optimizer.save(optimizer_archive);
-  archive.write("model", model_archive);
-  archive.write("optimizer", optimizer_archive);
-  const fs::path tmp = file.string() + ".tmp-" + std::to_string(::getpid());
-  try {
-    archive.save_to(tmp.string());
-    util::commit_file(tmp, file);  // synced, then renamed: a crash leaves the previous epoch's checkpoint
-  } catch (const std::exception& e) {
-    std::error_code ignored;
-    fs::remove(tmp, ignored);
-    throw TrainingError(file.string() + ": cannot write the checkpoint (" + e.what() +
-                        "); the previous one is kept, and re-running resumes from it once there is room");
-  }
-}
-
-std::string read_string(torch::serialize::InputArchive& archive, const char* key, const fs::path& file) {
-  c10::IValue v;
-  if (!archive.try_read(key, v) || !v.isString()) {
-    throw TrainingError(file.string() + ": not a crossgait checkpoint (no '" + key + "')");
-  }
-  return v.toStringRef();
-}
-
-int64_t read_int(torch::serialize::InputArchive& archive, const char* key, const fs::path& file) {
-  c10::IValue v;
-  if (!archive.try_read(key, v) || !v.isInt()) {
-    throw TrainingError(file.string() + ": not a crossgait checkpoint (no '" + key + "')");
-  }
-  return v.toInt();
-}
-
-// Loads a stage checkpoint into `model` (and the optimiser and RNGs when given). Any damage is a
-// TrainingError naming the file; nothing is modified on disk.
-Checkpoint load_checkpoint(const fs::path& file, Stage stage, const Config& config, nn::Module& model,
-                           torch::optim::Optimizer* optimizer, std::mt19937_64* rng) {
-  torch::serialize::InputArchive archive;
-  const std::string fix = ": delete it to retrain stage " + std::string(stage_name(stage)) +
-                          " from scratch, or use another --out";
-  try {
-    archive.load_from(file.string());
-  } catch (const c10::Error& e) {
-    throw TrainingError(file.string() + ": unreadable checkpoint (truncated or corrupt: " +
-                        std::string(e.what_without_backtrace()).substr(0, 200) + ")" + fix);
-  }
-  Checkpoint meta;
-  if (read_string(archive, "format", file) != "crossgait-checkpoint") {
-    throw TrainingError(file.string() + ": not a crossgait checkpoint" + fix);
-  }
-  const int64_t version = read_int(archive, "format_version", file);
-  if (version != kCheckpointFormatVersion) {
-    throw TrainingError(file.string() + ": checkpoint format version " + std::to_string(version) +
-                        ", this crossgait reads " + std::to_string(kCheckpointFormatVersion) + fix);
-  }
-  const std::string stored_stage = read_string(archive, "stage", file);
-  if (stored_stage != stage_name(stage)) {
-    throw TrainingError(file.string() + ": a checkpoint of stage '" + stored_stage + "', not '" +
-                        stage_name(stage) + "'" + fix);
-  }
-  meta.epoch = static_cast<int>(read_int(archive, "epoch", file));
-  meta.step = read_int(archive, "step", file);
-  meta.config_yaml = read_string(archive, "config", file);
-  const std::string difference =
-      first_difference(architecture_yaml(parse_config(meta.config_yaml, file.string())),
-                       architecture_yaml(config));
-  if (!difference.empty()) {
-    throw TrainingError(file.string() + ": the config changes the architecture this checkpoint was "
-                        "trained with (" + difference + "): use a new --out, or the run's config.yaml");
-  }
-  try {
-    torch::serialize::InputArchive model_archive;
-    archive.read("model", model_archive);
-    model.load(model_archive);
-    if (optimizer) {
-      torch::serialize::InputArchive optimizer_archive;
-      archive.read("optimizer", optimizer_archive);
-      optimizer->load(optimizer_archive);
-    }
-    if (rng) {
-      std::istringstream text(read_string(archive, "sampling_rng", file));
-      text >> *rng;
-      torch::Tensor state;
-      archive.read("torch_rng", state);
-      auto generator = at::detail::getDefaultCPUGenerator();
-      std::lock_guard<std::mutex> lock(generator.mutex());
-      generator.set_state(state);
-    }
-  } catch (const c10::Error& e) {
-    throw TrainingError(file.string() + ": checkpoint does not fit the model (" +
-                        std::string(e.what_without_backtrace()).substr(0, 300) + ")" + fix);
-  }
-  return meta;
-}
-
-
-// Warm-up then half-cosine to 0 over the stage (MAE); constant without warm-up.
-double learning_rate(const StageConfig& hp, int64_t step, int64_t steps_per_epoch) {
-  if (hp.warmup_epochs <= 0) return hp.lr;
-  const double epoch = static_cast<double>(step) / static_cast<double>(std::max<int64_t>(1, steps_per_epoch));
-  if (epoch < hp.warmup_epochs) return hp.lr * epoch / hp.warmup_epochs;
-  const double span = std::max(1e-9, static_cast<double>(hp.epochs - hp.warmup_epochs));
-  return hp.lr * 0.5 * (1.0 + std::cos(M_PI * std::min(1.0, (epoch - hp.warmup_epochs) / span)));
-}
 
 std::vector<std::vector<SampleRef>> shuffled_batches(std::vector<SampleRef> refs, int batch_size,
                                                      std::mt19937_64& rng, bool flips) {
@@ -282,15 +91,6 @@ std::vector<std::vector<SampleRef>> shuffled_batches(std::vector<SampleRef> refs
   return batches;
 }
 
-std::vector<std::vector<SampleRef>> in_order_batches(const std::vector<SampleRef>& refs, size_t b) {
-  std::vector<std::vector<SampleRef>> batches;
-  for (size_t at = 0; at < refs.size(); at += b) {
-    batches.emplace_back(refs.begin() + static_cast<std::ptrdiff_t>(at),
-                         refs.begin() + static_cast<std::ptrdiff_t>(std::min(refs.size(), at + b)));
-  }
-  return batches;
-}
-
 std::vector<SampleRef> validation_refs(const TrainingData& data) {
   auto refs = data.split(data::Split::kVal);
   if (refs.size() > kMaxValidationSamples) {  // an even spread, deterministic
@@ -299,62 +99,6 @@ std::vector<SampleRef> validation_refs(const TrainingData& data) {
     refs = spread;
   }
   return refs;
-}
-
-// Per-sample masking noise: a window's mask depends on the seed and the window, not the batch.
-torch::Tensor sample_noise(const std::vector<SampleRef>& refs, int64_t num_patches, uint64_t seed) {
-  std::vector<torch::Tensor> rows;
-  rows.reserve(refs.size());
-  for (const auto& r : refs) {
-    rows.push_back(models::masking_noise(1, num_patches, mix(mix(seed, static_cast<uint64_t>(r.cls)),
-                                                             static_cast<uint64_t>(r.index))));
-  }
-  return torch::cat(rows, 0);
-}
-
-struct EncodedInputs {
-  torch::Tensor z_ts;    // [N, d_m] (undefined if the fusion ignores it)
-  torch::Tensor z_img;   // [N, tokens, d_e] (undefined if the fusion ignores it)
-  torch::Tensor labels;  // [N]
-};
-
-EncodedInputs encode_inputs(models::MaskedAutoencoderViT& vision, models::CausalCnnEncoder& ts,
-                            bool images, bool series, const Config& config,
-                            const TrainingData& data, const std::vector<SampleRef>& refs,
-                            uint64_t seed, const torch::Device& device,
-                            const std::function<void(int64_t, int64_t)>& on_progress,
-                            const ImageEncoder& encode_images = nullptr) {
-  torch::NoGradGuard no_grad;
-  vision->eval();
-  ts->eval();
-  const double ratio = config.vision.mask_at_inference == "none" ? 0.0 : config.vision.mask_ratio;
-  std::vector<torch::Tensor> z_ts, z_img, labels;
-  auto batches = in_order_batches(refs, kEncodeBatch);
-  BatchPrefetcher loader(data, batches, {images, series});
-  int64_t done = 0;
-  for (size_t i = 0; i < batches.size(); ++i) {
-    Batch b = loader.next()->to(device);
-    if (images) {
-      const auto noise = sample_noise(batches[i], config.vision.num_patches(), seed).to(device);
-      z_img.push_back((encode_images ? encode_images(b.images, ratio, noise)
-                                     : vision->encode(b.images, ratio, noise).tokens)
-                          .cpu());
-    }
-    if (series) z_ts.push_back(ts->forward(b.series).cpu());
-    labels.push_back(b.labels.cpu());
-    done += static_cast<int64_t>(batches[i].size());
-    if (on_progress) on_progress(done, static_cast<int64_t>(refs.size()));
-  }
-  EncodedInputs out;
-  if (refs.empty()) return out;
-  if (images) out.z_img = torch::cat(z_img, 0);
-  if (series) out.z_ts = torch::cat(z_ts, 0);
-  out.labels = torch::cat(labels, 0);
-  return out;
-}
-
-torch::Tensor rows_of(const torch::Tensor& t, const torch::Tensor& index) {
-  return t.defined() ? t.index_select(0, index) : t;
 }
 
 // The module a fusion-stage checkpoint holds: the fusion and, for SupCon, its projection head.
@@ -475,7 +219,7 @@ class Trainer {
                           " epochs in " + file.string() + "): run `crossgait train` without --stage, or with --stage " +
                           stage_name(s));
     }
-    load_checkpoint(file, s, config_, model, nullptr, nullptr);
+    load_stage_checkpoint(file, s, config_, model, nullptr, nullptr);
     model.to(device_);
     model.eval();
     for (auto& p : model.parameters()) p.set_requires_grad(false);
@@ -520,10 +264,10 @@ class Trainer {
     const auto file = dir / "checkpoint.pt";
     std::mt19937_64 rng(mix(static_cast<uint64_t>(config_.train.seed), static_cast<uint64_t>(s) + 1));
     torch::manual_seed(mix(static_cast<uint64_t>(config_.train.seed), static_cast<uint64_t>(s) + 11));
-    Checkpoint meta;
+    StageCheckpoint meta;
     meta.config_yaml = to_yaml(config_);
     if (fs::exists(file)) {
-      const auto stored = load_checkpoint(file, s, config_, *spec.model, spec.optimizer, &rng);
+      const auto stored = load_stage_checkpoint(file, s, config_, *spec.model, spec.optimizer, &rng);
       meta.epoch = stored.epoch;
       meta.step = stored.step;
       if (meta.epoch > 0 && meta.epoch < hp.epochs) {
@@ -535,7 +279,7 @@ class Trainer {
     }
     StageResult result{s, 0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(), 0};
     if (meta.epoch >= hp.epochs) {
-      if (!fs::exists(file)) save_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);  // 0 epochs
+      if (!fs::exists(file)) save_stage_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);  // 0 epochs
       epochs_done_[s] = meta.epoch;
       message("stage " + std::string(stage_name(s)) + ": complete (" + std::to_string(meta.epoch) + " epochs)");
       return result;
@@ -587,7 +331,7 @@ class Trainer {
       log.append({epoch, meta.step, "val", val, lr, 0, clock_offset + elapsed()});
       if (spec.after_epoch) spec.after_epoch(epoch);
       meta.epoch = epoch + 1;
-      save_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);
+      save_stage_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);
       epochs_done_[s] = meta.epoch;
       result.epochs_run++;
       result.final_train_loss = loss_sum / static_cast<double>(std::max<int64_t>(1, step_in_epoch));
@@ -907,24 +651,5 @@ class Trainer {
 }  // namespace
 
 TrainResult train(const TrainOptions& options) { return Trainer(options).run(); }
-
-torch::Tensor fused_embeddings(bundle::ModelBundle& bundle, const TrainingData& data,
-                               const std::vector<SampleRef>& refs, uint64_t seed,
-                               const std::function<void(int64_t, int64_t)>& on_progress,
-                               const ImageEncoder& encode_images) {
-  const torch::Device device = torch::kCPU;
-  bundle.to(device);
-  const bool images = bundle.fusion->uses_image(), series = bundle.fusion->uses_time_series();
-  const auto in = encode_inputs(bundle.vision, bundle.ts, images, series, bundle.config, data, refs, seed,
-                                device, on_progress, encode_images);
-  torch::NoGradGuard no_grad;
-  std::vector<torch::Tensor> out;
-  const int64_t m = static_cast<int64_t>(refs.size());
-  for (int64_t at = 0; at < m; at += kEncodeBatch) {
-    const auto index = torch::arange(at, std::min(m, at + kEncodeBatch), torch::kInt64);
-    out.push_back(bundle.fusion->forward(rows_of(in.z_ts, index), rows_of(in.z_img, index)));
-  }
-  return m ? torch::cat(out, 0) : torch::empty({0, bundle.fusion->output_dim()});
-}
 
 }  // namespace crossgait::train

@@ -76,27 +76,9 @@ struct TrainResult {
 // Runs the stages. TrainingError for bad input or a run folder that does not match.
 TrainResult train(const TrainOptions& options);
 
-// A stage's optimiser from its hyper-parameters (Adam or AdamW; mae_betas: MAE's (0.9, 0.95)),
-// with MAE's optim_factory split: no weight decay on biases and norms (ndim <= 1).
-std::unique_ptr<torch::optim::Optimizer> make_optimizer(torch::nn::Module& model, const StageConfig& hp,
-                                                        bool mae_betas);
-
 // Where a variant's stage folder is inside a run.
 std::filesystem::path stage_dir(const std::filesystem::path& run, Stage stage,
                                 const std::string& variant);
 std::filesystem::path model_dir(const std::filesystem::path& run, const std::string& variant);
-
-// Images [N, 3, S, S] -> tokens [N, 1 + L_keep, d_e], as MaskedAutoencoderViTImpl::encode.
-using ImageEncoder =
-    std::function<torch::Tensor(const torch::Tensor& images, double mask_ratio, const torch::Tensor& noise)>;
-
-// The embeddings Z_comb of a bundle for windows of a dataset (eval mode; masking as
-// config.vision.mask_at_inference, seeded), [N, fusion output dim]; used by evaluation and by
-// the regressor stage. encode_images replaces the bundle's vision encoder (the evaluation of a
-// runtime precision); empty: the encoder itself.
-torch::Tensor fused_embeddings(bundle::ModelBundle& bundle, const TrainingData& data,
-                               const std::vector<SampleRef>& refs, uint64_t seed,
-                               const std::function<void(int64_t, int64_t)>& on_progress = nullptr,
-                               const ImageEncoder& encode_images = nullptr);
 
 }  // namespace crossgait::train

@@ -18,6 +18,7 @@
 #include "crossgait/models/test_support.h"
 #include "crossgait/models/vit_mae.h"
 #include "crossgait/testing/full_disk.h"
+#include "crossgait/train/embeddings.h"
 #include "crossgait/train/metrics_log.h"
 #include "crossgait/train/test_fixture.h"
 
