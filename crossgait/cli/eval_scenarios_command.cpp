@@ -48,8 +48,10 @@ void add_eval_scenarios_command(CLI::App& eval) {
     bool video = false;
   };
   auto a = std::make_shared<Args>();
-  cmd->add_option("--model", a->model, "CROSS-GAiT bundle RUN/model (ablations from RUN/variants/*/model)")->required();
-  cmd->add_option("--out", a->out, "Output folder (default RUN/eval/scenarios)");
+  cmd->add_option("--model", a->model,
+                  "CROSS-GAiT bundle RUN/model (ablations from RUN/variants/*/model); not needed for the "
+                  "oracle, fixed and baseline rows alone");
+  cmd->add_option("--out", a->out, "Output folder (default RUN/eval/scenarios; needed without --model)");
   cmd->add_option("--trials", a->trials, "Trials (seeds) per scenario and method (default 10)")->check(CLI::Range(1, 1000));
   cmd->add_option("--first-seed", a->first_seed,
                   "Trials use seeds N, N+1, ... (default 0): tune on some seeds, report on seeds not looked at");
@@ -62,8 +64,13 @@ void add_eval_scenarios_command(CLI::App& eval) {
   cmd->add_flag("--video", a->video, "Also record the first CROSS-GAiT trial of each scenario (mp4)");
   cmd->callback([a] {
     eval::ScenarioEvalOptions o;
-    o.model = std::filesystem::path(a->model).lexically_normal();
-    if (o.model.filename().empty()) o.model = o.model.parent_path();  // "run/model/"
+    if (a->model.empty() && a->out.empty()) {
+      throw CLI::ValidationError("--out", "without --model, give the output folder with --out");
+    }
+    if (!a->model.empty()) {
+      o.model = std::filesystem::path(a->model).lexically_normal();
+      if (o.model.filename().empty()) o.model = o.model.parent_path();  // "run/model/"
+    }
     o.out = a->out.empty() ? o.model.parent_path() / "eval" / "scenarios" : std::filesystem::path(a->out);
     o.scenarios = parse_ids(a->scenarios);
     o.methods = parse_list(a->methods);

@@ -456,6 +456,10 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
   for (const auto& m : table_ii_methods()) {
     const bool wanted = all || std::find(o.methods.begin(), o.methods.end(), m.key) != o.methods.end();
     if (!wanted) continue;
+    if (is_learned(m.key) && o.model.empty()) {
+      if (!all) throw ScenarioEvalError(m.table_ii_label + " is a learned method: give its model with --model RUN/model");
+      continue;  // without a model, "all" means the rows that need none
+    }
     if (is_learned(m.key) && !fs::exists(model_of(o, m.key) / "bundle.yaml")) {
       const std::string why = m.table_ii_label + ": no model bundle at " + model_of(o, m.key).string() +
                               (m.key == kCrossGait ? " (train one with crossgait train)"

@@ -35,7 +35,8 @@
 namespace crossgait::eval {
 
 struct ScenarioEvalOptions {
-  std::filesystem::path model;        // RUN/model; the ablations are read from RUN/variants/<name>/model
+  std::filesystem::path model;        // RUN/model; the ablations are read from RUN/variants/<name>/model;
+                                      // empty: only the rows that need no model (fixed, oracle, baselines)
   std::filesystem::path out;          // the output folder
   std::vector<int> scenarios = {1, 2, 3, 4};
   int trials = 10;                    // per scenario and method: seeds first_seed .. first_seed+trials-1

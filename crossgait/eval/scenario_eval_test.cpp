@@ -221,6 +221,15 @@ TEST(EvaluateScenarios, AMissingVariantOrAnUnknownMethodIsAClearError) {
   }
   o.methods = {"pronavv"};
   EXPECT_THROW(evaluate_scenarios(o), ScenarioEvalError);
+  // Without a model the learned rows cannot run: said before any trial.
+  o.model.clear();
+  o.methods = {"oracle", std::string(kCrossGait)};
+  try {
+    evaluate_scenarios(o);
+    FAIL() << "a learned method ran without a model";
+  } catch (const ScenarioEvalError& e) {
+    EXPECT_NE(std::string(e.what()).find("--model"), std::string::npos) << e.what();
+  }
 }
 
 }  // namespace
