@@ -38,9 +38,12 @@ TEST(SimTerrain, BestGaitsDifferAcrossTerrainsAndVegetationNeedsTheHighestSteps)
     if (t != "vegetation") highest_elsewhere = std::max(highest_elsewhere, b.step_height);
     std::cout << "  best on " << t << ": (" << b.step_height << ", " << b.hip_splay << ")\n";
   }
-  EXPECT_GE(distinct.size(), 3u);
+  EXPECT_GE(distinct.size(), 4u);
   EXPECT_GT(r.table.best.at("vegetation").step_height, highest_elsewhere);
   EXPECT_EQ(r.table.best.at("hard").step_height, 0.03);
+  // Where the feet land at uneven heights, a wider stance steadies the torso (the paper's Fig. 3).
+  EXPECT_GT(r.table.best.at("sand").hip_splay, r.table.best.at("hard").hip_splay);
+  EXPECT_GT(r.table.best.at("pebbles").hip_splay, r.table.best.at("hard").hip_splay);
   // Low steps get stuck in the vegetation, never on hard ground.
   for (const auto& t : r.trials) {
     if (t.spec.terrain == "vegetation" && t.spec.gait.step_height == 0.03) {

@@ -95,8 +95,14 @@ std::array<double, kJoints> GaitController::update(const ControllerInput& in, co
         t[2] = l[2] + (foot_z - l[2]) * blend + cmd.step_height * lift * lift;
       }
     }
+    // Posture: the target is placed below where this hip would be with the torso level, so a
+    // leg under a raised hip shortens and one under a lowered hip extends, and the stance legs
+    // hold the torso level on uneven ground (as legged controllers regulate body attitude).
+    // Their restoring roll moment grows with the square of the feet's lateral distance: this
+    // is how a wider stance steadies the torso where the feet land at uneven heights.
+    const double hip_rise = R[6] * hip_x + R[7] * hip_y;  // world z of the hip above the torso centre
     // Levelled hip frame -> torso frame: p_body = R^T R_yaw t.
-    const double wx = cy * t[0] - sy * t[1], wy = sy * t[0] + cy * t[1], wz = t[2];
+    const double wx = cy * t[0] - sy * t[1], wy = sy * t[0] + cy * t[1], wz = t[2] + c_.posture_gain * hip_rise;
     const std::array<double, 3> p{R[0] * wx + R[3] * wy + R[6] * wz, R[1] * wx + R[4] * wy + R[7] * wz,
                                   R[2] * wx + R[5] * wy + R[8] * wz};
     q_des[leg] = leg_inverse_kinematics(g_, p);

@@ -57,11 +57,11 @@ gait::GaitParameters TerrainOracleGait::gait(const GaitQuery& query) {
 }
 
 std::map<std::string, gait::GaitParameters> default_oracle_table() {
-  // Lowest mean eq. (6) cost per terrain on the 4 x 5 grid (sim grid --seconds 4 --speeds 0.5
-  // --seeds 3; docs/simulator.md).
-  return {{"hard", {0.03, 0.09}},  {"grass", {0.03, 0.09}},   {"vegetation", {0.21, 0.13}},
-          {"sand", {0.03, 0.09}},  {"pebbles", {0.03, 0.13}}, {"mulch", {0.03, 0.09}},
-          {"rocks", {0.03, 0.20}}};
+  // Lowest mean eq. (6) cost per terrain on the 4 x 5 grid (sim grid --seconds 30 --speeds 0.5
+  // --seeds 3 over all seven terrains; docs/simulator.md).
+  return {{"hard", {0.03, 0.05}},  {"grass", {0.03, 0.09}},   {"vegetation", {0.21, 0.17}},
+          {"sand", {0.03, 0.17}},  {"pebbles", {0.03, 0.13}}, {"mulch", {0.03, 0.09}},
+          {"rocks", {0.03, 0.17}}};
 }
 
 gait::GaitParameters parse_gait(const std::string& text) {

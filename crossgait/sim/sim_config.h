@@ -17,6 +17,8 @@ struct ControllerConfig {
   double feedforward_ramp = 0.15;  // stance fraction over which the gravity load ramps in and out
   double stand_seconds = 0.5;    // standing still before the trot starts
   double max_turn_rate = 0.8;    // rad/s
+  // Fraction of the torso's roll and pitch the legs take out (1: feet placed for a level torso).
+  double posture_gain = 1.0;
 };
 
 struct SimConfig {

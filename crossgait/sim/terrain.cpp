@@ -22,11 +22,19 @@ std::vector<Terrain> make_terrains() {
   }
   // Grass: slightly compliant, light drag on the shanks in the blades.
   {
-    Terrain x{"grass", "lawn: friction 0.8, slightly compliant, light blade drag below 8 cm", true, {}, {}};
+    Terrain x{"grass", "lawn: friction 0.8, slightly compliant, 1-2 cm uneven soil, light blade drag below 8 cm",
+              true, {}, {}};
     x.physics.friction = 0.8;
     x.physics.solref = {0.04, 1.0};
     x.physics.canopy_height = 0.08;
     x.physics.canopy_drag_linear = 10;
+    // The soil under turf is not a floor: tufts and dips of 1-2 cm, 8-20 cm across.
+    x.physics.relief = Relief::kBumps;
+    x.physics.bump_height_min = 0.01;
+    x.physics.bump_height_max = 0.02;
+    x.physics.bump_radius_min = 0.08;
+    x.physics.bump_radius_max = 0.2;
+    x.physics.bumps_per_m2 = 10;
     x.looks = {
         {"lawn", "flat", {0.25, 0.5, 0.18}, {0.2, 0.45, 0.15}, {0.35, 0.62, 0.25}, 0.3, 1.0, {}},
         {"field", "flat", {0.3, 0.55, 0.2}, {0.25, 0.5, 0.2}, {0.45, 0.5, 0.25}, 0.25, 1.0, {}},
@@ -53,18 +61,21 @@ std::vector<Terrain> make_terrains() {
     };
     t.push_back(x);
   }
-  // Sand: soft and damped (feet sink), low friction, plowing resistance on sunk feet, gentle dunes.
+  // Sand: soft and damped (feet sink), low friction, plowing resistance on sunk feet, trampled.
   {
-    Terrain x{"sand", "sand: friction 0.5, soft (feet sink ~3 cm), plowing, gentle dunes", true, {}, {}};
+    Terrain x{"sand", "sand: friction 0.5, soft (feet sink ~3 cm), plowing, trampled into 2-5 cm ridges", true,
+              {}, {}};
     x.physics.friction = 0.5;
     x.physics.solref = {0.035, 1.0};
     x.physics.solimp = {0.8, 0.95, 0.01};
+    // Loose sand that people and robots have walked on is footprints and the ridges between
+    // them, 2-5 cm high and about a foot across: each foot lands at its own height.
     x.physics.relief = Relief::kBumps;
     x.physics.bump_height_min = 0.02;
     x.physics.bump_height_max = 0.05;
-    x.physics.bump_radius_min = 0.25;
-    x.physics.bump_radius_max = 0.5;
-    x.physics.bumps_per_m2 = 2;
+    x.physics.bump_radius_min = 0.06;
+    x.physics.bump_radius_max = 0.12;
+    x.physics.bumps_per_m2 = 30;
     x.physics.plow_stiffness = 5000;
     x.physics.sink_drag = 2000;
     x.looks = {
