@@ -78,7 +78,7 @@ TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool came
 
 namespace {
 
-// same_world: every gait of a terrain walks one world (stones, dunes, look, lighting, sensor
+// same_world: every gait of a terrain walks one world (stones, ridges, look, lighting, sensor
 // noise), so that the grid compares the gaits alone; else each trial draws its own, so that a
 // dataset sees many worlds of each terrain.
 std::vector<TrialSpec> grid_specs(const std::vector<std::string>& terrains, const SimConfig& config, unsigned seed,

@@ -1,4 +1,4 @@
-// The MJCF world of a course: per-patch ground (a box, or a height field of stones or dunes)
+// The MJCF world of a course: per-patch ground (a box, or a height field of stones, ridges or tufts)
 // with the terrain's contact parameters, the patch's look, visual-only plants, the run-out
 // around the course, lights, and the robot. The simulator compiles what this builds.
 #pragma once
@@ -32,7 +32,7 @@ struct WorldPatch {
   std::string hfield_name;
 };
 
-// Stones or dunes: domes h (1 - (r/R)^2) of the terrain's heights and radii, overlapping by
+// Stones, ridges or tufts: domes h (1 - (r/R)^2) of the terrain's heights and radii, overlapping by
 // max, faded out over the last 0.3 m at the patch ends so patches join without a step.
 HeightGrid make_relief(const Patch& patch, const TerrainPhysics& terrain, double width, std::mt19937_64& rng);
 
