@@ -184,6 +184,8 @@ add_library(crossgait_eval STATIC
   crossgait/eval/engine_gait_source.cpp
   crossgait/eval/baselines.cpp
   crossgait/eval/scenario_eval.cpp
+  crossgait/eval/scenario_results.cpp
+  crossgait/eval/scenario_report.cpp
 )
 add_library(crossgait::eval ALIAS crossgait_eval)
 target_link_libraries(crossgait_eval PUBLIC crossgait::sim PRIVATE ${LIBSVM_LIBRARY})

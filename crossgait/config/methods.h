@@ -36,6 +36,11 @@ const std::vector<Method>& table_ii_methods();
 
 // The method of a key, or nullptr.
 const Method* find_method(std::string_view key);
+// Whether a key names a learned method (false for unknown keys).
+inline bool is_learned_method(std::string_view key) {
+  const Method* m = find_method(key);
+  return m && m->learned();
+}
 // The learned method whose model trains this fusion, or nullptr.
 const Method* method_of_fusion(std::string_view fusion);
 // Every fusion a model can train (the valid values of fusion.variant).

@@ -30,6 +30,8 @@
 
 #include "crossgait/config/methods.h"
 #include "crossgait/eval/baselines.h"
+#include "crossgait/eval/scenario_report.h"
+#include "crossgait/eval/scenario_results.h"
 #include "crossgait/sim/scenario.h"
 
 namespace crossgait::eval {
@@ -49,33 +51,12 @@ struct ScenarioEvalOptions {
   std::function<void(const std::string&)> on_message;  // progress lines
 };
 
-struct TrialResult {
-  int scenario = 0;
-  std::string method;
-  unsigned seed = 0;
-  bool success = false;
-  std::string failure_reason;
-  double cumulative_joint_effort = 0, rms_imu_energy_density = 0, time_to_goal = 0, distance = 0;
-  double wall_seconds = 0;
-};
-
 struct ScenarioEvalResult {
   std::vector<TrialResult> trials;  // every trial of the requested scenarios and methods
   std::string table_markdown;       // Table II
   std::string unseen_markdown;      // the unseen-terrain report
   std::vector<std::filesystem::path> files;  // everything written
 };
-
-class ScenarioEvalError : public std::runtime_error {
- public:
-  using std::runtime_error::runtime_error;
-};
-
-// Table II in Markdown, the paper's layout (metric groups of rows, a column per scenario):
-// success rate over all trials with its 95 % Wilson interval, the other metrics mean ± sample
-// std over the successful ones.
-std::string table_ii_markdown(const std::vector<TrialResult>& trials, const std::vector<int>& scenario_ids,
-                              const std::vector<std::string>& methods);
 
 // Runs the missing trials and writes the folder. ScenarioEvalError naming the problem for an
 // unknown method, a missing model or a results file of another version; SimError for an
