@@ -44,13 +44,13 @@ foreach(lib rosbag_storage roslz4 bz2 roscpp_serialization rostime cpp_common co
   list(APPEND ROS1_LIBRARIES ${ROS1_LIB_${lib}})
 endforeach()
 
-# The parsers' fuzz targets need only what is found above (no LibTorch).
+find_package(Torch REQUIRED)
+# The parsers' fuzz targets need only what is found above (LibTorch for the checkpoint reader).
 if(CROSSGAIT_FUZZ)
   include(cmake/fuzz.cmake)
   return()
 endif()
 
-find_package(Torch REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C CXX)

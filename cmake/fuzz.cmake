@@ -1,7 +1,9 @@
 # libFuzzer targets for the parsers of untrusted bytes, built on their own (configure with
 # -DCROSSGAIT_FUZZ=ON and clang; scripts/fuzz.sh does both): only the parser sources, compiled
-# with AddressSanitizer and UndefinedBehaviorSanitizer, none of LibTorch. Included from the
-# top-level CMakeLists.txt after it has found OpenCV, yaml-cpp, zstd, lz4 and ROS 1's rosbag.
+# with AddressSanitizer and UndefinedBehaviorSanitizer. Included from the top-level
+# CMakeLists.txt after it has found OpenCV, yaml-cpp, zstd, lz4, ROS 1's rosbag and LibTorch;
+# only the checkpoint reader's targets link LibTorch (Debian's, not instrumented: the sanitizers
+# and the coverage cover our sources).
 if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
   message(FATAL_ERROR "CROSSGAIT_FUZZ needs clang (libFuzzer): configure with "
                       "-DCMAKE_CXX_COMPILER=clang++-14 -DCMAKE_C_COMPILER=clang-14, or run scripts/fuzz.sh")
@@ -26,13 +28,32 @@ target_compile_options(crossgait_parsers PUBLIC ${FUZZ_FLAGS})
 target_link_libraries(crossgait_parsers PUBLIC ${OpenCV_LIBS} yaml-cpp PkgConfig::ZSTD PkgConfig::LZ4
                       ${ROS1_LIBRARIES})
 
-set(CROSSGAIT_FUZZ_TARGETS recording image_decode manifest config)
+# The checkpoint reader (pickle machine, torch archives) and what it needs of LibTorch.
+add_library(crossgait_checkpoint_parsers STATIC
+  crossgait/models/pickle_reader.cpp
+  crossgait/models/state_dict_io.cpp)
+target_link_libraries(crossgait_checkpoint_parsers PUBLIC crossgait_parsers ${TORCH_LIBRARIES})
+# C++17 here: clang 14 cannot compile LibTorch 1.13's headers as C++20 against libstdc++ 12
+# (std::vector of the incomplete c10::IValue in a constexpr destructor).
+set_target_properties(crossgait_checkpoint_parsers PROPERTIES CXX_STANDARD 17)
+
+set(CROSSGAIT_FUZZ_TARGETS recording image_decode manifest config pickle torch_archive)
 set(fuzz_source_recording crossgait/data/recording_fuzz.cpp)
 set(fuzz_source_image_decode crossgait/data/image_decode_fuzz.cpp)
 set(fuzz_source_manifest crossgait/data/manifest_fuzz.cpp)
 set(fuzz_source_config crossgait/config/config_fuzz.cpp)
+set(fuzz_source_pickle crossgait/models/pickle_fuzz.cpp)
+set(fuzz_source_torch_archive crossgait/models/torch_archive_fuzz.cpp)
+set(fuzz_library_pickle crossgait_checkpoint_parsers)
+set(fuzz_library_torch_archive crossgait_checkpoint_parsers)
 foreach(target IN LISTS CROSSGAIT_FUZZ_TARGETS)
   add_executable(fuzz_${target} ${fuzz_source_${target}})
-  target_link_libraries(fuzz_${target} PRIVATE crossgait_parsers)
+  if(NOT fuzz_library_${target})
+    set(fuzz_library_${target} crossgait_parsers)
+  endif()
+  target_link_libraries(fuzz_${target} PRIVATE ${fuzz_library_${target}})
+  if(fuzz_library_${target} STREQUAL "crossgait_checkpoint_parsers")
+    set_target_properties(fuzz_${target} PROPERTIES CXX_STANDARD 17)
+  endif()
   target_link_options(fuzz_${target} PRIVATE -fsanitize=address,undefined,fuzzer)
 endforeach()

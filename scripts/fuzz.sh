@@ -1,14 +1,17 @@
 #!/usr/bin/env bash
 # Fuzzes the parsers of untrusted bytes (recordings: ROS 1 bags and MCAP; image decoders; the
-# manifest; the config) with libFuzzer under AddressSanitizer and UndefinedBehaviorSanitizer.
+# manifest; the config; checkpoints: the pickle machine and torch.save archives) with libFuzzer
+# under AddressSanitizer and UndefinedBehaviorSanitizer.
 #
-#   scripts/fuzz.sh [--runs N | --seconds S] [TARGET ...]   (targets: recording image_decode manifest config)
+#   scripts/fuzz.sh [--runs N | --seconds S] [TARGET ...]
+#   (targets: recording image_decode manifest config pickle torch_archive)
 #
-# Builds the targets with clang in build-fuzz/ (only the parser sources, no LibTorch), then runs
-# each from its seed corpus in the repository (crossgait/*/testdata/fuzz/TARGET/) for N
-# executions (default 20000, what CI runs) or S seconds. New inputs go to build-fuzz/corpus/TARGET
-# (kept between runs, never into the repository); a crash stops with status 1 and leaves the
-# input in build-fuzz/crashes/. Prints each target's executions, coverage and speed.
+# Builds the targets with clang in build-fuzz/ (only the parser sources; LibTorch for the
+# checkpoint targets), then runs each from its seed corpus in the repository
+# (crossgait/*/testdata/fuzz/TARGET/) for N executions (default 20000, what CI runs) or S
+# seconds. New inputs go to build-fuzz/corpus/TARGET (kept between runs, never into the
+# repository); a crash stops with status 1 and leaves the input in build-fuzz/crashes/. Prints
+# each target's executions, coverage and speed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -19,11 +22,11 @@ while [ $# -gt 0 ]; do
   case "$1" in
     --runs) runs="$2"; shift 2 ;;
     --seconds) seconds="$2"; shift 2 ;;
-    -h|--help) sed -n '2,12p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,15p' "$0"; exit 0 ;;
     *) targets+=("$1"); shift ;;
   esac
 done
-[ ${#targets[@]} -gt 0 ] || targets=(recording image_decode manifest config)
+[ ${#targets[@]} -gt 0 ] || targets=(recording image_decode manifest config pickle torch_archive)
 
 for tool in clang-14 clang++-14; do
   command -v "$tool" >/dev/null || { echo "fuzz.sh: $tool not found: run scripts/setup.sh (it installs clang-14 and libfuzzer-14-dev)" >&2; exit 1; }
@@ -35,6 +38,7 @@ cmake --build build-fuzz -j "${CROSSGAIT_JOBS:-2}" --target $(printf 'fuzz_%s ' 
 seed_dir() {
   case "$1" in
     config) echo crossgait/config/testdata/fuzz/config ;;
+    pickle|torch_archive) echo "crossgait/models/testdata/fuzz/$1" ;;
     *) echo "crossgait/data/testdata/fuzz/$1" ;;
   esac
 }

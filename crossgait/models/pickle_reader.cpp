@@ -2,17 +2,19 @@
 
 #include <caffe2/serialize/inline_container.h>
 
-#include <bit>
 #include <charconv>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <limits>
 #include <new>
 #include <sstream>
 
 namespace crossgait::models {
 
-static_assert(std::endian::native == std::endian::little,
+// Written without C++20's <bit>: the fuzz build compiles this file as C++17 (clang 14 cannot
+// compile LibTorch 1.13's headers as C++20 against libstdc++ 12).
+static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__,
               "torch.save archives are little-endian; this reader copies their bytes as they are");
 
 namespace {
@@ -106,6 +108,18 @@ constexpr int kMaxKeyDepth = 32;
 
 [[noreturn]] void fail(const std::string& message) { throw PickleError(message); }
 
+// The bits of a double and back (std::bit_cast without C++20).
+uint64_t double_bits(double d) {
+  uint64_t bits = 0;
+  std::memcpy(&bits, &d, sizeof bits);
+  return bits;
+}
+double double_from_bits(uint64_t bits) {
+  double d = 0;
+  std::memcpy(&d, &bits, sizeof d);
+  return d;
+}
+
 std::string with_article(const std::string& noun) {
   bool vowel =
       !noun.empty() && std::string_view("aeiouAEIOU").find(noun[0]) != std::string_view::npos;
@@ -130,7 +144,7 @@ std::string key_signature(const PickleValuePtr& key, int depth = 0) {
                           if (std::isfinite(d) && d == std::trunc(d) && std::fabs(d) < 9.0e18) {
                             return "i" + std::to_string(static_cast<int64_t>(d));
                           }
-                          return "f" + std::to_string(std::bit_cast<uint64_t>(d));
+                          return "f" + std::to_string(double_bits(d));
                         },
                         [](const std::string& s) -> std::string { return "s" + s; },
                         [](const PickleBytes& b) -> std::string { return "b" + b.data; },
@@ -562,7 +576,7 @@ class Machine {
         auto b = bytes(8);
         uint64_t bits = 0;
         for (char c : b) bits = (bits << 8) | static_cast<uint8_t>(c);  // big-endian
-        push(make_pickle_value(std::bit_cast<double>(bits)));
+        push(make_pickle_value(double_from_bits(bits)));
         break;
       }
       case kFloat: {

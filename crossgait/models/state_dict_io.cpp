@@ -288,7 +288,9 @@ void write_state_dict(const std::filesystem::path& file, const StateDict& state_
   std::unordered_set<std::string> names;
   std::vector<torch::Tensor> contiguous;
   std::vector<std::string> storage_classes;
-  for (const auto& [name, tensor] : state_dict) {
+  for (const auto& entry : state_dict) {
+    const std::string& name = entry.first;  // not a structured binding: lambdas capture it in C++17 too
+    const torch::Tensor& tensor = entry.second;
     auto fail = [&](const std::string& why) {
       throw CheckpointError(file.string() + ": cannot save '" + name + "': " + why);
     };
