@@ -306,6 +306,13 @@ if(CROSSGAIT_BUILD_BENCHMARKS)
   target_link_libraries(crossgait_soak_runtime PRIVATE crossgait::crossgait)
   target_compile_options(crossgait_soak_runtime PRIVATE ${CROSSGAIT_WARNINGS})
   target_precompile_headers(crossgait_soak_runtime REUSE_FROM crossgait)
-  set_target_properties(crossgait_bench_modules crossgait_bench_import crossgait_bench_train crossgait_soak_runtime PROPERTIES
+  # The same soak through the ROS 1 node over loopback: runs roscore and the tool.
+  add_executable(crossgait_soak_node bench/node_soak.cpp)
+  target_link_libraries(crossgait_soak_node PRIVATE crossgait::crossgait crossgait::ros)
+  target_compile_options(crossgait_soak_node PRIVATE ${CROSSGAIT_WARNINGS})
+  target_compile_definitions(crossgait_soak_node PRIVATE CROSSGAIT_CLI="$<TARGET_FILE:crossgait_cli>")
+  add_dependencies(crossgait_soak_node crossgait_cli)
+  set_source_files_properties(bench/node_soak.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+  set_target_properties(crossgait_bench_modules crossgait_bench_import crossgait_bench_train crossgait_soak_runtime crossgait_soak_node PROPERTIES
     RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
 endif()

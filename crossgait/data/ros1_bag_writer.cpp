@@ -21,24 +21,12 @@ namespace crossgait::data {
 namespace {
 
 namespace fs = std::filesystem;
-
 ros::Time to_ros_time(double stamp) {
-  if (!std::isfinite(stamp) || stamp < 0 || stamp >= 4294967296.0) {
-    throw std::invalid_argument("Ros1BagWriter: stamp " + std::to_string(stamp) +
-                                " s is outside ROS time's range [0, 2^32) s");
+  try {
+    return ros1::to_ros_time(stamp);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(std::string("Ros1BagWriter: ") + e.what());
   }
-  const double whole = std::floor(stamp);
-  auto sec = static_cast<uint64_t>(whole);
-  auto nsec = static_cast<uint64_t>(std::llround((stamp - whole) * 1e9));
-  if (nsec >= 1'000'000'000) {  // rounded up to the next second
-    ++sec;
-    nsec -= 1'000'000'000;
-  }
-  if (sec > UINT32_MAX) {
-    throw std::invalid_argument("Ros1BagWriter: stamp " + std::to_string(stamp) +
-                                " s rounds past ROS time's range");
-  }
-  return ros::Time(static_cast<uint32_t>(sec), static_cast<uint32_t>(nsec));
 }
 
 }  // namespace
@@ -152,17 +140,8 @@ void Ros1BagWriter::write_camera(const std::string& topic, const CameraFrame& fr
 }
 
 void Ros1BagWriter::write_imu(const std::string& topic, const ImuSample& sample) {
-  ros1::Imu msg;
-  msg.header.stamp = to_ros_time(sample.stamp);
-  msg.orientation_covariance[0] = -1;  // "orientation not estimated", per sensor_msgs/Imu
-  const auto& a = sample.linear_acceleration;
-  const auto& w = sample.angular_velocity;
-  msg.linear_acceleration.x = a[0];
-  msg.linear_acceleration.y = a[1];
-  msg.linear_acceleration.z = a[2];
-  msg.angular_velocity.x = w[0];
-  msg.angular_velocity.y = w[1];
-  msg.angular_velocity.z = w[2];
+  to_ros_time(sample.stamp);  // the range check, with this writer's name
+  const ros1::Imu msg = ros1::to_ros(sample);
   impl_->write(topic, msg.header.stamp, msg);
 }
 
@@ -172,11 +151,8 @@ void Ros1BagWriter::write_joints(const std::string& topic, const JointStateSampl
                                 "': " + std::to_string(sample.effort.size()) + " efforts for " +
                                 std::to_string(sample.names.size()) + " joint names");
   }
-  ros1::JointState msg;
-  msg.header.stamp = to_ros_time(sample.stamp);
-  msg.name.reserve(sample.names.size());
-  for (const auto& n : sample.names) msg.name.push_back(ros1::to_ros(n));
-  msg.effort.assign(sample.effort.begin(), sample.effort.end());
+  to_ros_time(sample.stamp);
+  const ros1::JointState msg = ros1::to_ros(sample);
   impl_->write(topic, msg.header.stamp, msg);
 }
 

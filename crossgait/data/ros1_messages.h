@@ -92,4 +92,11 @@ CameraFrame from_ros(const Image& msg);
 CameraFrame from_ros(const CompressedImage& msg);
 GaitSample from_ros(const Vector3Stamped& msg);
 
+// Seconds as ROS time; std::invalid_argument outside ROS time's range [0, 2^32) s.
+ros::Time to_ros_time(double stamp);
+// Our samples as messages (header.stamp from the sample's stamp), as a bag or a publisher sends
+// them.
+Imu to_ros(const ImuSample& sample);
+JointState to_ros(const JointStateSample& sample);
+
 }  // namespace crossgait::data::ros1

@@ -13,16 +13,11 @@
 #include "crossgait/ros/node.h"
 
 #include <diagnostic_msgs/DiagnosticArray.h>
-#include <fcntl.h>
 #include <gtest/gtest.h>
-#include <netinet/in.h>
 #include <opencv2/imgproc.hpp>
 #include <ros/ros.h>
 #include <signal.h>
 #include <std_msgs/String.h>
-#include <sys/socket.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
@@ -42,6 +37,7 @@
 #include "crossgait/models/test_support.h"
 #include "crossgait/runtime/engine.h"
 #include "crossgait/runtime/test_bundle.h"
+#include "crossgait/testing/child_process.h"
 
 namespace crossgait::rosnode {
 namespace {
@@ -101,104 +97,6 @@ fs::path write_bag(const fs::path& file, double seconds, const std::string& came
   bag.close();
   return file;
 }
-
-int free_port() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  addr.sin_port = 0;
-  socklen_t len = sizeof(addr);
-  if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 ||
-      ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
-    ::close(fd);
-    throw std::runtime_error("no free port");
-  }
-  ::close(fd);
-  return ntohs(addr.sin_port);
-}
-
-fs::path which(const std::string& program) {
-  const auto r = testing::run_command("command -v " + program);
-  std::string path = r.output.substr(0, r.output.find('\n'));
-  if (r.exit_code != 0 || path.empty()) throw std::runtime_error(program + " not found (install ros-core)");
-  return path;
-}
-
-// A subprocess in its own process group (roscore's rosmaster and rosout included), stopped by
-// the destructor: SIGINT, then SIGKILL after a grace period, so nothing outlives a failed test.
-class Child {
- public:
-  Child(std::vector<std::string> args, const fs::path& log) : log_(log) {
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    const std::string log_name = log.string();
-    pid_ = ::fork();
-    if (pid_ == 0) {  // only async-signal-safe calls until exec
-      ::setpgid(0, 0);
-      const int fd = ::open(log_name.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (fd >= 0) {
-        ::dup2(fd, 1);
-        ::dup2(fd, 2);
-      }
-      ::execv(argv[0], argv.data());
-      ::_exit(127);
-    }
-    if (pid_ < 0) throw std::runtime_error("fork failed");
-    ::setpgid(pid_, pid_);
-  }
-  ~Child() { stop(SIGINT, 5.0); }
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
-
-  pid_t pid() const { return pid_; }
-  std::string log() const { return fs::exists(log_) ? testing::read_text(log_) : std::string(); }
-
-  // The exit status once the process has exited within the timeout (-signal if killed).
-  std::optional<int> wait_for(double timeout_s) {
-    if (status_) return status_;
-    const auto until = Clock::now() + std::chrono::duration<double>(timeout_s);
-    do {
-      int status = 0;
-      if (::waitpid(pid_, &status, WNOHANG) == pid_) {
-        status_ = WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
-        ::kill(-pid_, SIGKILL);  // whatever it left behind in its group
-        return status_;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    } while (Clock::now() < until);
-    return std::nullopt;
-  }
-
-  std::optional<int> stop(int signal, double grace_s) {
-    if (status_ || pid_ <= 0) return status_;
-    ::kill(-pid_, signal);
-    if (auto s = wait_for(grace_s)) return s;
-    ::kill(-pid_, SIGKILL);
-    wait_for(5.0);
-    return std::nullopt;  // did not stop by itself
-  }
-
-  // User + system CPU seconds so far (Linux /proc).
-  double cpu_seconds() const {
-    std::ifstream in("/proc/" + std::to_string(pid_) + "/stat");
-    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    std::istringstream rest(text.substr(text.rfind(')') + 2));
-    std::string field;
-    double utime = 0, stime = 0;
-    for (int i = 3; i <= 15 && rest >> field; ++i) {
-      if (i == 14) utime = std::stod(field);
-      if (i == 15) stime = std::stod(field);
-    }
-    return (utime + stime) / static_cast<double>(::sysconf(_SC_CLK_TCK));
-  }
-
- private:
-  pid_t pid_ = -1;
-  fs::path log_;
-  std::optional<int> status_;
-};
 
 bool wait_until(double timeout_s, const std::function<bool()>& done) {
   const auto until = Clock::now() + std::chrono::duration<double>(timeout_s);
@@ -286,15 +184,10 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   { std::ofstream(dir / "node.yaml") << kOverrides; }
 
   // The ROS environment of this process and its children: loopback only, logs in the temp dir.
-  const int port = free_port();
-  const std::string master = "http://127.0.0.1:" + std::to_string(port);
-  ::setenv("ROS_MASTER_URI", master.c_str(), 1);
-  ::setenv("ROS_IP", "127.0.0.1", 1);
-  ::unsetenv("ROS_HOSTNAME");
-  ::setenv("ROS_HOME", (dir / "ros_home").c_str(), 1);
-  ::setenv("ROS_LOG_DIR", (dir / "ros_log").c_str(), 1);
+  const int port = testing::free_loopback_port();
+  const std::string master = testing::use_loopback_ros_master(port, dir);
 
-  Child roscore({which("roscore").string(), "-p", std::to_string(port)}, dir / "roscore.log");
+  testing::ChildProcess roscore({testing::find_program("roscore", "ros-core").string(), "-p", std::to_string(port)}, dir / "roscore.log");
   ros::init(ros::M_string{{"__master", master}}, "crossgait_node_test",
             ros::init_options::NoSigintHandler | ros::init_options::AnonymousName);
   ASSERT_TRUE(wait_until(20, [] { return ros::master::check(); })) << "roscore did not start:\n" << roscore.log();
@@ -333,7 +226,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   spinner.start();
 
   const auto tick_log = dir / "ticks.csv";
-  Child node({testing::cli_path().string(), "node", "--model", model.string(), "--config", (dir / "node.yaml").string(),
+  testing::ChildProcess node({testing::cli_path().string(), "node", "--model", model.string(), "--config", (dir / "node.yaml").string(),
               "--tick-log", tick_log.string()},
              dir / "node.log");
   const bool ready = wait_until(30, [&] {
@@ -345,7 +238,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
 
   const double cpu_before = node.cpu_seconds();
   const auto wall_before = Clock::now();
-  Child play({which("rosbag").string(), "play", "--clock", "--hz=200", "-d", "1", "-q", bag.string()}, dir / "play.log");
+  testing::ChildProcess play({testing::find_program("rosbag", "ros-core").string(), "play", "--clock", "--hz=200", "-d", "1", "-q", bag.string()}, dir / "play.log");
   for (int k = 0; k < 3; ++k) {
     std::this_thread::sleep_for(std::chrono::milliseconds(300));
     ros1::Image bad;
@@ -404,14 +297,14 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
                                              << topic << "}\n";
     }
     const auto short_bag = write_bag(dir / "compressed.bag", 1.5, topic, true);
-    Child second({testing::cli_path().string(), "node", "--model", model.string(), "--config",
+    testing::ChildProcess second({testing::cli_path().string(), "node", "--model", model.string(), "--config",
                   (dir / "compressed.yaml").string()},
                  dir / "node_compressed.log");
     ASSERT_TRUE(wait_until(30, [&] {
       return subscribes("/" + topics.node_name, topic) && subscribes("/" + topics.node_name, topics.imu_topic) &&
              diagnostics_sub.getNumPublishers() > 0 && gait_sub.getNumPublishers() > 0;
     })) << second.log();
-    Child replay({which("rosbag").string(), "play", "--clock", "--hz=200", "-d", "1", "-q", short_bag.string()},
+    testing::ChildProcess replay({testing::find_program("rosbag", "ros-core").string(), "play", "--clock", "--hz=200", "-d", "1", "-q", short_bag.string()},
                  dir / "play_compressed.log");
     ASSERT_TRUE(replay.wait_for(25).has_value()) << replay.log();
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
@@ -588,7 +481,7 @@ TEST(RosNode, CliSaysToStartRoscoreWhenNoMasterAnswers) {
   const auto dir = testing::make_temp_dir("ros_no_master");
   const auto model = make_bundle(dir);
   const std::string env = "ROS_HOME=" + (dir / "h").string() + " ROS_LOG_DIR=" + (dir / "l").string() +
-                          " ROS_IP=127.0.0.1 ROS_MASTER_URI=http://127.0.0.1:" + std::to_string(free_port()) + " ";
+                          " ROS_IP=127.0.0.1 ROS_MASTER_URI=http://127.0.0.1:" + std::to_string(testing::free_loopback_port()) + " ";
   const auto r = testing::run_command("timeout 60 env " + env + testing::cli_path().string() + " node --model " + model.string());
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("roscore"), std::string::npos) << r.output;
