@@ -261,6 +261,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/eval/confusion_plot_test.cpp
     crossgait/eval/svc_test.cpp
     crossgait/eval/embedding_eval_test.cpp
+    crossgait/eval/embedding_report_test.cpp
     crossgait/runtime/engine_test.cpp
     crossgait/runtime/test_bundle.cpp
     crossgait/runtime/vision_inference_test.cpp

@@ -219,7 +219,11 @@ std::vector<fs::path> write_embedding_report(const EmbeddingEvaluation& e, const
     }
     if (panels.empty()) continue;
     const auto png = dir / ("confusion_" + m.key + ".png");
-    util::write_png_atomic(util::render_grid(panels, 2), png);
+    try {
+      util::write_png_atomic(util::render_grid(panels, 2), png);
+    } catch (const std::runtime_error& e) {  // a full disk, or an image OpenCV cannot encode
+      throw EvalError(e.what());
+    }
     written.push_back(png);
   }
   return written;

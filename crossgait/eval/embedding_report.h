@@ -62,7 +62,8 @@ std::string format_report(const EmbeddingEvaluation& e);
 
 // Writes into `dir` (created): table.md, results.csv, predictions.csv and confusion_<method>.png
 // (the confusion summed over seeds: masked and unmasked side by side), each
-// atomically. Returns the files written.
+// atomically. Returns the files written. EvalError naming the file when one cannot be written
+// (a full disk): that file and those not yet written keep their previous contents.
 std::vector<std::filesystem::path> write_embedding_report(const EmbeddingEvaluation& e,
                                                           const std::filesystem::path& dir);
 
