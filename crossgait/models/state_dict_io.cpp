@@ -5,6 +5,7 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstring>
 #include <fstream>
@@ -82,6 +83,96 @@ void check_is_zip(const std::filesystem::path& file) {
                         ": is not a PyTorch checkpoint (a torch.save zip "
                         "archive); it starts with bytes " +
                         bytes.str() + ". If it is an old PyTorch checkpoint, " + resave_hint(file));
+}
+
+uint64_t le_bytes(const std::string& b, size_t at, int n) {
+  uint64_t v = 0;
+  for (int i = n - 1; i >= 0; --i) v = (v << 8) | static_cast<uint8_t>(b[at + static_cast<size_t>(i)]);
+  return v;
+}
+
+std::string read_at(std::ifstream& in, uint64_t offset, uint64_t n) {
+  std::string bytes(n, '\0');
+  in.seekg(static_cast<std::streamoff>(offset));
+  in.read(bytes.data(), static_cast<std::streamsize>(n));
+  if (static_cast<uint64_t>(in.gcount()) != n) bytes.clear();
+  return bytes;
+}
+
+// LibTorch's archive reader allocates the size the zip's central directory claims for a record
+// before it reads a byte of it, so a damaged size asks for gigabytes. The sizes are checked here
+// first: a record may not claim more than the file holds (torch.save stores records
+// uncompressed; a compressed one may expand at most 1032 times, deflate's limit). What the
+// reader itself checks (signatures, offsets) is left to it.
+void check_record_sizes(const std::filesystem::path& file) {
+  std::error_code ec;
+  const uint64_t file_size = std::filesystem::file_size(file, ec);
+  if (ec) return;  // the reader says why
+  std::ifstream in(file, std::ios::binary);
+  auto corrupt = [&](const std::string& what) {
+    throw CheckpointError(file.string() + ": the zip archive is corrupt (" + what +
+                          "); is the file truncated or damaged? Copy or save it again");
+  };
+  // The end-of-central-directory record: 22 bytes and a comment of at most 65535.
+  const uint64_t tail_size = std::min<uint64_t>(file_size, 22 + 65535 + 20);
+  const std::string tail = read_at(in, file_size - tail_size, tail_size);
+  if (tail.size() < 22) return;
+  size_t eocd = std::string::npos;
+  for (size_t i = tail.size() - 22 + 1; i-- > 0;) {
+    if (le_bytes(tail, i, 4) == 0x06054b50) {
+      eocd = i;
+      break;
+    }
+  }
+  if (eocd == std::string::npos) return;  // not found: the reader refuses the file
+  uint64_t entries = le_bytes(tail, eocd + 10, 2);
+  uint64_t cd_size = le_bytes(tail, eocd + 12, 4);
+  uint64_t cd_offset = le_bytes(tail, eocd + 16, 4);
+  if ((entries == 0xffff || cd_size == 0xffffffff || cd_offset == 0xffffffff) && eocd >= 20 &&
+      le_bytes(tail, eocd - 20, 4) == 0x07064b50) {
+    // ZIP64: the locator before the record points at the ZIP64 end of central directory.
+    const std::string zip64 = read_at(in, le_bytes(tail, eocd - 20 + 8, 8), 56);
+    if (zip64.size() != 56 || le_bytes(zip64, 0, 4) != 0x06064b50) corrupt("a bad ZIP64 end record");
+    entries = le_bytes(zip64, 32, 8);
+    cd_size = le_bytes(zip64, 40, 8);
+    cd_offset = le_bytes(zip64, 48, 8);
+  }
+  if (cd_size > file_size || cd_offset > file_size - cd_size) {
+    corrupt("its central directory of " + std::to_string(cd_size) + " bytes at byte " + std::to_string(cd_offset) +
+            " lies outside the file of " + std::to_string(file_size) + " bytes");
+  }
+  const std::string cd = read_at(in, cd_offset, cd_size);
+  if (cd.size() != cd_size) return;
+  size_t at = 0;
+  for (uint64_t k = 0; k < entries && at + 46 <= cd.size(); ++k) {
+    if (le_bytes(cd, at, 4) != 0x02014b50) return;  // the reader reports a bad directory
+    const uint64_t method = le_bytes(cd, at + 10, 2);
+    uint64_t compressed = le_bytes(cd, at + 20, 4), size = le_bytes(cd, at + 24, 4);
+    const size_t name_length = le_bytes(cd, at + 28, 2), extra_length = le_bytes(cd, at + 30, 2);
+    const size_t comment_length = le_bytes(cd, at + 32, 2);
+    if (at + 46 + name_length + extra_length > cd.size()) return;
+    const std::string name = cd.substr(at + 46, name_length);
+    // ZIP64 sizes: in the extra field 0x0001, the uncompressed size first, each only if its
+    // 32-bit field is 0xffffffff.
+    for (size_t e = at + 46 + name_length; e + 4 <= at + 46 + name_length + extra_length;) {
+      const uint64_t tag = le_bytes(cd, e, 2), length = le_bytes(cd, e + 2, 2);
+      if (tag == 1) {
+        size_t field = e + 4;
+        if (size == 0xffffffff && field + 8 <= e + 4 + length) {
+          size = le_bytes(cd, field, 8);
+          field += 8;
+        }
+        if (compressed == 0xffffffff && field + 8 <= e + 4 + length) compressed = le_bytes(cd, field, 8);
+      }
+      e += 4 + length;
+    }
+    const uint64_t limit = method == 0 ? file_size : std::min<uint64_t>(compressed, file_size) * 1032;
+    if (size > limit) {
+      corrupt("record '" + name + "' claims " + std::to_string(size) + " bytes, more than the " +
+              std::to_string(file_size) + "-byte file can hold");
+    }
+    at += 46 + name_length + extra_length + comment_length;
+  }
 }
 
 void flatten(const PickleDict& dict, const std::string& prefix, const std::filesystem::path& file,
@@ -216,6 +307,7 @@ bool is_float_like(c10::ScalarType t) { return c10::isFloatingType(t) || c10::is
 
 PickleValuePtr read_checkpoint(const std::filesystem::path& file) {
   check_is_zip(file);
+  check_record_sizes(file);
   try {
     caffe2::serialize::PyTorchStreamReader reader(file.string());
     return load_torch_archive(reader);

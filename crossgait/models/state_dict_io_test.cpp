@@ -312,6 +312,29 @@ TEST_F(StateDictIoTest, RefusesBrokenArchiveContents) {
   EXPECT_NE(bad_pickle.find("truncated"), std::string::npos) << bad_pickle;
 }
 
+// A damaged record size in the zip's central directory (4 GB for data.pkl, found by
+// fuzz_torch_archive as a 2.7 GB allocation inside LibTorch's reader) is refused before anything
+// is allocated; the archive with its true sizes still reads.
+TEST_F(StateDictIoTest, RefusesARecordSizeTheFileCannotHold) {
+  auto dir = make_temp_dir("state_dict_io_huge_record");
+  std::string bytes = read_file(file("model.pt"));
+  // The central directory entry of .../data.pkl: signature PK\1\2, its name at byte 46.
+  size_t entry = std::string::npos;
+  for (size_t at = bytes.find("PK\x01\x02"); at != std::string::npos; at = bytes.find("PK\x01\x02", at + 1)) {
+    const size_t name_length = static_cast<uint8_t>(bytes[at + 28]) | static_cast<uint8_t>(bytes[at + 29]) << 8;
+    if (bytes.substr(at + 46, name_length).ends_with("data.pkl")) entry = at;
+  }
+  ASSERT_NE(entry, std::string::npos) << "model.pt has no central directory entry for data.pkl";
+  for (size_t k : {24, 25, 26, 27}) bytes[entry + k] = '\xff';  // uncompressed size 0xffffffff ...
+  bytes[entry + 27] = '\xf0';                                    // ... 0xf0ffffff: no ZIP64 marker
+  write_file(dir / "huge_record.pt", bytes);
+  auto message = checkpoint_error([&] { read_state_dict(dir / "huge_record.pt"); });
+  EXPECT_NE(message.find("huge_record.pt"), std::string::npos) << message;
+  EXPECT_NE(message.find("claims 4043309055 bytes"), std::string::npos) << message;
+  EXPECT_NO_THROW(read_state_dict(file("model.pt")));
+  fs::remove_all(dir);
+}
+
 TEST_F(StateDictIoTest, MissingEntryListsTheKeys) {
   auto message = checkpoint_error([&] { read_state_dict(file("model.pt"), "state_dict"); });
   EXPECT_NE(message.find("model.pt"), std::string::npos) << message;
