@@ -54,7 +54,7 @@ for t in "${targets[@]}"; do
   limit=(-runs="$runs" -seed=1)  # a fixed seed: the same executions on every machine
   [ -n "$seconds" ] && limit=(-max_total_time="$seconds")
   log="build-fuzz/fuzz_$t.log"
-  echo "== fuzz_$t (${seconds:+$seconds s}${seconds:-$runs runs})"
+  if [ -n "$seconds" ]; then echo "== fuzz_$t ($seconds s)"; else echo "== fuzz_$t ($runs runs)"; fi
   if ! "build-fuzz/fuzz_$t" "${limit[@]}" -max_len=65536 -timeout=10 -rss_limit_mb=2048 \
        -artifact_prefix="build-fuzz/crashes/$t-" -print_final_stats=1 \
        "$corpus" "$(seed_dir "$t")" >"$log" 2>&1; then
