@@ -44,13 +44,13 @@ foreach(lib rosbag_storage roslz4 bz2 roscpp_serialization rostime cpp_common co
   list(APPEND ROS1_LIBRARIES ${ROS1_LIB_${lib}})
 endforeach()
 
-# The parsers' fuzz targets need only what is found above (no LibTorch).
+find_package(Torch REQUIRED)
+# The parsers' fuzz targets need only what is found above (LibTorch for the checkpoint reader).
 if(CROSSGAIT_FUZZ)
   include(cmake/fuzz.cmake)
   return()
 endif()
 
-find_package(Torch REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C CXX)
@@ -272,6 +272,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/eval/confusion_plot_test.cpp
     crossgait/eval/svc_test.cpp
     crossgait/eval/embedding_eval_test.cpp
+    crossgait/eval/embedding_report_test.cpp
     crossgait/runtime/engine_test.cpp
     crossgait/runtime/test_bundle.cpp
     crossgait/runtime/vision_inference_test.cpp
@@ -326,6 +327,13 @@ if(CROSSGAIT_BUILD_BENCHMARKS)
   target_link_libraries(crossgait_soak_runtime PRIVATE crossgait::crossgait)
   target_compile_options(crossgait_soak_runtime PRIVATE ${CROSSGAIT_WARNINGS})
   target_precompile_headers(crossgait_soak_runtime REUSE_FROM crossgait)
-  set_target_properties(crossgait_bench_modules crossgait_bench_import crossgait_bench_train crossgait_soak_runtime PROPERTIES
+  # The same soak through the ROS 1 node over loopback: runs roscore and the tool.
+  add_executable(crossgait_soak_node bench/node_soak.cpp)
+  target_link_libraries(crossgait_soak_node PRIVATE crossgait::crossgait crossgait::ros)
+  target_compile_options(crossgait_soak_node PRIVATE ${CROSSGAIT_WARNINGS})
+  target_compile_definitions(crossgait_soak_node PRIVATE CROSSGAIT_CLI="$<TARGET_FILE:crossgait_cli>")
+  add_dependencies(crossgait_soak_node crossgait_cli)
+  set_source_files_properties(bench/node_soak.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+  set_target_properties(crossgait_bench_modules crossgait_bench_import crossgait_bench_train crossgait_soak_runtime crossgait_soak_node PROPERTIES
     RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
 endif()
