@@ -195,6 +195,7 @@ target_precompile_headers(crossgait_eval REUSE_FROM crossgait)
 set_source_files_properties(
   crossgait/eval/svc.cpp crossgait/eval/metrics.cpp crossgait/eval/confusion_plot.cpp
   crossgait/eval/embedding_report.cpp crossgait/eval/baselines.cpp crossgait/eval/scenario_eval.cpp
+  crossgait/eval/scenario_results.cpp crossgait/eval/scenario_report.cpp
   PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 # The ROS 1 node (crossgait/ros): its own library, so roscpp and what it needs link only into
@@ -242,7 +243,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/config/config_test.cpp
     crossgait/config/methods_test.cpp
     crossgait/gait/dynamic_window_test.cpp
-    crossgait/models/test_support.cpp
+    crossgait/testing/test_support.cpp
     crossgait/models/state_dict_io_test.cpp
     crossgait/models/vit_mae_test.cpp
     crossgait/models/causal_cnn_test.cpp
@@ -265,7 +266,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/util/line_plot_test.cpp
     crossgait/train/metrics_log_test.cpp
     crossgait/train/training_plot_test.cpp
-    crossgait/train/test_fixture.cpp
+    crossgait/testing/test_fixture.cpp
     crossgait/train/trainer_test.cpp
     crossgait/bundle/model_bundle_test.cpp
     crossgait/eval/metrics_test.cpp
@@ -274,11 +275,11 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/eval/embedding_eval_test.cpp
     crossgait/eval/embedding_report_test.cpp
     crossgait/runtime/engine_test.cpp
-    crossgait/runtime/test_bundle.cpp
+    crossgait/testing/test_bundle.cpp
     crossgait/runtime/vision_inference_test.cpp
     crossgait/runtime/tick_network_test.cpp
     # Interposes malloc in the test binary (counts allocations in the engine's tick).
-    crossgait/runtime/malloc_counter.cpp
+    crossgait/testing/malloc_counter.cpp
     crossgait/sim/robot_test.cpp
     crossgait/sim/terrain_test.cpp
     crossgait/sim/gait_controller_test.cpp
@@ -293,8 +294,8 @@ if(CROSSGAIT_BUILD_TESTS)
   )
   set_source_files_properties(crossgait/sim/robot_test.cpp crossgait/sim/terrain_test.cpp
     crossgait/sim/gait_controller_test.cpp crossgait/sim/simulator_test.cpp crossgait/sim/world_builder_test.cpp
-    crossgait/sim/gait_source_test.cpp crossgait/sim/scenario_test.cpp crossgait/sim/collect_test.cpp crossgait/train/test_fixture.cpp crossgait/config/methods_test.cpp
-    crossgait/eval/confusion_plot_test.cpp crossgait/runtime/malloc_counter.cpp
+    crossgait/sim/gait_source_test.cpp crossgait/sim/scenario_test.cpp crossgait/sim/collect_test.cpp crossgait/testing/test_fixture.cpp crossgait/config/methods_test.cpp
+    crossgait/eval/confusion_plot_test.cpp crossgait/testing/malloc_counter.cpp
     PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
   target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim crossgait::eval crossgait::ros GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})

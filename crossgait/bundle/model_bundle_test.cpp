@@ -6,7 +6,7 @@
 
 #include <fstream>
 
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/testing/full_disk.h"
 
 namespace crossgait::bundle {

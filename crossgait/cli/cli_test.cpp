@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/util/npy.h"
 
 namespace crossgait {

@@ -8,7 +8,7 @@
 #include <string>
 #include <vector>
 
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/testing/full_disk.h"
 
 namespace crossgait::data {

@@ -10,7 +10,7 @@
 
 #include "crossgait/data/dataset.h"
 #include "crossgait/data/ros1_bag_writer.h"
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/util/npy.h"
 
 namespace crossgait::data {

@@ -4,7 +4,7 @@
 
 #include <fstream>
 
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 
 namespace crossgait::data {
 namespace {

@@ -13,8 +13,8 @@
 #include <regex>
 #include <sstream>
 
-#include "crossgait/models/test_support.h"
-#include "crossgait/train/test_fixture.h"
+#include "crossgait/testing/test_support.h"
+#include "crossgait/testing/test_fixture.h"
 #include "crossgait/train/trainer.h"
 
 namespace crossgait::eval {

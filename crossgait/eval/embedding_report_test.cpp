@@ -13,7 +13,7 @@
 #include <string>
 
 #include "crossgait/eval/svc.h"
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/testing/full_disk.h"
 
 namespace crossgait::eval {

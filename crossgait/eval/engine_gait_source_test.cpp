@@ -3,9 +3,9 @@
 
 #include <gtest/gtest.h>
 
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/runtime/engine.h"
-#include "crossgait/runtime/test_bundle.h"
+#include "crossgait/testing/test_bundle.h"
 #include "crossgait/sim/robot.h"
 #include "crossgait/sim/scenario.h"
 

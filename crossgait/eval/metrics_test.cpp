@@ -11,7 +11,7 @@
 #include <utility>
 #include <vector>
 
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 
 namespace crossgait::eval {
 namespace {

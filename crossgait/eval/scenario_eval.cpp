@@ -67,6 +67,15 @@ std::map<std::string, std::string> settings_of(const ScenarioEvalOptions& o, con
   return s;
 }
 
+// A plot that cannot be written is this command's error, naming the file.
+void write_png(const cv::Mat& image, const fs::path& png) {
+  try {
+    util::write_png_atomic(image, png);
+  } catch (const util::FileWriteError& e) {
+    throw ScenarioEvalError(e.what());
+  }
+}
+
 }  // namespace
 
 ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
@@ -217,7 +226,7 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
     }
     if (traces.empty()) continue;
     const auto png = o.out / ("gaits_scenario" + std::to_string(s->id) + ".png");
-    util::write_png_atomic(util::render_grid({gait_panel(*s, traces, true), gait_panel(*s, traces, false)}, 1), png);
+    write_png(util::render_grid({gait_panel(*s, traces, true), gait_panel(*s, traces, false)}, 1), png);
     result.files.push_back(png);
     // Over time for CROSS-GAiT (else the first learned method, else the oracle).
     auto first_trace = [&](const std::function<bool(const std::string&)>& wanted) -> const Traces::value_type* {
@@ -231,7 +240,7 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
     if (!chosen) chosen = first_trace([](const std::string& key) { return key == "oracle"; });
     if (chosen) {
       const auto time_png = o.out / ("gait_over_time_scenario" + std::to_string(s->id) + ".png");
-      util::write_png_atomic(time_panel(*s, chosen->first, chosen->second), time_png);
+      write_png(time_panel(*s, chosen->first, chosen->second), time_png);
       result.files.push_back(time_png);
     }
   }

@@ -10,9 +10,10 @@
 
 #include <opencv2/imgcodecs.hpp>
 
-#include "crossgait/models/test_support.h"
-#include "crossgait/runtime/test_bundle.h"
+#include "crossgait/testing/test_support.h"
+#include "crossgait/testing/test_bundle.h"
 #include "crossgait/sim/robot.h"
+#include "crossgait/testing/full_disk.h"
 
 namespace crossgait::eval {
 namespace {
@@ -205,6 +206,57 @@ TEST(EvaluateScenarios, WritesTheTableTracesAndPlotsAndContinuesWhereItStopped) 
   EXPECT_TRUE(std::filesystem::exists(o.out / "traces" / "scenario2_cross_gait_seed1.csv"));
   // The learned model's gaits are reported per terrain, concrete (hard) was seen in training.
   EXPECT_NE(r.unseen_markdown.find("| CROSS-GAiT | hard | yes |"), std::string::npos) << r.unseen_markdown;
+}
+
+// A disk that fills up during an evaluation: the error names the file, what was written is whole
+// (the table, the results, the trace) and no temporary is left; the same command with room
+// continues and gives what a fresh folder gets. A results row cut short (a crash, a full disk)
+// is ignored and its trial runs again, without swallowing the next row.
+TEST(EvaluateScenarios, AFullDiskNamesTheFileKeepsWhatWasWrittenAndARerunFinishes) {
+  const auto run = testing::make_temp_dir("scenario_eval_full_disk");
+  ScenarioEvalOptions o;
+  o.scenarios = {2};
+  o.trials = 1;
+  o.methods = {"fixed"};
+  o.time_limit_s = 3;
+  auto fresh = o;
+  fresh.out = run / "fresh";
+  evaluate_scenarios(fresh);
+  const std::string fresh_table = testing::read_text(fresh.out / "table.md");
+  ASSERT_FALSE(fresh_table.empty());
+
+  o.out = run / "full";
+  // Room for the text files (results, trace, settings, table: a few kB each) but not for a plot.
+  const std::string error = testing::with_full_disk(12000, [&] { evaluate_scenarios(o); });
+  ASSERT_FALSE(error.empty()) << "a full disk went unnoticed";
+  EXPECT_NE(error.find(o.out.string()), std::string::npos) << error;
+  EXPECT_NE(error.find(".png"), std::string::npos) << error;
+  EXPECT_EQ(testing::read_text(o.out / "table.md"), fresh_table);
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(o.out)) {
+    EXPECT_EQ(entry.path().filename().string().find(".tmp"), std::string::npos) << entry.path();
+  }
+  std::vector<std::string> messages;
+  o.on_message = [&](const std::string& m) { messages.push_back(m); };
+  const auto r = evaluate_scenarios(o);
+  ASSERT_EQ(r.trials.size(), 1u);
+  bool continued = false;
+  for (const auto& m : messages) continued |= m.find("continuing: 1 of 1") != std::string::npos;
+  EXPECT_TRUE(continued) << "the trial ran again";
+  EXPECT_EQ(testing::read_text(o.out / "table.md"), fresh_table);
+  EXPECT_TRUE(std::filesystem::exists(o.out / "gaits_scenario2.png"));
+
+  // A torn last row: the next row starts on a line of its own.
+  auto torn = o;
+  torn.out = run / "torn";
+  torn.trials = 2;
+  evaluate_scenarios(torn);
+  const std::string csv = testing::read_text(torn.out / "results.csv");
+  const size_t last_row = csv.rfind('\n', csv.size() - 2) + 1;
+  std::ofstream(torn.out / "results.csv", std::ios::trunc) << csv.substr(0, last_row + 5);  // cut inside
+  torn.on_message = nullptr;
+  const auto again = evaluate_scenarios(torn);
+  ASSERT_EQ(again.trials.size(), 2u);
+  EXPECT_EQ(read_results(torn.out / "results.csv").size(), 2u);
 }
 
 TEST(EvaluateScenarios, AMissingVariantOrAnUnknownMethodIsAClearError) {

@@ -65,8 +65,15 @@ std::vector<TrialResult> read_results(const fs::path& csv) {
 
 void append_result(const fs::path& csv, const TrialResult& t) {
   const bool fresh = !fs::exists(csv) || fs::file_size(csv) == 0;
+  bool torn = false;  // a last line cut by a crash or a full disk: the new row must not join it
+  if (!fresh) {
+    std::ifstream in(csv, std::ios::binary);
+    in.seekg(-1, std::ios::end);
+    torn = in.get() != '\n';
+  }
   std::ofstream out(csv, std::ios::app);
   if (fresh) out << kHeader << "\n";
+  if (torn) out << "\n";
   out << std::setprecision(10) << t.scenario << "," << t.method << "," << t.seed << "," << (t.success ? 1 : 0) << ","
       << t.failure_reason << "," << t.cumulative_joint_effort << "," << t.rms_imu_energy_density << ","
       << t.time_to_goal << "," << t.distance << "," << t.wall_seconds << "\n";

@@ -14,7 +14,7 @@
 #include <set>
 #include <sstream>
 
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 
 namespace crossgait::eval {
 namespace {

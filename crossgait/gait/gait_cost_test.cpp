@@ -5,7 +5,7 @@
 #include <cmath>
 #include <opencv2/imgcodecs.hpp>
 
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 
 namespace crossgait::gait {
 namespace {

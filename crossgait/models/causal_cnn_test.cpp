@@ -4,7 +4,7 @@
 #include <gtest/gtest.h>
 
 #include "crossgait/models/state_dict_io.h"
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/models/triplet_loss.h"
 
 namespace crossgait::models {

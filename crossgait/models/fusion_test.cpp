@@ -6,7 +6,7 @@
 #include "crossgait/models/projection_head.h"
 #include "crossgait/models/regressor.h"
 #include "crossgait/models/state_dict_io.h"
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 
 namespace crossgait::models {
 namespace {

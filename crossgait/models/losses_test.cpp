@@ -2,7 +2,7 @@
 #include <gtest/gtest.h>
 
 #include "crossgait/models/supcon_loss.h"
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/models/vicreg_loss.h"
 
 namespace crossgait::models {

@@ -10,7 +10,7 @@
 #include <sstream>
 
 #include "crossgait/models/pickle_reader.h"
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/testing/full_disk.h"
 
 namespace crossgait::models {

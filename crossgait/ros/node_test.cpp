@@ -34,9 +34,9 @@
 #include "crossgait/data/ros1_bag_writer.h"
 #include "crossgait/data/ros1_messages.h"
 #include "crossgait/data/synchroniser.h"
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/runtime/engine.h"
-#include "crossgait/runtime/test_bundle.h"
+#include "crossgait/testing/test_bundle.h"
 #include "crossgait/testing/child_process.h"
 
 namespace crossgait::rosnode {

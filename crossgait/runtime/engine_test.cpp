@@ -10,10 +10,10 @@
 
 #include "crossgait/data/image_preprocess.h"
 #include "crossgait/data/synchroniser.h"
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/runtime/caching_allocator.h"
-#include "crossgait/runtime/malloc_counter.h"
-#include "crossgait/runtime/test_bundle.h"
+#include "crossgait/testing/malloc_counter.h"
+#include "crossgait/testing/test_bundle.h"
 
 namespace crossgait::runtime {
 namespace {

@@ -14,6 +14,7 @@
 
 #include "crossgait/sim/simulator.h"
 #include "crossgait/util/atomic_file.h"
+#include "crossgait/util/line_plot.h"
 
 namespace crossgait::sim {
 
@@ -209,10 +210,11 @@ void plot_trajectory(const Scenario& scenario, const RunMetrics& metrics, const 
                               " s; path colour = step height (blue 0.03 m, red 0.30 m)";
   cv::putText(img, caption, {margin, height - 15}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {0, 0, 0}, 1, cv::LINE_AA);
   if (png.has_parent_path()) std::filesystem::create_directories(png.parent_path());
-  auto tmp = png;
-  tmp.replace_filename(png.stem().string() + ".tmp-" + std::to_string(::getpid()) + ".png");
-  if (!cv::imwrite(tmp.string(), img)) throw SimError(png.string() + ": cannot write the plot (is the folder writable?)");
-  util::commit_file(tmp, png);
+  try {
+    util::write_png_atomic(img, png);  // encoded in memory: a failed write leaves no temporary
+  } catch (const std::exception& e) {
+    throw SimError(std::string(e.what()) + " (is the folder writable, is there room?)");
+  }
 }
 
 double imu_energy_density(const data::ImuSample& sample) {

@@ -11,7 +11,7 @@
 #include <limits>
 #include <sstream>
 
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 
 namespace crossgait::train {
 namespace {

@@ -15,12 +15,12 @@
 
 #include "crossgait/data/dataset.h"
 #include "crossgait/models/state_dict_io.h"
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 #include "crossgait/models/vit_mae.h"
 #include "crossgait/testing/full_disk.h"
 #include "crossgait/train/embeddings.h"
 #include "crossgait/train/metrics_log.h"
-#include "crossgait/train/test_fixture.h"
+#include "crossgait/testing/test_fixture.h"
 
 namespace crossgait::train {
 namespace {

@@ -5,7 +5,7 @@
 #include <cstring>
 #include <fstream>
 
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 
 namespace crossgait::util {
 namespace {

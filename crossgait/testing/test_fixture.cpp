@@ -1,4 +1,4 @@
-#include "crossgait/train/test_fixture.h"
+#include "crossgait/testing/test_fixture.h"
 
 #include <algorithm>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "crossgait/runtime/test_bundle.h"
+#include "crossgait/testing/test_bundle.h"
 
 #include "crossgait/bundle/model_bundle.h"
 #include "crossgait/data/synchroniser.h"

@@ -1,4 +1,4 @@
-#include "crossgait/models/test_support.h"
+#include "crossgait/testing/test_support.h"
 
 #include <fstream>
 #include <iterator>

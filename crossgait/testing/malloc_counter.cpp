@@ -1,7 +1,7 @@
 // Interposes glibc's allocation functions in the test executable (symbols defined in the
 // executable take precedence over libc's for every shared library) and forwards them to glibc's
 // own entry points; only counts while counting is on.
-#include "crossgait/runtime/malloc_counter.h"
+#include "crossgait/testing/malloc_counter.h"
 
 #include <atomic>
 #include <cerrno>
