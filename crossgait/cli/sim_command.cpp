@@ -172,7 +172,12 @@ void add_sim_commands(CLI::App& app) {
   add_common(*collect, *co);
   collect->add_option("--out", *out, "Output folder (bags/, manifest.yaml, labels/)")->required();
   collect->add_flag("--compressed", *compressed, "Store camera frames as PNG CompressedImage");
-  collect->callback([co, out, compressed] {
+  auto boundary_seconds = std::make_shared<double>(sim::CollectOptions{}.boundary_seconds);
+  collect->add_option("--boundary-seconds", *boundary_seconds,
+                      "Seconds of each boundary walk (a course of alternating strips per pair of terrains, "
+                      "walked with each one's label gait; 0: none; default 20)")
+      ->check(CLI::Range(0.0, 600.0));
+  collect->callback([co, out, compressed, boundary_seconds] {
     sim::CollectOptions o;
     o.out = *out;
     o.terrains = co->terrains;
@@ -180,6 +185,7 @@ void add_sim_commands(CLI::App& app) {
     o.config = sim_config(*co);
     o.seed = co->seed;
     o.compressed_images = *compressed;
+    o.boundary_seconds = *boundary_seconds;
     TrialProgressBar bar;
     o.progress = std::ref(bar);
     auto r = sim::collect(o);
@@ -187,7 +193,8 @@ void add_sim_commands(CLI::App& app) {
     for (const auto& s : r.skipped_trials) std::cout << "skipped " << s << "\n";
     for (const auto& s : r.stalled_trials) std::cout << "stalled (kept as data, no gait-cost trial) " << s << "\n";
     std::cout << "wrote " << r.written << " recordings (" << r.stalled << " of them stalled) and "
-              << r.manifest.string() << " (" << r.skipped << " fell, skipped) in " << std::fixed << std::setprecision(1) << r.seconds << " s; heat maps in "
+              << r.manifest.string() << " (" << r.skipped << " fell, skipped), " << r.boundary_walks
+              << " boundary walks as " << r.boundary_ranges << " terrain ranges, in " << std::fixed << std::setprecision(1) << r.seconds << " s; heat maps in "
               << (std::filesystem::path(*out) / "labels").string() << "\n"
               << "next: crossgait import --manifest " << r.manifest.string() << " --out dataset.h5\n";
   });

@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <fstream>
@@ -27,7 +28,8 @@ TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool came
   so.camera = camera;
   const double total = config.settle_seconds + config.seconds_per_trial;
   const double length = spec.speed * total * 1.2 + 4;
-  Simulator sim(single_terrain_course(spec.terrain, -2, length), so);
+  Simulator sim(spec.course.patches.empty() ? single_terrain_course(spec.terrain, -2, length) : spec.course, so);
+  const int gait_every = std::max(1, static_cast<int>(std::lround(1.0 / (config.gait_rate_hz * config.dt))));
 
   // Eq. (6) channels from the joint-state instants (the latest IMU sample at each).
   std::vector<std::vector<double>> channels(6 + kJoints);
@@ -51,8 +53,9 @@ TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool came
 
   double settled_x = 0;
   bool settled = false;
-  while (sim.time() < total) {
+  for (long step = 0; sim.time() < total; ++step) {
     const auto state = sim.state();
+    if (step % gait_every == 0) out.path.push_back(terrain_query(sim));
     if (!settled && state.time >= config.settle_seconds) settled = true, settled_x = state.position[0];
     sim.set_command({spec.gait.step_height, spec.gait.hip_splay, spec.speed, heading_command(state)});
     sim.step(tap);
@@ -91,7 +94,7 @@ std::vector<TrialSpec> grid_specs(const std::vector<std::string>& terrains, cons
     for (double h : config.step_heights) {
       for (double s : config.hip_splays) {
         for (double v : config.speeds) {
-          specs.push_back({t, {h, s}, v, seed * 100003u + (same_world ? world : static_cast<unsigned>(specs.size()))});
+          specs.push_back({t, {h, s}, v, seed * 100003u + (same_world ? world : static_cast<unsigned>(specs.size())), {}});
         }
       }
     }
@@ -112,6 +115,40 @@ std::string cm(double metres) {
   return std::to_string(static_cast<int>(std::lround(metres * 100)));
 }
 
+// A course per pair of terrains (in the given order): strips of strip_length alternating
+// between the two, the first under the start. The walk with the second terrain's gait starts on
+// the second terrain, so each walk first meets the other terrain with its own gait.
+std::vector<std::pair<TrialSpec, std::array<std::string, 2>>> boundary_walk_specs(
+    const std::vector<std::string>& terrains, const CollectOptions& o) {
+  std::vector<std::pair<TrialSpec, std::array<std::string, 2>>> out;
+  if (!(o.boundary_seconds > 0) || terrains.size() < 2) return out;
+  const double speed = o.config.speeds.empty() ? 0.5 : o.config.speeds.front();
+  unsigned world = 0;
+  for (size_t i = 0; i < terrains.size(); ++i) {
+    for (size_t j = i + 1; j < terrains.size(); ++j) {
+      TrialSpec spec;
+      spec.terrain = terrains[i] + "/" + terrains[j];
+      spec.speed = speed;
+      spec.seed = o.seed * 100003u + 50000u + 2 * world++;
+      out.push_back({spec, {terrains[i], terrains[j]}});
+    }
+  }
+  return out;
+}
+
+// The alternating strips of a boundary walk that starts on `first`.
+Course strip_course(const std::string& first, const std::string& second, double strip, double length) {
+  Course c;
+  double x = -2;
+  for (int k = 0; x < length; ++k) {
+    // The first boundary 2 m past the start: the camera sees it after the first 4 s of history.
+    const double end = k == 0 ? std::max(strip, 2.0) : x + strip;
+    c.patches.push_back({k % 2 == 0 ? first : second, x, std::min(end, length), -1});
+    x = end;
+  }
+  return c;
+}
+
 }  // namespace
 
 GridResult evaluate_gait_grid(const std::vector<std::string>& terrains, const SimConfig& config,
@@ -125,6 +162,46 @@ GridResult evaluate_gait_grid(const std::vector<std::string>& terrains, const Si
   }
   r.table = usable_labels(r.trials, weights);
   return r;
+}
+
+std::string demanding_terrain(const GaitQuery& where, const std::map<std::string, gait::GaitParameters>& labels) {
+  std::string best;
+  for (const auto* name : {&where.terrain_behind, &where.terrain, &where.terrain_ahead}) {
+    auto it = labels.find(*name);
+    if (it == labels.end() && !name->empty()) it = labels.find(terrain(*name).name);  // a look's name
+    if (it == labels.end()) continue;
+    if (best.empty()) {
+      best = it->first;
+      continue;
+    }
+    const auto& a = it->second;
+    const auto& b = labels.at(best);
+    if (a.step_height > b.step_height || (a.step_height == b.step_height && a.hip_splay > b.hip_splay)) {
+      best = it->first;
+    }
+  }
+  return best;
+}
+
+std::vector<TerrainRange> terrain_ranges(const std::vector<GaitQuery>& path,
+                                         const std::map<std::string, gait::GaitParameters>& labels, double from,
+                                         double min_seconds) {
+  std::vector<TerrainRange> runs;
+  for (size_t i = 0; i < path.size(); ++i) {
+    const double end = i + 1 < path.size() ? path[i + 1].stamp : path[i].stamp;
+    if (end <= from) continue;
+    const auto t = demanding_terrain(path[i], labels);
+    if (!runs.empty() && runs.back().terrain == t) {
+      runs.back().end = end;
+    } else {
+      runs.push_back({t, std::max(from, path[i].stamp), end});
+    }
+  }
+  std::vector<TerrainRange> kept;
+  for (const auto& r : runs) {
+    if (!r.terrain.empty() && r.end - r.begin >= min_seconds) kept.push_back(r);
+  }
+  return kept;
 }
 
 CollectReport collect(const CollectOptions& o) {
@@ -144,27 +221,31 @@ CollectReport collect(const CollectOptions& o) {
            << "defaults:\n  topics: {camera: " << topics.camera << ", imu: " << topics.imu
            << ", joints: " << topics.joints << "}\nrecordings:\n";
   const double total = o.config.settle_seconds + o.config.seconds_per_trial;
+  // One walk into one bag, the gait on its own topic too.
+  auto record = [&](const TrialSpec& spec, const SimConfig& config, const std::filesystem::path& file) {
+    data::Ros1BagWriter bag(file);
+    double next_gait_stamp = 0;
+    data::RecordingVisitor sink;
+    sink.on_imu = [&](const data::ImuSample& s) { bag.write_imu(topics.imu, s); };
+    sink.on_joints = [&](const data::JointStateSample& s) {
+      bag.write_joints(topics.joints, s);
+      if (s.stamp >= next_gait_stamp) {
+        bag.write_gait("/gait_parameters", s.stamp, spec.gait.step_height, spec.gait.hip_splay);
+        next_gait_stamp += 1.0 / config.gait_rate_hz;
+      }
+    };
+    sink.on_camera = [&](data::CameraFrame&& f) { bag.write_camera(topics.camera, f, o.compressed_images); };
+    auto outcome = run_trial(spec, config, true, sink);
+    bag.close();
+    return outcome;
+  };
+  const auto boundary_specs = boundary_walk_specs(terrains, o);
+  const size_t total_walks = specs.size() + boundary_specs.size() * 2;
   for (const auto& spec : specs) {
     const std::string name = spec.terrain + "_h" + cm(spec.gait.step_height) + "_s" + cm(spec.gait.hip_splay) +
                              "_v" + cm(spec.speed) + ".bag";
     const auto file = o.out / "bags" / name;
-    TrialOutcome outcome;
-    {
-      data::Ros1BagWriter bag(file);
-      double next_gait_stamp = 0;
-      data::RecordingVisitor sink;
-      sink.on_imu = [&](const data::ImuSample& s) { bag.write_imu(topics.imu, s); };
-      sink.on_joints = [&](const data::JointStateSample& s) {
-        bag.write_joints(topics.joints, s);
-        if (s.stamp >= next_gait_stamp) {
-          bag.write_gait("/gait_parameters", s.stamp, spec.gait.step_height, spec.gait.hip_splay);
-          next_gait_stamp += 1.0 / o.config.gait_rate_hz;
-        }
-      };
-      sink.on_camera = [&](data::CameraFrame&& f) { bag.write_camera(topics.camera, f, o.compressed_images); };
-      outcome = run_trial(spec, o.config, true, sink);
-      bag.close();
-    }
+    const TrialOutcome outcome = record(spec, o.config, file);
     if (!outcome.fell) {
       ++report.written;
       manifest << "  - file: bags/" << name << "\n    terrain: " << spec.terrain << "\n    gait: {step_height: "
@@ -184,20 +265,70 @@ CollectReport collect(const CollectOptions& o) {
       report.skipped_trials.push_back(name + " (fell)");
     }
     report.grid.trials.push_back(outcome);
-    if (o.progress) o.progress({report.grid.trials.size(), specs.size(), &report.grid.trials.back()});
+    if (o.progress) o.progress({report.grid.trials.size(), total_walks, &report.grid.trials.back()});
   }
   for (const auto& t : terrains) {
     const bool any = std::any_of(report.grid.trials.begin(), report.grid.trials.end(),
                                  [&](const TrialOutcome& x) { return x.spec.terrain == t && x.usable(); });
     if (!any) throw SimError(t + ": every gait fell or stalled, so it has no gait label: nothing written to " + o.out.string());
   }
+  report.grid.table = usable_labels(report.grid.trials, o.weights);
+
+  // Boundary walks, each with the label gait of one of its two terrains: the robot meets the
+  // other terrain with a gait that is not yet its own, as a learned source does until it adapts.
+  auto boundary_config = o.config;
+  boundary_config.seconds_per_trial = o.boundary_seconds;
+  size_t done = report.grid.trials.size();
+  for (const auto& course_spec : boundary_specs) {
+    std::vector<gait::GaitParameters> gaits;
+    for (const auto& t : course_spec.second) {
+      const auto& g = report.grid.table.best.at(t);
+      if (std::none_of(gaits.begin(), gaits.end(), [&](const gait::GaitParameters& x) {
+            return x.step_height == g.step_height && x.hip_splay == g.hip_splay;
+          })) {
+        gaits.push_back(g);
+      }
+    }
+    for (size_t k = 0; k < 2; ++k) {
+      ++done;
+      if (k >= gaits.size()) continue;  // both terrains share a label: one walk
+      auto spec = course_spec.first;
+      spec.gait = gaits[k];
+      spec.seed += static_cast<unsigned>(k);
+      const auto& [a, b] = course_spec.second;
+      spec.course = strip_course(k == 0 ? a : b, k == 0 ? b : a, o.strip_length,
+                                 spec.speed * boundary_config.seconds_per_trial * 1.2 + 6);
+      const std::string name = "boundary_" + course_spec.second[0] + "_" + course_spec.second[1] + "_h" +
+                               cm(spec.gait.step_height) + "_s" + cm(spec.gait.hip_splay) + ".bag";
+      const auto file = o.out / "bags" / name;
+      const auto outcome = record(spec, boundary_config, file);
+      if (o.progress) o.progress({done, total_walks, &outcome});
+      if (outcome.fell) {
+        std::filesystem::remove(file);
+        ++report.skipped;
+        report.skipped_trials.push_back(name + " (fell)");
+        continue;
+      }
+      // A window needs 4 s of history (the model's time series); a range needs 10 frames.
+      const auto ranges = terrain_ranges(outcome.path, report.grid.table.best,
+                                         std::max(o.config.settle_seconds, 4.0), 0.5);
+      if (ranges.empty()) continue;
+      ++report.boundary_walks;
+      for (const auto& r : ranges) {
+        ++report.boundary_ranges;
+        manifest << "  - file: bags/" << name << "\n    terrain: " << r.terrain << "\n    gait: {step_height: "
+                 << spec.gait.step_height << ", hip_splay: " << spec.gait.hip_splay << "}\n    time_range: ["
+                 << r.begin << ", " << r.end << "]\n    split: train\n    gait_cost: false\n";
+      }
+    }
+  }
+
   report.manifest = o.out / "manifest.yaml";
   try {
     util::write_file_atomically(report.manifest, manifest.str());
   } catch (const util::FileWriteError& e) {
     throw SimError(e.what());
   }
-  report.grid.table = usable_labels(report.grid.trials, o.weights);
   std::filesystem::create_directories(o.out / "labels");
   report.heatmaps = gait::draw_cost_heatmaps(report.grid.table, o.out / "labels");
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();

@@ -5,21 +5,25 @@
 
 #include <filesystem>
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
 #include "crossgait/config/config.h"
 #include "crossgait/data/recording.h"
 #include "crossgait/gait/gait_cost.h"
+#include "crossgait/sim/gait_source.h"
 #include "crossgait/sim/sim_config.h"
+#include "crossgait/sim/terrain.h"
 
 namespace crossgait::sim {
 
 struct TrialSpec {
-  std::string terrain;
+  std::string terrain;  // a boundary walk: "A/B", the two terrains of its course
   gait::GaitParameters gait;
   double speed = 0.5;   // m/s
   unsigned seed = 0;
+  Course course;        // no patches: a straight course of `terrain` alone
 };
 
 struct TrialOutcome {
@@ -29,11 +33,14 @@ struct TrialOutcome {
   double mean_speed = 0;  // m/s after the settling time
   gait::TrialTerms terms;  // eq. (6) terms after the settling time
   double sim_seconds = 0, wall_seconds = 0;
+  // At the gait rate: where the robot stood (the terrains under its rear feet, torso and camera
+  // view), so a walk across boundaries can be cut into stretches of one terrain each.
+  std::vector<GaitQuery> path;
   bool usable() const { return !fell && !stalled; }
 };
 
-// Walks one trial: settle_seconds + seconds_per_trial on a straight course of the terrain. The
-// sensor stream goes to `sink` (camera frames only if `camera`).
+// Walks one trial: settle_seconds + seconds_per_trial on the spec's course. The sensor stream
+// goes to `sink` (camera frames only if `camera`).
 TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool camera,
                        const data::RecordingVisitor& sink = {});
 
@@ -56,6 +63,25 @@ GridResult evaluate_gait_grid(const std::vector<std::string>& terrains, const Si
                               const CostConfig& weights, unsigned seed,
                               const std::function<void(const GridProgress&)>& progress = {});
 
+// The training terrain a window belongs to while the robot straddles a boundary: of the
+// terrains under its rear feet, its torso and the camera's view, the one whose label is the most
+// demanding (the highest step, then the widest splay). The legs must clear what they stand in
+// until the rear feet have left it, and be ready for what the camera sees. Names missing from
+// `labels` are ignored; "" if none is known.
+std::string demanding_terrain(const GaitQuery& where, const std::map<std::string, gait::GaitParameters>& labels);
+
+struct TerrainRange {
+  std::string terrain;
+  double begin = 0, end = 0;  // s from the recording's start
+};
+
+// Cuts a walk's path into runs of one demanding_terrain, from `from` to the end of the path.
+// Runs shorter than `min_seconds` are dropped (too few windows to be a recording of their own),
+// and so are the parts before `from`.
+std::vector<TerrainRange> terrain_ranges(const std::vector<GaitQuery>& path,
+                                         const std::map<std::string, gait::GaitParameters>& labels, double from,
+                                         double min_seconds);
+
 struct CollectOptions {
   std::filesystem::path out;         // folder: bags/, manifest.yaml, labels/
   std::vector<std::string> terrains;  // empty: the five training terrains
@@ -63,6 +89,11 @@ struct CollectOptions {
   CostConfig weights;
   unsigned seed = 0;
   bool compressed_images = false;    // PNG CompressedImage instead of raw Image
+  // Boundary walks: for each pair of terrains, a course of alternating strips walked once with
+  // each terrain's label gait, so that the model sees the camera on one terrain while the legs
+  // are still in the other (docs/simulator.md). 0: none.
+  double boundary_seconds = 20;      // s of walking per boundary walk
+  double strip_length = 2.5;         // m per strip
   std::function<void(const GridProgress&)> progress;
 };
 
@@ -71,6 +102,8 @@ struct CollectReport {
   size_t written = 0;                 // recordings in the manifest, stalled ones included
   size_t stalled = 0;                 // of those, walks that stalled: gait_cost: false
   size_t skipped = 0;                 // fell: no recording
+  size_t boundary_walks = 0;          // boundary walks written (each listed once per terrain range)
+  size_t boundary_ranges = 0;         // their entries in the manifest
   std::vector<std::string> skipped_trials, stalled_trials;
   GridResult grid;
   std::vector<std::filesystem::path> heatmaps;
@@ -79,9 +112,12 @@ struct CollectReport {
 
 // Writes <out>/bags/<terrain>_h<cm>_s<cm>_v<cm/s>.bag per trial that did not fall, <out>/manifest.yaml
 // (a trial that stalled is data of its terrain, the legs caught in it, but no gait-cost trial: it
-// is listed with gait_cost: false, so its gait can never be the terrain's label)
-// (atomically) and the gait-cost heat maps in <out>/labels/. SimError if `out` is not writable
-// or a terrain is unknown.
+// is listed with gait_cost: false, so its gait can never be the terrain's label) (atomically)
+// and the gait-cost heat maps in <out>/labels/. Then the boundary walks,
+// <out>/bags/boundary_<A>_<B>_h<cm>_s<cm>.bag, each listed once per terrain_ranges() range with
+// that range's time_range, gait_cost: false and split: train (one walk's ranges overlap by the
+// 4 s history, so they must not be split apart). The labels that decide the ranges come from
+// this collection's straight walks. SimError if `out` is not writable or a terrain is unknown.
 CollectReport collect(const CollectOptions& options);
 
 }  // namespace crossgait::sim

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
 #include <set>
 #include <string>
 #include <utility>
@@ -66,6 +67,7 @@ TEST(SimCollect, WritesBagsAndAManifestThatImportReads) {
   o.config.speeds = {0.5};
   o.config.settle_seconds = 1.0;
   o.config.seconds_per_trial = 5.0;
+  o.boundary_seconds = 8.0;
   const auto report = collect(o);
   EXPECT_EQ(report.written, 4u);
   // A dataset sees a world per recording; the grid walks every gait of a terrain in one world.
@@ -78,13 +80,32 @@ TEST(SimCollect, WritesBagsAndAManifestThatImportReads) {
   EXPECT_EQ(grid.trials[0].spec.seed, grid.trials[1].spec.seed);
   EXPECT_NE(grid.trials[1].spec.seed, grid.trials[2].spec.seed);  // another terrain, another world
   const auto manifest = data::load_manifest(report.manifest);
-  ASSERT_EQ(manifest.recordings.size(), 4u);
+  // The boundary walk(s) of hard ground and grass: one per distinct label, each cut into ranges.
+  EXPECT_GE(report.boundary_walks, 1u);
+  EXPECT_GE(report.boundary_ranges, report.boundary_walks);
+  ASSERT_EQ(manifest.recordings.size(), 4u + report.boundary_ranges);
   EXPECT_EQ(manifest.terrains(), (std::vector<std::string>{"hard", "grass"}));
+  for (size_t i = 4; i < manifest.recordings.size(); ++i) {
+    const auto& r = manifest.recordings[i];
+    EXPECT_EQ(r.file.filename().string().rfind("boundary_hard_grass_", 0), 0u) << r.file;
+    EXPECT_FALSE(r.gait_cost) << "a boundary walk is no trial of one terrain's gait cost";
+    ASSERT_TRUE(r.split.has_value());
+    EXPECT_EQ(*r.split, data::Split::kTrain);
+    ASSERT_TRUE(r.time_range.has_value());
+    EXPECT_GE(r.time_range->first, 4.0) << "a window needs 4 s of history";
+    EXPECT_GE(r.time_range->second - r.time_range->first, 0.5);
+    EXPECT_LE(r.time_range->second, o.config.settle_seconds + o.boundary_seconds + 0.1);
+  }
   auto config = load_preset("small");
   const auto imported = data::import_dataset(manifest, dir / "dataset.h5", {config, {}});
   // Windows need 4 s of history: frames from 4 s to 6 s of each 6 s recording, at 20 Hz.
   EXPECT_GE(imported.windows, 4u * 30);
   for (const auto& r : imported.recordings) EXPECT_EQ(r.sync.joint_missing_effort, 0u) << r.file;
+  // The labels come from the straight walks alone.
+  for (const auto& [terrain, g] : report.grid.table.best) {
+    EXPECT_EQ(imported.labels.best.at(terrain).step_height, g.step_height) << terrain;
+    EXPECT_EQ(imported.labels.best.at(terrain).hip_splay, g.hip_splay) << terrain;
+  }
   std::filesystem::remove_all(dir);
 }
 
@@ -130,6 +151,39 @@ TEST(SimCollect, KeepsAStalledWalkAsDataButNeverAsALabel) {
   std::filesystem::remove_all(dir);
 }
 
+
+// Hand-derived: vegetation (0.21, 0.17) outranks pebbles (0.03, 0.13) by its step, pebbles
+// outranks hard ground (0.03, 0.05) by its splay, whichever of rear feet, torso or view holds it.
+TEST(SimCollect, AStraddlingWindowBelongsToTheMostDemandingTerrainItTouches) {
+  const std::map<std::string, gait::GaitParameters> labels{
+      {"hard", {0.03, 0.05}}, {"pebbles", {0.03, 0.13}}, {"vegetation", {0.21, 0.17}}};
+  EXPECT_EQ(demanding_terrain({0, "hard", "hard", "hard"}, labels), "hard");
+  EXPECT_EQ(demanding_terrain({0, "hard", "vegetation", "hard"}, labels), "vegetation");  // seen ahead
+  EXPECT_EQ(demanding_terrain({0, "hard", "hard", "vegetation"}, labels), "vegetation");  // rear feet in it
+  EXPECT_EQ(demanding_terrain({0, "pebbles", "hard", "hard"}, labels), "pebbles");
+  EXPECT_EQ(demanding_terrain({0, "concrete", "concrete", "concrete"}, labels), "hard");  // a look's name
+  EXPECT_EQ(demanding_terrain({0, "sand", "sand", ""}, labels), "");                      // none labelled
+
+  // Walking off vegetation onto hard ground at 0.5 m/s, asked every 0.5 s: the camera sees hard
+  // ground from 2 s, the rear feet leave the vegetation at 4 s.
+  std::vector<GaitQuery> path;
+  for (int k = 0; k <= 16; ++k) {
+    const double t = 0.5 * k;
+    path.push_back({t, t < 3 ? "vegetation" : "hard", t < 2 ? "vegetation" : "hard", t < 4 ? "vegetation" : "hard"});
+  }
+  auto ranges = terrain_ranges(path, labels, 1.0, 0.5);
+  ASSERT_EQ(ranges.size(), 2u);
+  EXPECT_EQ(ranges[0].terrain, "vegetation");
+  EXPECT_DOUBLE_EQ(ranges[0].begin, 1.0);  // nothing before `from`
+  EXPECT_DOUBLE_EQ(ranges[0].end, 4.0);
+  EXPECT_EQ(ranges[1].terrain, "hard");
+  EXPECT_DOUBLE_EQ(ranges[1].begin, 4.0);
+  EXPECT_DOUBLE_EQ(ranges[1].end, 8.0);
+  // A stretch shorter than min_seconds is dropped.
+  ranges = terrain_ranges(path, labels, 1.0, 3.5);
+  ASSERT_EQ(ranges.size(), 1u);
+  EXPECT_EQ(ranges[0].terrain, "hard");
+}
 
 TEST(SimCollect, AnUnwritableOutNamesTheFolder) {
   CollectOptions o;

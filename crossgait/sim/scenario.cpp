@@ -60,6 +60,13 @@ const Scenario& scenario(int id) {
   throw SimError("unknown scenario " + std::to_string(id) + ": use 1, 2, 3 or 4 (the paper's section V-D)");
 }
 
+GaitQuery terrain_query(const Simulator& sim) {
+  const auto s = sim.state();
+  const double yaw = s.roll_pitch_yaw[2];
+  return GaitQuery{s.time, s.terrain, sim.terrain_at(s.position[0] + 0.6 * std::cos(yaw)),
+                   sim.terrain_at(s.position[0] - 0.4 * std::cos(yaw))};
+}
+
 double heading_command(const RobotState& state) {
   return std::clamp(-1.5 * state.roll_pitch_yaw[2] - 1.0 * state.position[1], -0.6, 0.6);
 }
@@ -126,17 +133,12 @@ RunMetrics run_scenario(const Scenario& scenario, GaitSource& source, const RunO
   };
 
   const int gait_every = std::max(1, static_cast<int>(std::lround(1.0 / (c.gait_rate_hz * c.dt))));
-  auto query = [&](const RobotState& s) {
-    const double yaw = s.roll_pitch_yaw[2];
-    return GaitQuery{s.time, s.terrain, sim.terrain_at(s.position[0] + 0.6 * std::cos(yaw)),
-                     sim.terrain_at(s.position[0] - 0.4 * std::cos(yaw))};
-  };
-  gait::GaitParameters current = source.gait(query(sim.state()));
+  gait::GaitParameters current = source.gait(terrain_query(sim));
   double best_x = scenario.start_x, best_x_time = 0;
   for (long step = 0;; ++step) {
     const auto state = sim.state();
     if (step % gait_every == 0) {
-      current = source.gait(query(state));
+      current = source.gait(terrain_query(sim));
       r.trace.push_back({state.time, state.position[0], state.position[1], state.position[2], current, state.terrain});
     }
     sim.set_command({current.step_height, current.hip_splay, options.forward_speed, heading_command(state)});

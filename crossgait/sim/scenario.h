@@ -14,6 +14,7 @@
 namespace crossgait::sim {
 
 struct RobotState;
+class Simulator;
 
 struct Scenario {
   int id = 0;
@@ -66,6 +67,10 @@ RunMetrics run_scenario(const Scenario& scenario, GaitSource& source, const RunO
 
 // Top-down plot: terrain patches, the path coloured by step height, start, goal, end (PNG).
 void plot_trajectory(const Scenario& scenario, const RunMetrics& metrics, const std::filesystem::path& png);
+
+// The ground truth at this instant: the terrains under the torso, under the ground the camera
+// looks at (0.6 m ahead) and under the rear feet (0.4 m behind).
+GaitQuery terrain_query(const Simulator& sim);
 
 // Heading hold toward y = 0 along +x: the turn-rate command for a state (rad/s).
 double heading_command(const RobotState& state);

@@ -92,7 +92,7 @@ TEST(SimDeterminism, SameSeedSameRecordingOtherSeedOtherRecording) {
     };
     v.on_joints = [&](const data::JointStateSample& x) { s.values.insert(s.values.end(), x.effort.begin(), x.effort.end()); };
     v.on_camera = [&](data::CameraFrame&& f) { s.frames.push_back(f.rgb.clone()); };
-    run_trial({"pebbles", {0.12, 0.09}, 0.5, seed}, c, true, v);
+    run_trial({"pebbles", {0.12, 0.09}, 0.5, seed, {}}, c, true, v);
     return s;
   };
   const auto a = record(3), b = record(3), other = record(4);
