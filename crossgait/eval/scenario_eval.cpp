@@ -94,6 +94,7 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
     if (!wanted) continue;
     if (is_learned_method(m.key) && o.model.empty()) {
       if (!all) throw ScenarioEvalError(m.table_ii_label + " is a learned method: give its model with --model RUN/model");
+      say("skipping " + m.table_ii_label + ": a learned method needs --model RUN/model");
       continue;  // without a model, "all" means the rows that need none
     }
     if (is_learned_method(m.key) && !fs::exists(model_of(o, m.key) / "bundle.yaml")) {

@@ -282,6 +282,19 @@ TEST(EvaluateScenarios, AMissingVariantOrAnUnknownMethodIsAClearError) {
   } catch (const ScenarioEvalError& e) {
     EXPECT_NE(std::string(e.what()).find("--model"), std::string::npos) << e.what();
   }
+  // Without a model and without --methods, the learned rows are left out, and it says so (the
+  // first message stops the run: no trial is needed to see it).
+  o.methods.clear();
+  struct Stop {};
+  std::vector<std::string> said;
+  o.on_message = [&](const std::string& m) {
+    said.push_back(m);
+    throw Stop{};
+  };
+  EXPECT_THROW(evaluate_scenarios(o), Stop);
+  ASSERT_EQ(said.size(), 1u);
+  EXPECT_NE(said[0].find("skipping CROSS-GAiT"), std::string::npos) << said[0];
+  EXPECT_NE(said[0].find("needs --model"), std::string::npos) << said[0];
 }
 
 }  // namespace
