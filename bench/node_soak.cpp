@@ -14,11 +14,9 @@
 // summary says how many ticks ran). Without --model it soaks an untrained bundle of the `small`
 // preset. Progress on stderr, the summary on stdout, PASS or FAIL last (exit status 1 on a
 // failure). ROS logs and the node's output stay in a temporary folder, named on failure.
-#include <diagnostic_msgs/DiagnosticArray.h>
 #include <ros/callback_queue.h>
 #include <ros/ros.h>
 #include <rosgraph_msgs/Clock.h>
-#include <std_msgs/String.h>
 #include <stdlib.h>
 
 #include <algorithm>
@@ -34,6 +32,7 @@
 #include "bench/soak_faults.h"
 #include "crossgait/bundle/model_bundle.h"
 #include "crossgait/data/ros1_messages.h"
+#include "crossgait/ros/ros_messages.h"
 #include "crossgait/testing/child_process.h"
 
 namespace {
@@ -41,10 +40,9 @@ namespace {
 using namespace crossgait;
 namespace fs = std::filesystem;
 namespace ros1 = data::ros1;
-using Alloc = ros1::Allocator<void>;
-using ClockMsg = rosgraph_msgs::Clock_<Alloc>;
-using StringMsg = std_msgs::String_<Alloc>;
-using DiagnosticArray = diagnostic_msgs::DiagnosticArray_<Alloc>;
+using rosnode::DiagnosticArray;
+using rosnode::StringMsg;
+using ClockMsg = rosgraph_msgs::Clock_<rosnode::RosAlloc>;
 using WallClock = std::chrono::steady_clock;
 
 runtime::Health parse_health(const std::string& name) {
@@ -83,11 +81,7 @@ bool wait_until(double timeout_s, ros::CallbackQueue& queue, const std::function
 }
 
 std::string value_of(const DiagnosticArray& d, const std::string& key) {
-  if (d.status.empty()) return "?";
-  for (const auto& kv : d.status[0].values) {
-    if (ros1::from_ros(kv.key) == key) return ros1::from_ros(kv.value);
-  }
-  return "?";
+  return rosnode::diagnostic_value(d, key).value_or("?");
 }
 
 int fail(const std::string& message, const fs::path& dir) {

@@ -1,9 +1,7 @@
 #include "crossgait/ros/node.h"
 
-#include <diagnostic_msgs/DiagnosticArray.h>
 #include <ros/callback_queue.h>
 #include <ros/ros.h>
-#include <std_msgs/String.h>
 #include <topic_tools/shape_shifter.h>
 #include <yaml-cpp/yaml.h>
 
@@ -15,6 +13,7 @@
 #include <system_error>
 
 #include "crossgait/data/ros1_messages.h"
+#include "crossgait/ros/ros_messages.h"
 #include "crossgait/runtime/engine.h"
 #include "crossgait/util/atomic_file.h"
 #include "crossgait/util/check.h"
@@ -24,11 +23,6 @@ namespace {
 
 namespace fs = std::filesystem;
 namespace ros1 = data::ros1;
-using Alloc = ros1::Allocator<void>;
-using DiagnosticArray = diagnostic_msgs::DiagnosticArray_<Alloc>;
-using DiagnosticStatus = diagnostic_msgs::DiagnosticStatus_<Alloc>;
-using KeyValue = diagnostic_msgs::KeyValue_<Alloc>;
-using StringMsg = std_msgs::String_<Alloc>;
 using runtime::Health;
 
 // Degraded but driving the safe gait is WARN; a model that gives non-finite output is ERROR.

@@ -12,12 +12,10 @@
 // same stamps; every tick's health, proposal and gait must match (1e-6).
 #include "crossgait/ros/node.h"
 
-#include <diagnostic_msgs/DiagnosticArray.h>
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 #include <ros/ros.h>
 #include <signal.h>
-#include <std_msgs/String.h>
 
 #include <chrono>
 #include <cmath>
@@ -34,6 +32,7 @@
 #include "crossgait/data/ros1_bag_writer.h"
 #include "crossgait/data/ros1_messages.h"
 #include "crossgait/data/synchroniser.h"
+#include "crossgait/ros/ros_messages.h"
 #include "crossgait/testing/test_support.h"
 #include "crossgait/runtime/engine.h"
 #include "crossgait/testing/test_bundle.h"
@@ -44,9 +43,6 @@ namespace {
 
 namespace fs = std::filesystem;
 namespace ros1 = data::ros1;
-using Alloc = ros1::Allocator<void>;
-using DiagnosticArray = diagnostic_msgs::DiagnosticArray_<Alloc>;
-using StringMsg = std_msgs::String_<Alloc>;
 using Clock = std::chrono::steady_clock;
 
 
@@ -152,10 +148,7 @@ std::vector<TickRow> read_tick_log(const fs::path& file) {
 }
 
 std::string value_of(const DiagnosticArray& d, const std::string& key) {
-  for (const auto& kv : d.status.at(0).values) {
-    if (ros1::from_ros(kv.key) == key) return ros1::from_ros(kv.value);
-  }
-  return "(missing)";
+  return diagnostic_value(d, key).value_or("(missing)");
 }
 
 // The index in `stamps` of the first message the node received: the same for every tick, or
