@@ -192,6 +192,7 @@ void add_sim_commands(CLI::App& app) {
     print_table(r.grid);
     for (const auto& s : r.skipped_trials) std::cout << "skipped " << s << "\n";
     for (const auto& s : r.stalled_trials) std::cout << "stalled (kept as data, no gait-cost trial) " << s << "\n";
+    for (const auto& s : r.truncated_trials) std::cout << "fell (kept up to 1 s before the fall) " << s << "\n";
     std::cout << "wrote " << r.written << " recordings (" << r.stalled << " of them stalled) and "
               << r.manifest.string() << " (" << r.skipped << " fell, skipped), " << r.boundary_walks
               << " boundary walks as " << r.boundary_ranges << " terrain ranges, in " << std::fixed << std::setprecision(1) << r.seconds << " s; heat maps in "

@@ -62,16 +62,6 @@ std::vector<std::string> joint_names() {
 
 fs::path make_bundle(const fs::path& dir) { return testing::save_tiny_engine_bundle(dir, joint_names()); }
 
-cv::Mat picture(int k) {
-  cv::Mat rgb(80, 96, CV_8UC3);
-  for (int y = 0; y < rgb.rows; ++y) {
-    for (int x = 0; x < rgb.cols; ++x) {
-      rgb.at<cv::Vec3b>(y, x) = cv::Vec3b(static_cast<uint8_t>(x * 2 + k * 5), static_cast<uint8_t>(y * 3 + k),
-                                          static_cast<uint8_t>((x + y + 7 * k) % 256));
-    }
-  }
-  return rgb;
-}
 
 // IMU 200 Hz, joints 100 Hz, camera 20 Hz (rgb8 Image, or PNG CompressedImage) over
 // [kT0, kT0 + seconds).
@@ -80,7 +70,7 @@ fs::path write_bag(const fs::path& file, double seconds, const std::string& came
   const data::TopicNames topics;
   for (int i = 0; i < static_cast<int>(seconds * 200); ++i) {
     const double t = kT0 + i / 200.0, u = i / 200.0;
-    if (i % 10 == 0) bag.write_camera(camera_topic, {t, picture(i / 10)}, compressed);
+    if (i % 10 == 0) bag.write_camera(camera_topic, {t, testing::test_picture(i / 10)}, compressed);
     data::ImuSample imu{t, {0.3 * std::sin(5 * u), 0.1 * u, 9.81 + std::sin(11 * u)}, {0.2 * std::cos(3 * u), 0.0, 0.05}};
     if (std::abs(t - kNaNImuAt) < 1e-9) imu.angular_velocity[1] = std::nan("");
     bag.write_imu(topics.imu, imu);
@@ -247,7 +237,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   // they compete with the bag's frames like any frame, and the replay below includes them.
   std::vector<data::CameraFrame> raw_frames;
   for (int k = 0; k < 5 && wait_until(kSeconds + 10, [&] { return ros::Time::now().toSec() > kT0 + 4.5 + 0.4 * k; }); ++k) {
-    data::CameraFrame frame{ros::Time::now().toSec() - 0.0012, picture(500 + k)};
+    data::CameraFrame frame{ros::Time::now().toSec() - 0.0012, testing::test_picture(500 + k)};
     ros1::Image good;
     good.header.stamp = ros::Time(frame.stamp);
     frame.stamp = ros1::to_seconds(good.header.stamp);  // as the node will read it

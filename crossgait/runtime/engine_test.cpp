@@ -34,16 +34,6 @@ fs::path make_bundle() {
   return dir;
 }
 
-cv::Mat picture(int k) {
-  cv::Mat rgb(80, 96, CV_8UC3);
-  for (int y = 0; y < rgb.rows; ++y) {
-    for (int x = 0; x < rgb.cols; ++x) {
-      rgb.at<cv::Vec3b>(y, x) = cv::Vec3b(static_cast<uint8_t>(x * 2 + k * 5), static_cast<uint8_t>(y * 3 + k),
-                                          static_cast<uint8_t>((x + y + 7 * k) % 256));
-    }
-  }
-  return rgb;
-}
 
 data::ImuSample imu_at(double t) {
   return {t, {0.3 * std::sin(5 * t), 0.1 * t, 9.81 + std::sin(11 * t)}, {0.2 * std::cos(3 * t), 0.0, 0.05}};
@@ -77,7 +67,7 @@ void run(Engine& engine, Drive& d, double from, double to, const WindowConfig& b
     }
     if (i % 12 == 0 && !d.drop("joints", t)) engine.on_joints(joints_at(t));
     if (i % 60 == 0 && !d.drop("camera", t)) {
-      engine.on_camera({t, picture(d.frame_of(t))});
+      engine.on_camera({t, testing::test_picture(d.frame_of(t))});
       engine.encode_pending_frame();
     }
     if (i % 20 == 0) {
@@ -128,7 +118,7 @@ TEST(Engine, OutputEqualsTheOfflineModelOnTheSameInputs) {
   series = (series - mean) / std;
   const double frame_stamp = std::floor(last.stamp * 20 + 1e-9) / 20;
   const auto& v = offline.config.vision;
-  const auto image = data::preprocess_camera_frame(picture(static_cast<int>(std::lround(frame_stamp * 20))), v, "test");
+  const auto image = data::preprocess_camera_frame(testing::test_picture(static_cast<int>(std::lround(frame_stamp * 20))), v, "test");
   torch::NoGradGuard no_grad;
   const auto tokens = offline.vision->encode(image.unsqueeze(0), v.mask_ratio,
                                             models::masking_noise(1, v.num_patches(), Engine::frame_seed(frame_stamp))).tokens;
@@ -207,7 +197,7 @@ TEST(Engine, StampsGoingBackwardsAreDroppedAndAClockResetRestartsTheHistory) {
 
 TEST(Engine, TheVisionThreadEncodesFramesOffTheTick) {
   Engine engine(bundle::load_model_bundle(make_bundle()));
-  for (int k = 0; k < 10; ++k) engine.on_camera({k * 0.05, picture(k)});
+  for (int k = 0; k < 10; ++k) engine.on_camera({k * 0.05, testing::test_picture(k)});
   engine.wait_for_vision();
   const auto stats = engine.stats();
   EXPECT_EQ(stats.frames_received, 10u);
@@ -227,7 +217,7 @@ void feed_until(Engine& engine, double t, int tick_index) {
     if (i % 12 == 0) engine.on_joints(joints_at(i / 1200.0));
   }
   if (tick_index % 3 == 0) {
-    engine.on_camera({t, picture(tick_index)});
+    engine.on_camera({t, testing::test_picture(tick_index)});
     engine.encode_pending_frame();
   }
 }

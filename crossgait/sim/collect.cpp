@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "crossgait/data/ros1_bag_writer.h"
+#include "crossgait/data/synchroniser.h"
 #include "crossgait/sim/scenario.h"
 #include "crossgait/sim/simulator.h"
 #include "crossgait/util/atomic_file.h"
@@ -31,22 +32,16 @@ TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool came
   Simulator sim(spec.course.patches.empty() ? single_terrain_course(spec.terrain, -2, length) : spec.course, so);
   const int gait_every = std::max(1, static_cast<int>(std::lround(1.0 / (config.gait_rate_hz * config.dt))));
 
-  // Eq. (6) channels from the joint-state instants (the latest IMU sample at each).
-  std::vector<std::vector<double>> channels(6 + kJoints);
-  data::ImuSample last_imu;
-  bool have_imu = false;
+  // Eq. (6) terms from the streams resampled as `crossgait import` resamples them (25 Hz, the
+  // model's rate), so that this table and the imported dataset's labels agree.
+  data::ProprioceptionTrack track(data::SyncOptions{});
   data::RecordingVisitor tap;
   tap.on_imu = [&](const data::ImuSample& s) {
-    last_imu = s;
-    have_imu = true;
+    track.add_imu(s);
     if (sink.on_imu) sink.on_imu(s);
   };
   tap.on_joints = [&](const data::JointStateSample& s) {
-    if (have_imu && s.stamp >= config.settle_seconds) {
-      for (int k = 0; k < 3; ++k) channels[k].push_back(last_imu.linear_acceleration[k]);
-      for (int k = 0; k < 3; ++k) channels[3 + k].push_back(last_imu.angular_velocity[k]);
-      for (int j = 0; j < kJoints; ++j) channels[6 + j].push_back(s.effort[j]);
-    }
+    track.add_joints(s);
     if (sink.on_joints) sink.on_joints(s);
   };
   tap.on_camera = sink.on_camera;
@@ -69,8 +64,12 @@ TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool came
   const double walked = end.time - config.settle_seconds;
   out.mean_speed = settled && walked > 0 ? (end.position[0] - settled_x) / walked : 0;
   out.stalled = !out.fell && out.mean_speed < config.stall_fraction * spec.speed;
-  if (!channels[0].empty()) {
-    out.terms = gait::trial_terms(spec.terrain, spec.gait, channels);
+  track.finish();
+  const auto series = track.report().imu_messages && track.report().joint_messages
+                          ? track.resample(track.start() + config.settle_seconds, std::min(track.end(), track.start() + total))
+                          : std::vector<std::vector<double>>{};
+  if (!series.empty() && series[0].size() >= 2) {
+    out.terms = gait::trial_terms(spec.terrain, spec.gait, series);
   } else {
     out.terms.terrain = spec.terrain;
     out.terms.gait = spec.gait;
@@ -301,18 +300,24 @@ CollectReport collect(const CollectOptions& o) {
       const std::string name = "boundary_" + course_spec.second[0] + "_" + course_spec.second[1] + "_h" +
                                cm(spec.gait.step_height) + "_s" + cm(spec.gait.hip_splay) + ".bag";
       const auto file = o.out / "bags" / name;
-      const auto outcome = record(spec, boundary_config, file);
+      auto outcome = record(spec, boundary_config, file);
       if (o.progress) o.progress({done, total_walks, &outcome});
+      // A walk that fell is data up to a second before the fall (then the robot is going down).
       if (outcome.fell) {
-        std::filesystem::remove(file);
-        ++report.skipped;
-        report.skipped_trials.push_back(name + " (fell)");
-        continue;
+        while (!outcome.path.empty() && outcome.path.back().stamp > outcome.sim_seconds - 1.0) outcome.path.pop_back();
       }
       // A window needs 4 s of history (the model's time series); a range needs 10 frames.
       const auto ranges = terrain_ranges(outcome.path, report.grid.table.best,
                                          std::max(o.config.settle_seconds, 4.0), 0.5);
-      if (ranges.empty()) continue;
+      if (ranges.empty()) {
+        std::filesystem::remove(file);
+        if (outcome.fell) {
+          ++report.skipped;
+          report.skipped_trials.push_back(name + " (fell)");
+        }
+        continue;
+      }
+      if (outcome.fell) report.truncated_trials.push_back(name);
       ++report.boundary_walks;
       for (const auto& r : ranges) {
         ++report.boundary_ranges;

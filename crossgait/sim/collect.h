@@ -105,6 +105,7 @@ struct CollectReport {
   size_t boundary_walks = 0;          // boundary walks written (each listed once per terrain range)
   size_t boundary_ranges = 0;         // their entries in the manifest
   std::vector<std::string> skipped_trials, stalled_trials;
+  std::vector<std::string> truncated_trials;  // boundary walks that fell, kept up to 1 s before
   GridResult grid;
   std::vector<std::filesystem::path> heatmaps;
   double seconds = 0;
@@ -117,7 +118,8 @@ struct CollectReport {
 // <out>/bags/boundary_<A>_<B>_h<cm>_s<cm>.bag, each listed once per terrain_ranges() range with
 // that range's time_range, gait_cost: false and split: train (one walk's ranges overlap by the
 // 4 s history, so they must not be split apart). The labels that decide the ranges come from
-// this collection's straight walks. SimError if `out` is not writable or a terrain is unknown.
+// this collection's straight walks; a boundary walk that fell is kept up to 1 s before its
+// fall. SimError if `out` is not writable or a terrain is unknown.
 CollectReport collect(const CollectOptions& options);
 
 }  // namespace crossgait::sim

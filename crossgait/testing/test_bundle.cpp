@@ -56,4 +56,15 @@ std::filesystem::path save_tiny_engine_bundle(const std::filesystem::path& dir,
   return dir / "model";
 }
 
+cv::Mat test_picture(int k) {
+  cv::Mat rgb(80, 96, CV_8UC3);
+  for (int y = 0; y < rgb.rows; ++y) {
+    for (int x = 0; x < rgb.cols; ++x) {
+      rgb.at<cv::Vec3b>(y, x) = cv::Vec3b(static_cast<uint8_t>(x * 2 + k * 5), static_cast<uint8_t>(y * 3 + k),
+                                          static_cast<uint8_t>((x + y + 7 * k) % 256));
+    }
+  }
+  return rgb;
+}
+
 }  // namespace crossgait::testing

@@ -3,6 +3,8 @@
 // the plumbing, not what the model learned.
 #pragma once
 
+#include <opencv2/core.hpp>
+
 #include <filesystem>
 #include <map>
 #include <string>
@@ -26,5 +28,9 @@ extern const char* const kTinyEngineConfig;
 // Saved to `dir`/model, which it returns.
 std::filesystem::path save_tiny_engine_bundle(const std::filesystem::path& dir,
                                               const std::vector<std::string>& joint_names);
+
+// Camera frame k of the engine's and the node's tests: 96x80 RGB, a different gradient per k, so
+// that frames can be told apart after encoding.
+cv::Mat test_picture(int k);
 
 }  // namespace crossgait::testing
