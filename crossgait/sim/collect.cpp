@@ -48,6 +48,7 @@ TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool came
 
   double settled_x = 0;
   bool settled = false;
+  double best_x = 0, best_x_time = 0;  // progress, for stop_when_stuck
   for (long step = 0; sim.time() < total; ++step) {
     const auto state = sim.state();
     if (step % gait_every == 0) out.path.push_back(terrain_query(sim));
@@ -58,6 +59,9 @@ TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool came
       out.fell = true;
       break;
     }
+    const auto now = sim.state();
+    if (now.position[0] > best_x + 0.3) best_x = now.position[0], best_x_time = now.time;
+    if (spec.stop_when_stuck > 0 && now.time - best_x_time > spec.stop_when_stuck) break;
   }
   const auto end = sim.state();
   out.sim_seconds = end.time;
@@ -128,7 +132,7 @@ std::vector<std::pair<TrialSpec, std::array<std::string, 2>>> boundary_walk_spec
       TrialSpec spec;
       spec.terrain = terrains[i] + "/" + terrains[j];
       spec.speed = speed;
-      spec.seed = o.seed * 100003u + 50000u + 2 * world++;
+      spec.seed = o.seed * 100003u + 50000u + 2 * static_cast<unsigned>(o.boundary_repeats) * world++;
       out.push_back({spec, {terrains[i], terrains[j]}});
     }
   }
@@ -239,7 +243,7 @@ CollectReport collect(const CollectOptions& o) {
     return outcome;
   };
   const auto boundary_specs = boundary_walk_specs(terrains, o);
-  const size_t total_walks = specs.size() + boundary_specs.size() * 2;
+  const size_t total_walks = specs.size() + boundary_specs.size() * 2 * static_cast<size_t>(o.boundary_repeats);
   for (const auto& spec : specs) {
     const std::string name = spec.terrain + "_h" + cm(spec.gait.step_height) + "_s" + cm(spec.gait.hip_splay) +
                              "_v" + cm(spec.speed) + ".bag";
@@ -288,17 +292,20 @@ CollectReport collect(const CollectOptions& o) {
         gaits.push_back(g);
       }
     }
-    for (size_t k = 0; k < 2; ++k) {
+    for (size_t w = 0; w < 2 * static_cast<size_t>(o.boundary_repeats); ++w) {
+      const size_t k = w % 2, repeat = w / 2;
       ++done;
       if (k >= gaits.size()) continue;  // both terrains share a label: one walk
       auto spec = course_spec.first;
       spec.gait = gaits[k];
-      spec.seed += static_cast<unsigned>(k);
+      spec.seed += static_cast<unsigned>(w);
+      // Legs caught with a gait too low: the straight walks hold plenty of that already.
+      spec.stop_when_stuck = 3;
       const auto& [a, b] = course_spec.second;
       spec.course = strip_course(k == 0 ? a : b, k == 0 ? b : a, o.strip_length,
                                  spec.speed * boundary_config.seconds_per_trial * 1.2 + 6);
-      const std::string name = "boundary_" + course_spec.second[0] + "_" + course_spec.second[1] + "_h" +
-                               cm(spec.gait.step_height) + "_s" + cm(spec.gait.hip_splay) + ".bag";
+      const std::string name = "boundary_" + a + "_" + b + "_h" + cm(spec.gait.step_height) + "_s" +
+                               cm(spec.gait.hip_splay) + (repeat ? "_" + std::to_string(repeat + 1) : "") + ".bag";
       const auto file = o.out / "bags" / name;
       auto outcome = record(spec, boundary_config, file);
       if (o.progress) o.progress({done, total_walks, &outcome});

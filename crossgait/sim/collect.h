@@ -24,6 +24,7 @@ struct TrialSpec {
   double speed = 0.5;   // m/s
   unsigned seed = 0;
   Course course;        // no patches: a straight course of `terrain` alone
+  double stop_when_stuck = 0;  // s without 0.3 m of progress that end the walk early; 0: never
 };
 
 struct TrialOutcome {
@@ -93,7 +94,8 @@ struct CollectOptions {
   // each terrain's label gait, so that the model sees the camera on one terrain while the legs
   // are still in the other (docs/simulator.md). 0: none.
   double boundary_seconds = 20;      // s of walking per boundary walk
-  double strip_length = 2.5;         // m per strip
+  double strip_length = 2.0;         // m per strip
+  int boundary_repeats = 2;          // walks per pair and gait, each in a world of its own
   std::function<void(const GridProgress&)> progress;
 };
 
