@@ -5,18 +5,24 @@
 # Table II (closed-loop scenarios, with a video), and write report.md with every table and plot.
 # Everything lands in one folder, printed at the end. Re-running resumes where it stopped.
 #
-#   scripts/demo.sh [--quick|--ci] [--out DIR]
+#   scripts/demo.sh [--quick|--ci] [--out DIR] [--trials N] [--first-seed N]
 #     --quick: four terrains, shorter walks, fewer trials; --ci: the smallest run (CI checks it)
+#     --trials, --first-seed: Table II's trials per method and scenario and their first seed
+#     (scripts/full_run.sh: 10 trials on seeds 1000-1009)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 size=full
 out=demo
+trials_override=""
+first_seed=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --quick) size=quick ;;
     --ci) size=ci ;;
     --out) out="$2"; shift ;;
-    *) echo "usage: scripts/demo.sh [--quick|--ci] [--out DIR]" >&2; exit 2 ;;
+    --trials) trials_override="$2"; shift ;;
+    --first-seed) first_seed="$2"; shift ;;
+    *) echo "usage: scripts/demo.sh [--quick|--ci] [--out DIR] [--trials N] [--first-seed N]" >&2; exit 2 ;;
   esac
   shift
 done
@@ -34,17 +40,19 @@ step() { record; last_step="$1"; last_time=$(date +%s); echo; echo "== [$(( last
 $cli info
 
 case "$size" in
-  full)  terrains=(hard grass vegetation sand pebbles); seconds=6; epochs_mae=3; epochs_fusion=15
+  full)  terrains=(hard grass vegetation sand pebbles); seconds=6; boundary=20; epochs_mae=3; epochs_fusion=15
          epochs_regressor=40; seeds=3; scenarios=1,2,3,4; trials=2 ;;
-  quick) terrains=(hard vegetation sand pebbles); seconds=5; epochs_mae=1; epochs_fusion=5
+  quick) terrains=(hard vegetation sand pebbles); seconds=5; boundary=10; epochs_mae=1; epochs_fusion=5
          epochs_regressor=20; seeds=2; scenarios=1,2,3,4; trials=1 ;;
-  ci)    terrains=(hard vegetation sand); seconds=5; epochs_mae=1; epochs_fusion=5
+  ci)    terrains=(hard vegetation sand); seconds=5; boundary=8; epochs_mae=1; epochs_fusion=5
          epochs_regressor=20; seeds=1; scenarios=2; trials=1 ;;
 esac
+[ -z "$trials_override" ] || trials=$trials_override
 
-step "collect" "simulated data collection: ${terrains[*]} x 20 gaits, ${seconds} s each"
+step "collect" "simulated data collection: ${terrains[*]} x 20 gaits, ${seconds} s each; boundary walks of ${boundary} s"
 [ -f "$out/simdata/manifest.yaml" ] ||
-  $cli sim collect --out "$out/simdata" --seconds "$seconds" --speeds 0.5 --terrains "${terrains[@]}"
+  $cli sim collect --out "$out/simdata" --seconds "$seconds" --speeds 0.5 --terrains "${terrains[@]}" \
+    --boundary-seconds "$boundary"
 
 step "import" "import into a training dataset"
 [ -f "$out/data.h5" ] || $cli import --manifest "$out/simdata/manifest.yaml" --out "$out/data.h5"
@@ -76,8 +84,8 @@ done
 step "table1" "Table I: SVC on the embeddings of the test recordings, $seeds seed(s)"
 $cli eval embeddings --model "$out/run/model" --data "$out/data.h5" --seeds "$seeds"
 
-step "table2" "Table II: scenarios $scenarios, $trials trial(s) per method, video of CROSS-GAiT"
-$cli eval scenarios --model "$out/run/model" --scenarios "$scenarios" --trials "$trials" --video
+step "table2" "Table II: scenarios $scenarios, $trials trial(s) per method from seed $first_seed, video of CROSS-GAiT"
+$cli eval scenarios --model "$out/run/model" --scenarios "$scenarios" --trials "$trials" --first-seed "$first_seed" --video
 
 step "report" "report.md"
 record

@@ -11,6 +11,7 @@ import datetime
 import os
 import platform
 import statistics
+import subprocess
 import sys
 
 
@@ -183,10 +184,22 @@ def main():
     md.append(f"**The paper's ordering holds in {held} of {len(verdicts)} comparisons; {ties} are ties (e.g. "
               "both methods failing every trial), which show nothing; the rest do not hold, by the margin "
               "given.** (Success rate first; time to goal where both succeeded at least once.) The demo's "
-              "model is trained for minutes on a few simulated terrains with few trials, so this is a check "
-              "of the pipeline, not of the paper.\n")
+              "model is trained for minutes on simulated terrains; with its few trials this is a check of "
+              "the pipeline, and scripts/full_run.sh (10 trials on held-out seeds) the measurement.\n")
     md += verdicts
     md.append("")
+    if os.path.exists(os.path.join(sc, "results.csv")):
+        md.append("## The closed-loop claims, one by one
+")
+        md.append("`scripts/check_table_ii.py` on the Table II folder (docs/evaluation.md): CROSS-GAiT's "
+                  "success against every method and both baselines, its effort against the baselines and "
+                  "the oracle, its splay on the unseen terrains. With few trials a claim that holds may be "
+                  "luck: read the Wilson intervals above.\n")
+        checker = os.path.join(os.path.dirname(os.path.abspath(__file__)), "check_table_ii.py")
+        claims = subprocess.run([sys.executable, checker, sc], capture_output=True, text=True)
+        lines = (claims.stdout or claims.stderr).strip().splitlines()
+        md += ["    " + line for line in lines]
+        md.append("")
     out = os.path.join(d, "report.md")
     tmp = out + ".tmp"
     with open(tmp, "w", encoding="utf-8") as f:
