@@ -189,8 +189,7 @@ def main():
     md += verdicts
     md.append("")
     if os.path.exists(os.path.join(sc, "results.csv")):
-        md.append("## The closed-loop claims, one by one
-")
+        md.append("## The closed-loop claims, one by one\n")
         md.append("`scripts/check_table_ii.py` on the Table II folder (docs/evaluation.md): CROSS-GAiT's "
                   "success against every method and both baselines, its effort against the baselines and "
                   "the oracle, its splay on the unseen terrains. With few trials a claim that holds may be "
