@@ -170,8 +170,8 @@ GridResult evaluate_gait_grid(const std::vector<std::string>& terrains, const Si
 std::string demanding_terrain(const GaitQuery& where, const std::map<std::string, gait::GaitParameters>& labels) {
   std::string best;
   for (const auto* name : {&where.terrain_behind, &where.terrain, &where.terrain_ahead}) {
-    auto it = labels.find(*name);
-    if (it == labels.end() && !name->empty()) it = labels.find(terrain(*name).name);  // a look's name
+    if (name->empty()) continue;
+    const auto it = find_terrain_entry(labels, *name);
     if (it == labels.end()) continue;
     if (best.empty()) {
       best = it->first;

@@ -38,8 +38,7 @@ TerrainOracleGait::TerrainOracleGait(std::map<std::string, gait::GaitParameters>
 gait::GaitParameters TerrainOracleGait::gait(const GaitQuery& query) {
   auto lookup = [&](const std::string& name) {
     if (name.empty()) return std::optional<gait::GaitParameters>{};
-    auto it = table_.find(name);
-    if (it == table_.end()) it = table_.find(terrain(name).name);  // aliases
+    const auto it = find_terrain_entry(table_, name);
     return std::optional<gait::GaitParameters>(it == table_.end() ? fallback_ : it->second);
   };
   std::optional<gait::GaitParameters> result;
@@ -54,6 +53,12 @@ gait::GaitParameters TerrainOracleGait::gait(const GaitQuery& query) {
     }
   }
   return result ? *result : fallback_;
+}
+
+std::map<std::string, gait::GaitParameters>::const_iterator find_terrain_entry(
+    const std::map<std::string, gait::GaitParameters>& table, const std::string& name) {
+  const auto it = table.find(name);
+  return it != table.end() ? it : table.find(terrain(name).name);
 }
 
 std::map<std::string, gait::GaitParameters> default_oracle_table() {

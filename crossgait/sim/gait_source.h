@@ -82,6 +82,11 @@ class TerrainOracleGait : public GaitSource {
   gait::GaitParameters fallback_;
 };
 
+// The entry of a per-terrain table for a terrain's name or one of its looks' names ("concrete"
+// finds "hard"); table.end() if neither is there. SimError for a name no terrain knows.
+std::map<std::string, gait::GaitParameters>::const_iterator find_terrain_entry(
+    const std::map<std::string, gait::GaitParameters>& table, const std::string& name);
+
 // The oracle's default table: each terrain's best gait measured on the gait grid (docs/simulator.md).
 std::map<std::string, gait::GaitParameters> default_oracle_table();
 
