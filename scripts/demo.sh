@@ -8,7 +8,7 @@
 #   scripts/demo.sh [--quick|--ci] [--out DIR] [--trials N] [--first-seed N]
 #     --quick: four terrains, shorter walks, fewer trials; --ci: the smallest run (CI checks it)
 #     --trials, --first-seed: Table II's trials per method and scenario and their first seed
-#     (scripts/full_run.sh: 10 trials on seeds 1000-1009)
+#     (scripts/full_run.sh: 10 trials on seeds 2000-2009)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 size=full

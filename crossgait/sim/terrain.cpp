@@ -117,11 +117,15 @@ std::vector<Terrain> make_terrains() {
     t.push_back(x);
   }
   {
-    Terrain x{"rocks", "irregular rocks (unseen): 4-9 cm stones 12-30 cm wide, friction 0.7", false, {}, {}};
+    Terrain x{"rocks", "irregular rocks (unseen): 3-7 cm stones 12-30 cm wide, friction 0.7", false, {}, {}};
     x.physics.friction = 0.7;
     x.physics.relief = Relief::kBumps;
-    x.physics.bump_height_min = 0.04;
-    x.physics.bump_height_max = 0.09;
+    // The paper's robot crossed its rocks "without significantly raising step height", so they
+    // are stones a low (3 cm) swing gets over. Stones up to 9 cm stalled even the terrain
+    // oracle in 5 of 40 runs of scenario 2: a foot caught on a flank steeper than its
+    // friction lets it slide up (docs/simulator.md).
+    x.physics.bump_height_min = 0.03;
+    x.physics.bump_height_max = 0.07;
     x.physics.bump_radius_min = 0.12;
     x.physics.bump_radius_max = 0.3;
     x.physics.bumps_per_m2 = 6;
