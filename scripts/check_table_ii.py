@@ -24,24 +24,31 @@ OURS = "cross_gait"
 BASELINES = ("pronav", "amco")
 ORACLE = "oracle"
 LABEL = {"pronav": "ProNav-like", "amco": "AMCO-like", "no_vision": "w/o vision",
-         "no_proprio": "w/o proprioception", "fixed": "fixed gait", "oracle": "oracle",
+         "no_proprio": "w/o proprioception", "fixed": "fixed built-in gait", "oracle": "terrain oracle",
          "cross_gait": "CROSS-GAiT"}
+
+
+def trials_by_scenario_and_method(results_csv):
+    """results.csv's rows grouped by (scenario, method); demo_report.py reads them this way too."""
+    by = {}
+    with open(results_csv, encoding="utf-8") as f:
+        for r in csv.DictReader(f):
+            by.setdefault((int(r["scenario"]), r["method"]), []).append(r)
+    return by
 
 
 def load(folder):
     path = os.path.join(folder, "results.csv")
     if not os.path.exists(path):
         sys.exit(f"check_table_ii: {path} does not exist: run crossgait eval scenarios --out {folder} first")
-    by = {}
-    with open(path, encoding="utf-8") as f:
-        for r in csv.DictReader(f):
-            by.setdefault((int(r["scenario"]), r["method"]), []).append(r)
+    by = trials_by_scenario_and_method(path)
     if not by:
         sys.exit(f"check_table_ii: {path} holds no trial")
     return by
 
 
 def rate(rows):
+    """Success rate in % of a list of trials."""
     return 100.0 * sum(r["success"] == "1" for r in rows) / len(rows)
 
 

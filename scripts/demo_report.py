@@ -14,6 +14,9 @@ import statistics
 import subprocess
 import sys
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import check_table_ii  # noqa: E402  (beside this script)
+
 
 def read(path):
     with open(path, encoding="utf-8") as f:
@@ -34,26 +37,23 @@ def image(md, path, base, caption):
 def table_ii_ordering(results_csv):
     """The paper's Table II claim: CROSS-GAiT has the highest success rate and the shortest time
     to goal in every scenario. Returns Markdown lines saying, per comparison, whether it holds."""
-    rows = list(csv.DictReader(open(results_csv, encoding="utf-8")))
-    by = {}
-    for r in rows:
-        by.setdefault((int(r["scenario"]), r["method"]), []).append(r)
+    by = check_table_ii.trials_by_scenario_and_method(results_csv)
     scenarios = sorted({s for s, _ in by})
-    rivals = [("pronav", "ProNav-like"), ("amco", "AMCO-like"), ("no_vision", "w/o vision"),
-              ("no_proprio", "w/o proprioception"), ("fixed", "fixed built-in gait")]
+    rivals = ("pronav", "amco", "no_vision", "no_proprio", "fixed")
     lines = []
     for s in scenarios:
-        ours = by.get((s, "cross_gait"))
+        ours = by.get((s, check_table_ii.OURS))
         if not ours:
             lines.append(f"- scenario {s}: CROSS-GAiT was not evaluated.")
             continue
-        ours_rate = 100.0 * sum(r["success"] == "1" for r in ours) / len(ours)
+        ours_rate = check_table_ii.rate(ours)
         ours_times = [float(r["time_to_goal"]) for r in ours if r["success"] == "1"]
-        for key, name in rivals:
+        for key in rivals:
+            name = check_table_ii.LABEL[key]
             theirs = by.get((s, key))
             if not theirs:
                 continue
-            rate = 100.0 * sum(r["success"] == "1" for r in theirs) / len(theirs)
+            rate = check_table_ii.rate(theirs)
             verdict = "holds" if ours_rate > rate else "tie (not shown)" if ours_rate == rate else "does NOT hold"
             text = (f"- scenario {s}, success rate, CROSS-GAiT {ours_rate:.0f} % vs {name} {rate:.0f} %: "
                     f"{verdict} ({ours_rate - rate:+.0f} points)")
