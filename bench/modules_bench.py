@@ -4,7 +4,6 @@ inference: median of 5 repetitions of timed loops, in milliseconds.
 
 usage: modules_bench.py CROSSGAIT_BINARY   (reads the presets through `crossgait config show`)
 """
-import math
 import os
 import statistics
 import subprocess
@@ -20,47 +19,11 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "crossgait", "m
 import reference_modules as ref  # noqa: E402
 
 
-class Attention(nn.Module):  # batched heads, as an efficient eager implementation would
-    def __init__(self, dq, dkv, heads, hd):
-        super().__init__()
-        self.h, self.hd = heads, hd
-        self.q = nn.Linear(dq, heads * hd)
-        self.k = nn.Linear(dkv, heads * hd)
-        self.v = nn.Linear(dkv, heads * hd)
-        self.o = nn.Linear(heads * hd, dq)
-
-    def forward(self, x, kv):
-        b, n, m = x.shape[0], x.shape[1], kv.shape[1]
-        q = self.q(x).view(b, n, self.h, self.hd).transpose(1, 2)
-        k = self.k(kv).view(b, m, self.h, self.hd).transpose(1, 2)
-        v = self.v(kv).view(b, m, self.h, self.hd).transpose(1, 2)
-        a = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(self.hd), -1) @ v
-        return self.o(a.transpose(1, 2).reshape(b, n, self.h * self.hd))
-
-
-class FusionBlock(nn.Module):
-    def __init__(self, d, dkv, f):
-        super().__init__()
-        self.attn = Attention(d, dkv, f["num_heads"], f["head_dim"])
-        self.n1, self.n2 = nn.LayerNorm(d), nn.LayerNorm(d)
-        self.f1, self.f2 = nn.Linear(d, f["ffn_dim"]), nn.Linear(f["ffn_dim"], d)
-
-    def forward(self, x, kv):
-        x = self.n1(x + self.attn(x, kv))
-        return self.n2(x + self.f2(F.relu(self.f1(x))))
-
-
-class Fusion(nn.Module):
-    def __init__(self, d, de, f):
-        super().__init__()
-        self.cross = FusionBlock(d, de, f)
-        self.blocks = nn.ModuleList([FusionBlock(d, d, f) for _ in range(f["num_self_attention"])])
-
-    def forward(self, z_ts, z_img):
-        x = self.cross(z_ts.unsqueeze(1), z_img)
-        for b in self.blocks:
-            x = b(x, x)
-        return x.squeeze(1)
+def Fusion(d, de, f):
+    """The cross-attention fusion with all heads in one matmul, as an efficient eager
+    implementation would compute it (reference_modules.RefFusion, batched)."""
+    return ref.RefFusion(d, de, f["num_heads"], f["head_dim"], f["ffn_dim"], f["num_self_attention"],
+                         batched=True)
 
 
 class LeftPaddedCNN(nn.Module):

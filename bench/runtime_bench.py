@@ -18,7 +18,7 @@ frame adds: the 640 x 480 frame's bottom-centre crop, resize, ImageNet normalisa
 masking noise, the ViT encoder and the cross-attention K/V. Modules (an efficient eager
 implementation of the same architecture): reference_modules.MAE's encoder with timm's batched
 Attention (train_bench.TimmAttention), modules_bench.LeftPaddedCNN over
-reference_modules.CausalCNNEncoder, modules_bench.Fusion's batched-heads blocks,
+reference_modules.CausalCNNEncoder, reference_modules.RefFusion with batched heads,
 reference_modules.RefRegressor; with the engine's inference shortcuts (the same maths): the
 weight norm folded once and the convolution taps that only read the causal padding dropped
 (FoldedCNN); the chained self-attention on its single token computed as one Linear,
@@ -106,8 +106,8 @@ class FoldedCNN(nn.Module):
 
 
 def fold_single_token(blk):
-    """modules_bench.FusionBlock on one token attending to itself: out_proj(v_proj(x)) as one Linear."""
-    o, v = blk.attn.o, blk.attn.v
+    """A fusion block on one token attending to itself: out_proj(v_proj(x)) as one Linear."""
+    o, v = blk.attn.out_proj, blk.attn.v_proj
     value_out = nn.Linear(v.in_features, o.out_features)
     with torch.no_grad():
         value_out.weight.copy_(o.weight @ v.weight)
@@ -116,8 +116,8 @@ def fold_single_token(blk):
 
 
 def single_token_block(blk, value_out, x):
-    x = blk.n1(x + value_out(x))
-    return blk.n2(x + blk.f2(F.relu(blk.f1(x))))
+    x = blk.norm1(x + value_out(x))
+    return blk.norm2(x + blk.ffn2(F.relu(blk.ffn1(x))))
 
 
 def with_precision(module, precision):
@@ -147,10 +147,10 @@ class Pipeline:
             patch.bias.copy_(mae.patch_embed.proj.bias)
         self.fusion = Fusion(ts["out_dim"], v["embed_dim"], f).eval()
         a = self.fusion.cross.attn
-        kv = nn.Linear(v["embed_dim"], 2 * a.h * a.hd)
+        kv = nn.Linear(v["embed_dim"], 2 * a.heads * a.hd)
         with torch.no_grad():
-            kv.weight.copy_(torch.cat([a.k.weight, a.v.weight]))
-            kv.bias.copy_(torch.cat([a.k.bias, a.v.bias]))
+            kv.weight.copy_(torch.cat([a.k_proj.weight, a.v_proj.weight]))
+            kv.bias.copy_(torch.cat([a.k_proj.bias, a.v_proj.bias]))
         self.dtype = torch.bfloat16 if precision == "bf16" else torch.float32
         if precision == "int8":
             engines = torch.backends.quantized.supported_engines
@@ -158,7 +158,7 @@ class Pipeline:
         self.mae = with_precision(mae, precision)
         self.patch = with_precision(patch, precision)
         self.kv_proj = with_precision(kv, precision)
-        self.value_out = [fold_single_token(b) for b in self.fusion.blocks]
+        self.value_out = [fold_single_token(b) for b in self.fusion.self_blocks]
         self.ratio = 0.0 if v["mask_at_inference"] == "none" else float(v["mask_ratio"])
         self.patches = (v["image_size"] // v["patch_size"]) ** 2
         self.cnn = FoldedCNN(ref.CausalCNNEncoder(
@@ -204,17 +204,17 @@ class Pipeline:
         tokens = mae.norm(z)
         a = self.fusion.cross.attn
         m = tokens.shape[1]
-        k, vv = self.kv_proj(tokens).float().view(1, m, 2, a.h, a.hd).permute(2, 0, 3, 1, 4)
+        k, vv = self.kv_proj(tokens).float().view(1, m, 2, a.heads, a.hd).permute(2, 0, 3, 1, 4)
         self.kv = (k, vv)
 
     def cross_cached(self, x):
         blk = self.fusion.cross
         a = blk.attn
-        q = a.q(x).view(1, 1, a.h, a.hd).transpose(1, 2)
+        q = a.q_proj(x).view(1, 1, a.heads, a.hd).transpose(1, 2)
         k, v = self.kv
         o = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(a.hd), -1) @ v
-        x = blk.n1(x + a.o(o.transpose(1, 2).reshape(1, 1, a.h * a.hd)))
-        return blk.n2(x + blk.f2(F.relu(blk.f1(x))))
+        x = blk.norm1(x + a.out_proj(o.transpose(1, 2).reshape(1, 1, a.heads * a.hd)))
+        return blk.norm2(x + blk.ffn2(F.relu(blk.ffn1(x))))
 
     def tick(self, now):
         grid = now - (self.T - 1 - np.arange(self.T)) / self.rate
@@ -222,7 +222,7 @@ class Pipeline:
         self.joints.window(grid, self.raw[6:])
         x = torch.from_numpy(((self.raw - self.mean) * self.inv_std).astype(np.float32)).unsqueeze(0)
         z = self.cross_cached(self.cnn(x).unsqueeze(1))
-        for b, value_out in zip(self.fusion.blocks, self.value_out):
+        for b, value_out in zip(self.fusion.self_blocks, self.value_out):
             z = single_token_block(b, value_out, z)
         g = self.regressor(z.squeeze(1))[0].tolist()
         w = self.window_cfg

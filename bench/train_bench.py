@@ -41,7 +41,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, "..", "crossgait", "models"))
 sys.path.insert(0, HERE)
 import reference_modules as ref  # noqa: E402
-from modules_bench import Attention as BatchedAttention, LeftPaddedCNN  # noqa: E402
+from modules_bench import LeftPaddedCNN  # noqa: E402
 
 # Samples per step (keep equal to kBatches in bench/train_bench.cpp).
 BATCHES = {
@@ -177,7 +177,7 @@ class FusionBlock(nn.Module):
 
     def __init__(self, d, dkv, f):
         super().__init__()
-        self.attn = BatchedAttention(d, dkv, f["num_heads"], f["head_dim"])
+        self.attn = ref.RefAttention(d, dkv, f["num_heads"], f["head_dim"], batched=True)
         eps = float(f["layer_norm_eps"])  # YAML 1.1 reads 1e-05 as a string
         self.n1, self.n2 = nn.LayerNorm(d, eps=eps), nn.LayerNorm(d, eps=eps)
         self.f1, self.f2 = nn.Linear(d, f["ffn_dim"]), nn.Linear(f["ffn_dim"], d)

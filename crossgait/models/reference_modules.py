@@ -304,11 +304,13 @@ def make_cnn(args):
 
 # ------------------------------------------------------------------------------ fusion ----
 class RefAttention(nn.Module):
-    """Multi-head attention written out head by head, inner width heads * head_dim."""
+    """Multi-head attention written out head by head, inner width heads * head_dim. batched: the
+    same maths with all heads in one matmul, as an efficient eager implementation computes it
+    (bench/modules_bench.py times that)."""
 
-    def __init__(self, dq, dkv, heads, hd):
+    def __init__(self, dq, dkv, heads, hd, batched=False):
         super().__init__()
-        self.heads, self.hd = heads, hd
+        self.heads, self.hd, self.batched = heads, hd, batched
         self.q_proj = nn.Linear(dq, heads * hd)
         self.k_proj = nn.Linear(dkv, heads * hd)
         self.v_proj = nn.Linear(dkv, heads * hd)
@@ -316,6 +318,13 @@ class RefAttention(nn.Module):
 
     def forward(self, x, kv):
         q, k, v = self.q_proj(x), self.k_proj(kv), self.v_proj(kv)
+        if self.batched:
+            b, n, m = x.shape[0], x.shape[1], kv.shape[1]
+            q = q.view(b, n, self.heads, self.hd).transpose(1, 2)
+            k = k.view(b, m, self.heads, self.hd).transpose(1, 2)
+            v = v.view(b, m, self.heads, self.hd).transpose(1, 2)
+            a = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(self.hd), -1) @ v
+            return self.out_proj(a.transpose(1, 2).reshape(b, n, self.heads * self.hd))
         outs = []
         for h in range(self.heads):
             sl = slice(h * self.hd, (h + 1) * self.hd)
@@ -325,9 +334,9 @@ class RefAttention(nn.Module):
 
 
 class RefBlock(nn.Module):
-    def __init__(self, d, dkv, heads, hd, ffn):
+    def __init__(self, d, dkv, heads, hd, ffn, batched=False):
         super().__init__()
-        self.attn = RefAttention(d, dkv, heads, hd)
+        self.attn = RefAttention(d, dkv, heads, hd, batched)
         self.norm1 = nn.LayerNorm(d)
         self.ffn1 = nn.Linear(d, ffn)
         self.ffn2 = nn.Linear(ffn, d)
@@ -339,10 +348,10 @@ class RefBlock(nn.Module):
 
 
 class RefFusion(nn.Module):
-    def __init__(self, d, de, heads, hd, ffn, nsa):
+    def __init__(self, d, de, heads, hd, ffn, nsa, batched=False):
         super().__init__()
-        self.cross = RefBlock(d, de, heads, hd, ffn)
-        self.self_blocks = nn.ModuleList([RefBlock(d, d, heads, hd, ffn) for _ in range(nsa)])
+        self.cross = RefBlock(d, de, heads, hd, ffn, batched)
+        self.self_blocks = nn.ModuleList([RefBlock(d, d, heads, hd, ffn, batched) for _ in range(nsa)])
 
     def forward(self, z_ts, z_img):
         x = self.cross(z_ts.unsqueeze(1), z_img)
