@@ -80,8 +80,8 @@ add_library(crossgait
   crossgait/config/methods.cpp
   "${PRESET_SOURCE}"
   crossgait/gait/dynamic_window.cpp
-  crossgait/models/state_dict_io.cpp
-  crossgait/models/pickle_reader.cpp
+  crossgait/checkpoint/state_dict_io.cpp
+  crossgait/checkpoint/pickle_reader.cpp
   crossgait/models/vit_mae.cpp
   crossgait/models/causal_cnn.cpp
   crossgait/models/triplet_loss.cpp
@@ -244,7 +244,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/config/methods_test.cpp
     crossgait/gait/dynamic_window_test.cpp
     crossgait/testing/test_support.cpp
-    crossgait/models/state_dict_io_test.cpp
+    crossgait/checkpoint/state_dict_io_test.cpp
     crossgait/models/vit_mae_test.cpp
     crossgait/models/causal_cnn_test.cpp
     crossgait/models/fusion_test.cpp

@@ -31,8 +31,8 @@ target_link_libraries(crossgait_parsers PUBLIC ${OpenCV_LIBS} yaml-cpp PkgConfig
 
 # The checkpoint reader (pickle machine, torch archives) and what it needs of LibTorch.
 add_library(crossgait_checkpoint_parsers STATIC
-  crossgait/models/pickle_reader.cpp
-  crossgait/models/state_dict_io.cpp)
+  crossgait/checkpoint/pickle_reader.cpp
+  crossgait/checkpoint/state_dict_io.cpp)
 target_link_libraries(crossgait_checkpoint_parsers PUBLIC crossgait_parsers ${TORCH_LIBRARIES})
 # C++17 here: clang 14 cannot compile LibTorch 1.13's headers as C++20 against libstdc++ 12
 # (std::vector of the incomplete c10::IValue in a constexpr destructor).
@@ -43,8 +43,8 @@ set(fuzz_source_recording crossgait/data/recording_fuzz.cpp)
 set(fuzz_source_image_decode crossgait/data/image_decode_fuzz.cpp)
 set(fuzz_source_manifest crossgait/data/manifest_fuzz.cpp)
 set(fuzz_source_config crossgait/config/config_fuzz.cpp)
-set(fuzz_source_pickle crossgait/models/pickle_fuzz.cpp)
-set(fuzz_source_torch_archive crossgait/models/torch_archive_fuzz.cpp)
+set(fuzz_source_pickle crossgait/checkpoint/pickle_fuzz.cpp)
+set(fuzz_source_torch_archive crossgait/checkpoint/torch_archive_fuzz.cpp)
 set(fuzz_library_pickle crossgait_checkpoint_parsers)
 set(fuzz_library_torch_archive crossgait_checkpoint_parsers)
 foreach(target IN LISTS CROSSGAIT_FUZZ_TARGETS)

@@ -38,7 +38,7 @@ cmake --build build-fuzz -j "${CROSSGAIT_JOBS:-2}" --target $(printf 'fuzz_%s ' 
 seed_dir() {
   case "$1" in
     config) echo crossgait/config/testdata/fuzz/config ;;
-    pickle|torch_archive) echo "crossgait/models/testdata/fuzz/$1" ;;
+    pickle|torch_archive) echo "crossgait/checkpoint/testdata/fuzz/$1" ;;
     *) echo "crossgait/data/testdata/fuzz/$1" ;;
   esac
 }

@@ -23,13 +23,13 @@ ModelBundle ModelBundle::with_fresh_modules(const Config& config) {
   return b;
 }
 
-models::StateDict ModelBundle::state_dict() const {
-  models::StateDict all;
+checkpoint::StateDict ModelBundle::state_dict() const {
+  checkpoint::StateDict all;
   const std::pair<const char*, const torch::nn::Module*> parts[] = {
       {"vision.", vision.ptr().get()}, {"ts.", ts.ptr().get()}, {"fusion.", fusion.get()},
       {"regressor.", regressor.ptr().get()}};
   for (const auto& [prefix, module] : parts) {
-    for (auto& [name, tensor] : models::module_state_dict(*module)) {
+    for (auto& [name, tensor] : checkpoint::module_state_dict(*module)) {
       all.emplace_back(prefix + name, tensor.detach().to(torch::kCPU));
     }
   }
@@ -93,7 +93,7 @@ void save_model_bundle(const ModelBundle& bundle, const fs::path& dir) {
   try {
     write_text(tmp / "bundle.yaml", bundle_yaml(bundle));
     save_config(bundle.config, tmp / "config.yaml");
-    models::write_state_dict(tmp / "weights.pth", bundle.state_dict());
+    checkpoint::write_state_dict(tmp / "weights.pth", bundle.state_dict());
   } catch (const std::exception& e) {
     // A full disk or a lost folder: the old bundle stays, and nothing half-written is left.
     std::error_code ignored;
@@ -152,15 +152,15 @@ ModelBundle load_model_bundle(const fs::path& dir) {
     bad_bundle(dir, "bundle.yaml: normalisation has " + std::to_string(b.mean.size()) +
                         " channels, the config " + std::to_string(b.config.ts.input_channels));
   }
-  const auto weights = models::read_state_dict(dir / "weights.pth");
+  const auto weights = checkpoint::read_state_dict(dir / "weights.pth");
   const std::string source = (dir / "weights.pth").string();
   const std::pair<const char*, torch::nn::Module*> parts[] = {
       {"vision.", b.vision.ptr().get()}, {"ts.", b.ts.ptr().get()}, {"fusion.", b.fusion.get()},
       {"regressor.", b.regressor.ptr().get()}};
   for (const auto& [prefix, module] : parts) {
-    models::LoadOptions options;
+    checkpoint::LoadOptions options;
     options.prefix = prefix;
-    models::load_state_dict(*module, weights, source, options);
+    checkpoint::load_state_dict(*module, weights, source, options);
   }
   b.to(torch::kCPU);
   return b;
@@ -170,7 +170,7 @@ void export_model_bundle(const ModelBundle& bundle, const fs::path& file) {
   auto all = bundle.state_dict();
   all.emplace_back("normalisation.mean", torch::tensor(bundle.mean));
   all.emplace_back("normalisation.std", torch::tensor(bundle.std));
-  models::write_state_dict(file, all);
+  checkpoint::write_state_dict(file, all);
   const fs::path meta = file.string() + ".yaml";
   std::string indented, line;
   std::istringstream config(to_yaml(bundle.config));

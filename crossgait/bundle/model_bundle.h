@@ -25,7 +25,7 @@
 #include "crossgait/models/causal_cnn.h"
 #include "crossgait/models/fusion.h"
 #include "crossgait/models/regressor.h"
-#include "crossgait/models/state_dict_io.h"
+#include "crossgait/checkpoint/state_dict_io.h"
 #include "crossgait/models/vit_mae.h"
 
 namespace crossgait::bundle {
@@ -52,7 +52,7 @@ struct ModelBundle {
   // Modules built from `config` with fresh weights.
   static ModelBundle with_fresh_modules(const Config& config);
   // All weights, with the bundle's prefixes.
-  models::StateDict state_dict() const;
+  checkpoint::StateDict state_dict() const;
   // Puts every module in eval mode on `device`.
   void to(const torch::Device& device);
 };
@@ -60,7 +60,7 @@ struct ModelBundle {
 // BundleError naming the file it cannot write.
 void save_model_bundle(const ModelBundle& bundle, const std::filesystem::path& dir);
 // BundleError naming the folder for a missing file, another format version or a bad
-// bundle.yaml; models::CheckpointError for weights that do not fit the config.
+// bundle.yaml; checkpoint::CheckpointError for weights that do not fit the config.
 ModelBundle load_model_bundle(const std::filesystem::path& dir);
 
 // Writes the bundle's weights and normalisation (as tensors normalisation.mean/std) into one

@@ -6,7 +6,7 @@
 
 #include "crossgait/cli/common.h"
 #include "crossgait/data/image_preprocess.h"
-#include "crossgait/models/state_dict_io.h"
+#include "crossgait/checkpoint/state_dict_io.h"
 #include "crossgait/models/vit_mae.h"
 #include "crossgait/util/npy.h"
 
@@ -25,12 +25,12 @@ struct EncodeOptions {
 // Loads MAE weights: encoder keys are required, decoder keys optional (encoder-only files such
 // as mae_pretrain_vit_base.pth).
 void load_mae_weights(models::MaskedAutoencoderViT& mae, const std::string& file) {
-  auto keys = models::read_checkpoint_keys(file);
+  auto keys = checkpoint::read_checkpoint_keys(file);
   const bool wrapped = std::find(keys.begin(), keys.end(), "model") != keys.end();
-  auto state = models::read_state_dict(file, wrapped ? "model" : "");
-  models::LoadOptions options;
+  auto state = checkpoint::read_state_dict(file, wrapped ? "model" : "");
+  checkpoint::LoadOptions options;
   options.allow_missing = true;
-  auto report = models::load_state_dict(*mae, state, file, options);
+  auto report = checkpoint::load_state_dict(*mae, state, file, options);
   std::vector<std::string> missing_encoder;
   for (const auto& key : report.missing) {
     if (key.rfind("decoder_", 0) != 0 && key != "mask_token") missing_encoder.push_back(key);
@@ -40,7 +40,7 @@ void load_mae_weights(models::MaskedAutoencoderViT& mae, const std::string& file
     for (size_t i = 0; i < std::min<size_t>(missing_encoder.size(), 10); ++i) {
       list += (i ? ", " : "") + missing_encoder[i];
     }
-    throw models::CheckpointError(
+    throw checkpoint::CheckpointError(
         file + ": not an MAE checkpoint for this architecture: " +
         std::to_string(missing_encoder.size()) + " encoder tensors are missing (" + list +
         (missing_encoder.size() > 10 ? ", ..." : "") +

@@ -3,7 +3,7 @@
 
 #include <gtest/gtest.h>
 
-#include "crossgait/models/state_dict_io.h"
+#include "crossgait/checkpoint/state_dict_io.h"
 #include "crossgait/testing/test_support.h"
 #include "crossgait/models/triplet_loss.h"
 
@@ -47,7 +47,7 @@ class CausalCnnParity : public ::testing::Test {
   static void TearDownTestSuite() { delete ref_; }
   CausalCnnEncoder load() {
     CausalCnnEncoder encoder(tiny_ts());
-    auto report = load_state_dict(*encoder, ref_->model, ref_->file.string());
+    auto report = checkpoint::load_state_dict(*encoder, ref_->model, ref_->file.string());
     EXPECT_TRUE(report.missing.empty() && report.unexpected.empty());
     return encoder;
   }

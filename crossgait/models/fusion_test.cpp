@@ -5,7 +5,7 @@
 #include "crossgait/models/mlp_fusion.h"
 #include "crossgait/models/projection_head.h"
 #include "crossgait/models/regressor.h"
-#include "crossgait/models/state_dict_io.h"
+#include "crossgait/checkpoint/state_dict_io.h"
 #include "crossgait/testing/test_support.h"
 
 namespace crossgait::models {
@@ -38,9 +38,9 @@ TEST(FusionParity, EveryModuleAndInputGradientMatchesPyTorch) {
       {"head", head.ptr().get()}, {"regressor", regressor.ptr().get()}};
   for (auto& [name, module] : parts) {
     module->eval();  // dropout off, as in the reference
-    LoadOptions options;
+    checkpoint::LoadOptions options;
     options.prefix = name + ".";
-    auto report = load_state_dict(*module, ref.model, ref.file.string(), options);
+    auto report = checkpoint::load_state_dict(*module, ref.model, ref.file.string(), options);
     EXPECT_TRUE(report.missing.empty()) << name;
   }
   auto z_ts = ref.at("z_ts").clone().requires_grad_(true);

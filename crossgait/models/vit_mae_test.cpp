@@ -3,7 +3,7 @@
 
 #include <gtest/gtest.h>
 
-#include "crossgait/models/state_dict_io.h"
+#include "crossgait/checkpoint/state_dict_io.h"
 #include "crossgait/testing/test_support.h"
 
 
@@ -36,7 +36,7 @@ class VitMaeParity : public ::testing::Test {
     auto config = tiny_vision();
     config.norm_pix_loss = norm_pix;
     MaskedAutoencoderViT mae(config);
-    auto report = load_state_dict(*mae, ref_->model, ref_->file.string());
+    auto report = checkpoint::load_state_dict(*mae, ref_->model, ref_->file.string());
     EXPECT_TRUE(report.missing.empty());
     EXPECT_TRUE(report.unexpected.empty());
     return mae;
@@ -101,10 +101,10 @@ TEST(MaskedAutoencoder, WritesWeightsPythonLoadsStrictlyIntoTheReferenceMae) {
   mae->eval();
   auto dir = testing::make_temp_dir("mae_out");
   auto file = dir / "ours.pth";
-  write_state_dict(file, module_state_dict(*mae));
+  checkpoint::write_state_dict(file, checkpoint::module_state_dict(*mae));
   auto imgs = torch::randn({2, 3, 32, 32});
   auto noise = torch::rand({2, 16});
-  write_state_dict(file.string() + ".io", {{"imgs", imgs}, {"noise", noise}}, "io");
+  checkpoint::write_state_dict(file.string() + ".io", {{"imgs", imgs}, {"noise", noise}}, "io");
   testing::run_python(testing::source_dir() / "crossgait/models/reference_modules.py",
                       {"check-ours", file.string()});
   torch::NoGradGuard no_grad;

@@ -115,8 +115,8 @@ Reference make_reference(const std::string& what, const std::vector<std::string>
   std::vector<std::string> all = {what, ref.file.string()};
   all.insert(all.end(), args.begin(), args.end());
   run_python(source_dir() / "crossgait/models/reference_modules.py", all);
-  ref.model = models::read_state_dict(ref.file, "model");
-  for (auto& [name, tensor] : models::read_state_dict(ref.file, "io")) ref.io[name] = tensor;
+  ref.model = checkpoint::read_state_dict(ref.file, "model");
+  for (auto& [name, tensor] : checkpoint::read_state_dict(ref.file, "io")) ref.io[name] = tensor;
   return ref;
 }
 

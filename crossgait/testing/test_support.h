@@ -47,13 +47,13 @@ double relative_error(const torch::Tensor& actual, const torch::Tensor& expected
 
 }  // namespace crossgait::testing
 
-#include "crossgait/models/state_dict_io.h"
+#include "crossgait/checkpoint/state_dict_io.h"
 
 namespace crossgait::testing {
 
 // A reference case computed by crossgait/models/reference_modules.py in PyTorch.
 struct Reference {
-  models::StateDict model;                   // the weights, in state_dict order
+  checkpoint::StateDict model;                   // the weights, in state_dict order
   std::map<std::string, torch::Tensor> io;   // inputs, outputs, gradients
   std::filesystem::path file;
   const torch::Tensor& at(const std::string& key) const;

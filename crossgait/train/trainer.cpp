@@ -375,9 +375,9 @@ class Trainer {
     spec.on_fresh_start = [&] {
       if (config_.init.mae_checkpoint.empty()) return;
       const fs::path file = config_.init.mae_checkpoint;
-      models::LoadOptions options;
+      checkpoint::LoadOptions options;
       options.allow_missing = true;  // the public pre-training checkpoints hold no decoder
-      const auto report = models::load_state_dict(*mae, models::read_state_dict(file), file.string(), options);
+      const auto report = checkpoint::load_state_dict(*mae, checkpoint::read_state_dict(file), file.string(), options);
       message("mae: initialised " + std::to_string(report.loaded.size()) + " tensors from " + file.string() +
               (report.missing.empty() ? "" : " (" + std::to_string(report.missing.size()) + " not in the file, e.g. the decoder, start fresh)"));
     };

@@ -14,7 +14,7 @@
 #include <map>
 
 #include "crossgait/data/dataset.h"
-#include "crossgait/models/state_dict_io.h"
+#include "crossgait/checkpoint/state_dict_io.h"
 #include "crossgait/testing/test_support.h"
 #include "crossgait/models/vit_mae.h"
 #include "crossgait/testing/full_disk.h"
@@ -47,7 +47,7 @@ std::pair<double, double> first_and_last_epoch_loss(const fs::path& csv) {
   return {first / std::max(1, nf), last / std::max(1, nl)};
 }
 
-bool same_weights(const models::StateDict& a, const models::StateDict& b) {
+bool same_weights(const checkpoint::StateDict& a, const checkpoint::StateDict& b) {
   if (a.size() != b.size()) return false;
   for (size_t i = 0; i < a.size(); ++i) {
     if (a[i].first != b[i].first || !torch::equal(a[i].second, b[i].second)) {
@@ -278,11 +278,11 @@ TEST(Train, TheMaeStartsFromInitMaeCheckpointWhenSet) {
   // A public-style checkpoint: encoder weights only (MAE's pre-training release has no decoder).
   torch::manual_seed(123);
   models::MaskedAutoencoderViT source(config.vision);
-  models::StateDict encoder_only;
-  for (auto& [name, tensor] : models::module_state_dict(*source)) {
+  checkpoint::StateDict encoder_only;
+  for (auto& [name, tensor] : checkpoint::module_state_dict(*source)) {
     if (name.rfind("decoder", 0) != 0 && name != "mask_token") encoder_only.emplace_back(name, tensor);
   }
-  models::write_state_dict(dir / "mae_pretrain.pth", encoder_only);
+  checkpoint::write_state_dict(dir / "mae_pretrain.pth", encoder_only);
   config.init.mae_checkpoint = (dir / "mae_pretrain.pth").string();
   for (auto* stage : {&config.train.mae, &config.train.ts, &config.train.fusion, &config.train.regressor}) stage->epochs = 0;
   TrainOptions options;
@@ -295,7 +295,7 @@ TEST(Train, TheMaeStartsFromInitMaeCheckpointWhenSet) {
   ASSERT_TRUE(result.model.has_value());
   EXPECT_NE(messages.find("initialised " + std::to_string(encoder_only.size()) + " tensors"), std::string::npos) << messages;
   auto bundle = bundle::load_model_bundle(*result.model);
-  const auto loaded = models::module_state_dict(*bundle.vision);
+  const auto loaded = checkpoint::module_state_dict(*bundle.vision);
   for (const auto& [name, tensor] : encoder_only) {
     const auto it = std::find_if(loaded.begin(), loaded.end(), [&](const auto& p) { return p.first == name; });
     ASSERT_NE(it, loaded.end()) << name;

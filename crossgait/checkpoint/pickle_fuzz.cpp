@@ -11,7 +11,7 @@
 #include <string>
 #include <string_view>
 
-#include "crossgait/models/pickle_reader.h"
+#include "crossgait/checkpoint/pickle_reader.h"
 
 namespace {
 
@@ -43,7 +43,7 @@ extern "C" int LLVMFuzzerInitialize(int* /*argc*/, char*** /*argv*/) {
 }
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  using namespace crossgait::models;
+  using namespace crossgait::checkpoint;
   std::istringstream archive(storage_archive());
   caffe2::serialize::PyTorchStreamReader reader(&archive);
   try {

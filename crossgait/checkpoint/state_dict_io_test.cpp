@@ -1,4 +1,4 @@
-#include "crossgait/models/state_dict_io.h"
+#include "crossgait/checkpoint/state_dict_io.h"
 
 #include <caffe2/serialize/inline_container.h>
 #include <gtest/gtest.h>
@@ -9,11 +9,11 @@
 #include <random>
 #include <sstream>
 
-#include "crossgait/models/pickle_reader.h"
+#include "crossgait/checkpoint/pickle_reader.h"
 #include "crossgait/testing/test_support.h"
 #include "crossgait/testing/full_disk.h"
 
-namespace crossgait::models {
+namespace crossgait::checkpoint {
 namespace {
 
 namespace fs = std::filesystem;
@@ -23,7 +23,7 @@ using crossgait::testing::source_dir;
 using crossgait::testing::with_full_disk;
 
 fs::path reference_script() {
-  return source_dir() / "crossgait" / "models" / "state_dict_io_reference.py";
+  return source_dir() / "crossgait" / "checkpoint" / "state_dict_io_reference.py";
 }
 
 std::string read_file(const fs::path& path) {
@@ -642,4 +642,4 @@ TEST(PickleReaderTest, DeepNestingDoesNotOverflowTheStack) {
 }
 
 }  // namespace
-}  // namespace crossgait::models
+}  // namespace crossgait::checkpoint

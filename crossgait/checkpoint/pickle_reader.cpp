@@ -1,4 +1,4 @@
-#include "crossgait/models/pickle_reader.h"
+#include "crossgait/checkpoint/pickle_reader.h"
 
 #include <caffe2/serialize/inline_container.h>
 
@@ -10,7 +10,7 @@
 #include <new>
 #include <sstream>
 
-namespace crossgait::models {
+namespace crossgait::checkpoint {
 
 // Written without C++20's <bit>: the fuzz build compiles this file as C++17 (clang 14 cannot
 // compile LibTorch 1.13's headers as C++20 against libstdc++ 12).
@@ -1042,4 +1042,4 @@ PickleValuePtr load_torch_archive(caffe2::serialize::PyTorchStreamReader& reader
                   torch_storage_loader(reader));
 }
 
-}  // namespace crossgait::models
+}  // namespace crossgait::checkpoint

@@ -8,7 +8,7 @@
 #include <cstdint>
 #include <string>
 
-#include "crossgait/models/state_dict_io.h"
+#include "crossgait/checkpoint/state_dict_io.h"
 #include "crossgait/util/fuzz_input.h"
 
 // LibTorch's errors (c10::Error, which our readers turn into their own) collect a symbolised
@@ -19,7 +19,7 @@ extern "C" int LLVMFuzzerInitialize(int* /*argc*/, char*** /*argv*/) {
 }
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  using namespace crossgait::models;
+  using namespace crossgait::checkpoint;
   crossgait::util::FuzzInputFile file(data, size);
   try {
     // The entry under 'model' or the top level, by the input's length: one read an input.

@@ -1,4 +1,4 @@
-#include "crossgait/models/state_dict_io.h"
+#include "crossgait/checkpoint/state_dict_io.h"
 #include "crossgait/util/atomic_file.h"
 
 #include <caffe2/serialize/inline_container.h>
@@ -14,7 +14,7 @@
 #include <unordered_map>
 #include <unordered_set>
 
-namespace crossgait::models {
+namespace crossgait::checkpoint {
 namespace {
 
 constexpr size_t kListedNames = 10;
@@ -542,4 +542,4 @@ LoadReport load_state_dict(torch::nn::Module& module, const StateDict& state_dic
   return report;
 }
 
-}  // namespace crossgait::models
+}  // namespace crossgait::checkpoint

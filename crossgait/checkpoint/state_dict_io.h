@@ -2,7 +2,7 @@
 //
 // The public MAE checkpoints hold {'model': OrderedDict(name -> tensor)}. LibTorch's
 // torch::pickle_load turns every collections.OrderedDict into None, so we unpickle data.pkl
-// ourselves (crossgait/models/pickle_reader.h) and read the storages through LibTorch's
+// ourselves (crossgait/checkpoint/pickle_reader.h) and read the storages through LibTorch's
 // caffe2::serialize::PyTorchStreamReader.
 #pragma once
 
@@ -15,9 +15,9 @@
 #include <utility>
 #include <vector>
 
-#include "crossgait/models/pickle_reader.h"
+#include "crossgait/checkpoint/pickle_reader.h"
 
-namespace crossgait::models {
+namespace crossgait::checkpoint {
 
 // An ordered list of named tensors, as in a PyTorch state_dict().
 using StateDict = std::vector<std::pair<std::string, torch::Tensor>>;
@@ -67,4 +67,4 @@ struct LoadReport {
 LoadReport load_state_dict(torch::nn::Module& module, const StateDict& state_dict,
                            const std::string& source, const LoadOptions& options = {});
 
-}  // namespace crossgait::models
+}  // namespace crossgait::checkpoint

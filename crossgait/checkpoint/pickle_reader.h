@@ -25,7 +25,7 @@ namespace caffe2::serialize {
 class PyTorchStreamReader;
 }  // namespace caffe2::serialize
 
-namespace crossgait::models {
+namespace crossgait::checkpoint {
 
 // Malformed or unsupported pickle data; the message says what and where (byte offset).
 class PickleError : public std::runtime_error {
@@ -183,4 +183,4 @@ PersistentLoader torch_storage_loader(caffe2::serialize::PyTorchStreamReader& re
 // Unpickles data.pkl of a torch.save zip archive with torch_storage_loader.
 PickleValuePtr load_torch_archive(caffe2::serialize::PyTorchStreamReader& reader);
 
-}  // namespace crossgait::models
+}  // namespace crossgait::checkpoint
