@@ -268,6 +268,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/train/training_plot_test.cpp
     crossgait/testing/test_fixture.cpp
     crossgait/train/trainer_test.cpp
+    crossgait/train/training_data_test.cpp
     crossgait/bundle/model_bundle_test.cpp
     crossgait/eval/metrics_test.cpp
     crossgait/eval/confusion_plot_test.cpp
@@ -275,6 +276,8 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/eval/embedding_eval_test.cpp
     crossgait/eval/embedding_report_test.cpp
     crossgait/runtime/engine_test.cpp
+    crossgait/runtime/proprioception_buffer_test.cpp
+    crossgait/runtime/caching_allocator_test.cpp
     crossgait/testing/test_bundle.cpp
     crossgait/runtime/vision_inference_test.cpp
     crossgait/runtime/tick_network_test.cpp

@@ -191,14 +191,9 @@ TEST(DatasetReader, LoadsTheAuthorsLayoutWrittenByH5py) {
 
 TEST(DatasetReader, RefusesOtherVersionsAndNonHdf5) {
   auto dir = testing::make_temp_dir("versions");
-  auto script = dir / "write.py";
-  std::ofstream(script) << "import sys, h5py\n"
-                           "with h5py.File(sys.argv[1], 'w') as f:\n"
-                           "    f.attrs['format'] = 'crossgait-dataset'\n"
-                           "    f.attrs['format_version'] = 99\n";
-  testing::run_python(script, {(dir / "v99.h5").string()});
+  const auto v99 = testing::write_dataset_of_version(dir, 99);
   try {
-    DatasetReader reader(dir / "v99.h5");
+    DatasetReader reader(v99);
     FAIL();
   } catch (const DatasetError& e) {
     EXPECT_NE(std::string(e.what()).find("v99.h5: dataset format version 99"), std::string::npos);

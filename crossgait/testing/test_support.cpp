@@ -81,6 +81,17 @@ std::string run_python(const std::filesystem::path& script, const std::vector<st
   return result.output;
 }
 
+std::filesystem::path write_dataset_of_version(const std::filesystem::path& dir, int version) {
+  const auto script = dir / "write_dataset_of_version.py";
+  std::ofstream(script) << "import sys, h5py\n"
+                           "with h5py.File(sys.argv[1], 'w') as f:\n"
+                           "    f.attrs['format'] = 'crossgait-dataset'\n"
+                           "    f.attrs['format_version'] = int(sys.argv[2])\n";
+  const auto file = dir / ("v" + std::to_string(version) + ".h5");
+  run_python(script, {file.string(), std::to_string(version)});
+  return file;
+}
+
 torch::Tensor read_npy_tensor(const std::filesystem::path& file) {
   auto a = util::read_npy(file);
   if (a.descr != "<f4") throw std::runtime_error(file.string() + ": expected float32");

@@ -20,6 +20,10 @@ std::filesystem::path make_temp_dir(const std::string& name);
 // returns stdout+stderr and throws std::runtime_error with that output if it fails.
 std::string run_python(const std::filesystem::path& script, const std::vector<std::string>& args);
 
+// dir/v<version>.h5: an HDF5 file that h5py marks as a crossgait dataset of another format
+// version (what an older or newer crossgait would leave), for the readers' version checks.
+std::filesystem::path write_dataset_of_version(const std::filesystem::path& dir, int version);
+
 // A whole file's bytes.
 std::string read_text(const std::filesystem::path& file);
 

@@ -252,15 +252,9 @@ TEST_F(TrainedRun, EveryVariantTrainsIntoItsOwnFolderAndSharesTheEncoders) {
 
 TEST(Train, ADatasetOfAnotherFormatVersionIsRefused) {
   auto dir = testing::make_temp_dir("train_version");
-  auto script = dir / "write.py";
-  std::ofstream(script) << "import sys, h5py\n"
-                           "with h5py.File(sys.argv[1], 'w') as f:\n"
-                           "    f.attrs['format'] = 'crossgait-dataset'\n"
-                           "    f.attrs['format_version'] = 7\n";
-  testing::run_python(script, {(dir / "v7.h5").string()});
   TrainOptions options;
   options.config = tiny_config();
-  options.data = dir / "v7.h5";
+  options.data = testing::write_dataset_of_version(dir, 7);
   options.out = dir / "run";
   try {
     train(options);
