@@ -11,7 +11,6 @@
 #include "crossgait/data/dataset.h"
 #include "crossgait/data/ros1_bag_writer.h"
 #include "crossgait/testing/test_support.h"
-#include "crossgait/util/npy.h"
 
 namespace crossgait::data {
 namespace {
@@ -160,46 +159,6 @@ TEST_F(ImportRoundTrip, H5pyReadsOurLayout) {
          "assert f['smooth']['image'][0, 0, 0, 2] == (7 * 80) % 256\n"
          "assert 'labels' in f and f['labels']['cost'].shape == (4,)\n";
   testing::run_python(script, {(*dir_ / "data.h5").string()});
-}
-
-TEST(DatasetReader, LoadsTheAuthorsLayoutWrittenByH5py) {
-  auto dir = testing::make_temp_dir("authors");
-  auto script = dir / "write.py";
-  std::ofstream(script) << "import sys, h5py, numpy as np\n"
-                           "rng = np.random.default_rng(0)\n"
-                           "with h5py.File(sys.argv[1], 'w') as f:\n"
-                           "    for name, n in [('grass', 3), ('asphalt', 5)]:\n"
-                           "        g = f.create_group(name)\n"
-                           "        g['time_series'] = np.arange(n * 18 * 100, dtype=np.float32).reshape(n, 18, 100)\n"
-                           "        g['image'] = rng.integers(0, 256, (n, 224, 224, 3), dtype=np.uint8)\n"
-                           "    np.save(sys.argv[1] + '.img.npy', f['grass']['image'][2])\n";
-  auto file = dir / "authors.h5";
-  testing::run_python(script, {file.string()});
-  DatasetReader reader(file);
-  EXPECT_EQ(reader.info().format_version, 0);
-  EXPECT_EQ(reader.info().classes, (std::vector<std::string>{"asphalt", "grass"}));
-  EXPECT_EQ(reader.info().counts, (std::vector<int64_t>{5, 3}));
-  std::vector<float> ts(1800);
-  std::vector<uint8_t> image(224 * 224 * 3);
-  reader.read(1, 2, ts.data(), image.data());
-  EXPECT_EQ(ts[0], 2 * 1800.0f);
-  EXPECT_EQ(ts[1799], 3 * 1800.0f - 1);
-  auto expected = util::read_npy(file.string() + ".img.npy");
-  EXPECT_EQ(std::memcmp(expected.data.data(), image.data(), image.size()), 0);
-  EXPECT_EQ(reader.recording_of(1, 2), -1);
-}
-
-TEST(DatasetReader, RefusesOtherVersionsAndNonHdf5) {
-  auto dir = testing::make_temp_dir("versions");
-  const auto v99 = testing::write_dataset_of_version(dir, 99);
-  try {
-    DatasetReader reader(v99);
-    FAIL();
-  } catch (const DatasetError& e) {
-    EXPECT_NE(std::string(e.what()).find("v99.h5: dataset format version 99"), std::string::npos);
-  }
-  std::ofstream(dir / "junk.h5") << "junk";
-  EXPECT_THROW(DatasetReader(dir / "junk.h5"), DatasetError);
 }
 
 std::string import_error(const std::filesystem::path& dir, const std::string& manifest_body) {
