@@ -48,10 +48,11 @@ TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool came
 
   double settled_x = 0;
   bool settled = false;
-  double best_x = 0, best_x_time = 0;  // progress, for stop_when_stuck
+  ProgressWatch progress(sim.state().position[0], 0.3);  // for stop_when_stuck
+  const bool crosses_terrains = !spec.course.patches.empty();  // only such walks are cut by path
   for (long step = 0; sim.time() < total; ++step) {
     const auto state = sim.state();
-    if (step % gait_every == 0) out.path.push_back(terrain_query(sim));
+    if (crosses_terrains && step % gait_every == 0) out.path.push_back(terrain_query(sim));
     if (!settled && state.time >= config.settle_seconds) settled = true, settled_x = state.position[0];
     sim.set_command({spec.gait.step_height, spec.gait.hip_splay, spec.speed, heading_command(state)});
     sim.step(tap);
@@ -60,8 +61,8 @@ TrialOutcome run_trial(const TrialSpec& spec, const SimConfig& config, bool came
       break;
     }
     const auto now = sim.state();
-    if (now.position[0] > best_x + 0.3) best_x = now.position[0], best_x_time = now.time;
-    if (spec.stop_when_stuck > 0 && now.time - best_x_time > spec.stop_when_stuck) break;
+    progress.update(now.position[0], now.time);
+    if (spec.stop_when_stuck > 0 && progress.seconds_without_progress(now.time) > spec.stop_when_stuck) break;
   }
   const auto end = sim.state();
   out.sim_seconds = end.time;

@@ -34,8 +34,9 @@ struct TrialOutcome {
   double mean_speed = 0;  // m/s after the settling time
   gait::TrialTerms terms;  // eq. (6) terms after the settling time
   double sim_seconds = 0, wall_seconds = 0;
-  // At the gait rate: where the robot stood (the terrains under its rear feet, torso and camera
-  // view), so a walk across boundaries can be cut into stretches of one terrain each.
+  // At the gait rate, on a spec's own course only: where the robot stood (the terrains under its
+  // rear feet, torso and camera view), so a walk across boundaries can be cut into stretches of
+  // one terrain each.
   std::vector<GaitQuery> path;
   bool usable() const { return !fell && !stalled; }
 };

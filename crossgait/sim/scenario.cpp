@@ -134,7 +134,7 @@ RunMetrics run_scenario(const Scenario& scenario, GaitSource& source, const RunO
 
   const int gait_every = std::max(1, static_cast<int>(std::lround(1.0 / (c.gait_rate_hz * c.dt))));
   gait::GaitParameters current = source.gait(terrain_query(sim));
-  double best_x = scenario.start_x, best_x_time = 0;
+  ProgressWatch progress(scenario.start_x, options.stuck_distance);
   for (long step = 0;; ++step) {
     const auto state = sim.state();
     if (step % gait_every == 0) {
@@ -144,7 +144,7 @@ RunMetrics run_scenario(const Scenario& scenario, GaitSource& source, const RunO
     sim.set_command({current.step_height, current.hip_splay, options.forward_speed, heading_command(state)});
     sim.step(sink);
     const auto now = sim.state();
-    if (now.position[0] > best_x + options.stuck_distance) best_x = now.position[0], best_x_time = now.time;
+    progress.update(now.position[0], now.time);
     if (now.position[0] >= scenario.goal_x) {
       r.success = true;
       break;
@@ -153,7 +153,7 @@ RunMetrics run_scenario(const Scenario& scenario, GaitSource& source, const RunO
       r.failure_reason = "fell";
       break;
     }
-    if (now.time - best_x_time > options.stuck_seconds) {
+    if (progress.seconds_without_progress(now.time) > options.stuck_seconds) {
       r.failure_reason = "stuck";
       break;
     }

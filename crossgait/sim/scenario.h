@@ -31,6 +31,20 @@ const std::vector<Scenario>& scenarios();
 // SimError listing the ids otherwise.
 const Scenario& scenario(int id);
 
+// The stuck rule of the scenario runner and of collect's boundary walks: how long the torso
+// has gone without `distance` of forward progress.
+class ProgressWatch {
+ public:
+  ProgressWatch(double start_x, double distance) : best_x_(start_x), distance_(distance) {}
+  void update(double x, double time) {
+    if (x > best_x_ + distance_) best_x_ = x, best_time_ = time;
+  }
+  double seconds_without_progress(double time) const { return time - best_time_; }
+
+ private:
+  double best_x_, distance_, best_time_ = 0;
+};
+
 struct RunOptions {
   SimConfig config;
   unsigned seed = 0;            // the world's stones, plants, look and the sensor noise
