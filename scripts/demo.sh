@@ -31,7 +31,9 @@ cli=build/bin/crossgait
 mkdir -p "$out"
 start=$(date +%s)
 timings="$out/timings.txt"
-: > "$timings"
+# A resumed run appends: every start is marked, so the steps' seconds add up to the run's whole
+# wall time however often it was interrupted.
+echo "# started $(date -u +%Y-%m-%dT%H:%M:%SZ)" >> "$timings"
 last_step=""
 last_time=$start
 record() { [ -z "$last_step" ] || echo "$last_step $(( $(date +%s) - last_time ))" >> "$timings"; }

@@ -109,10 +109,21 @@ def main():
           "the model is the `small` preset trained with the demo's shortened epochs, so the numbers show the "
           "pipeline working, not the paper's results.\n"]
     if a.timings and os.path.exists(a.timings):
-        md.append("## Timings\n\n| step | seconds |\n|---|---|")
+        md.append("## Timings\n\nSeconds of wall time per step; a run that was resumed lists each start.\n\n"
+                  "| step | seconds |\n|---|---|")
+        total, starts = 0, 0
         for line in open(a.timings, encoding="utf-8"):
-            step, _, sec = line.rstrip("\n").rpartition(" ")
+            line = line.rstrip("\n")
+            if line.startswith("# started "):
+                starts += 1
+                md.append(f"| *(started {line[len('# started '):]})* | |")
+                continue
+            step, _, sec = line.rpartition(" ")
+            if not step or not sec.isdigit():
+                continue
+            total += int(sec)
             md.append(f"| {step} | {sec} |")
+        md.append(f"| **total** | **{total}** ({total / 3600:.2f} h{f', {starts} starts' if starts > 1 else ''}) |")
         md.append("")
     if os.path.exists(os.path.join(d, "dataset_info.txt")):
         # The summary and the labels; the per-recording list is in dataset_info.txt.

@@ -1,5 +1,8 @@
 #include "crossgait/testing/test_support.h"
 
+#include <mutex>
+#include <cstdlib>
+#include <vector>
 #include <fstream>
 #include <iterator>
 
@@ -18,6 +21,38 @@ std::filesystem::path source_dir() { return CROSSGAIT_SOURCE_DIR; }
 
 std::filesystem::path cli_path() { return CROSSGAIT_CLI; }
 
+namespace {
+
+// The folders make_temp_dir made, removed when the test process exits (CROSSGAIT_KEEP_TEST_DIRS
+// set: kept, to look at). Test runs on a long-lived machine filled its disk with them before.
+// Only the process that made them removes them: a forked child that exits must not.
+class TempDirs {
+ public:
+  void add(const std::filesystem::path& dir) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    dirs_.push_back(dir);
+  }
+  ~TempDirs() {
+    if (::getpid() != owner_ || std::getenv("CROSSGAIT_KEEP_TEST_DIRS")) return;
+    for (const auto& dir : dirs_) {
+      std::error_code ignored;
+      std::filesystem::remove_all(dir, ignored);
+    }
+  }
+
+ private:
+  std::mutex mutex_;
+  std::vector<std::filesystem::path> dirs_;
+  const pid_t owner_ = ::getpid();
+};
+
+TempDirs& temp_dirs() {
+  static TempDirs dirs;
+  return dirs;
+}
+
+}  // namespace
+
 std::filesystem::path make_temp_dir(const std::string& name) {
   static std::atomic<int> counter{0};
   auto dir = std::filesystem::temp_directory_path() /
@@ -25,6 +60,7 @@ std::filesystem::path make_temp_dir(const std::string& name) {
               std::to_string(counter++));
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
+  temp_dirs().add(dir);
   return dir;
 }
 
