@@ -5,15 +5,17 @@
 # Table II (closed-loop scenarios, with a video), and write report.md with every table and plot.
 # Everything lands in one folder, printed at the end. Re-running resumes where it stopped.
 #
-#   scripts/demo.sh [--quick|--ci] [--out DIR] [--trials N] [--first-seed N]
+#   scripts/demo.sh [--quick|--ci] [--out DIR] [--trials N] [--first-seed N] [--table1-seeds N]
 #     --quick: four terrains, shorter walks, fewer trials; --ci: the smallest run (CI checks it)
 #     --trials, --first-seed: Table II's trials per method and scenario and their first seed
 #     (scripts/full_run.sh: 10 trials on seeds 2000-2009)
+#     --table1-seeds: Table I's SVC seeds (full size: 3; scripts/full_run.sh: 1)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 size=full
 out=demo
 trials_override=""
+table1_seeds_override=""
 first_seed=0
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -22,7 +24,9 @@ while [ $# -gt 0 ]; do
     --out) out="$2"; shift ;;
     --trials) trials_override="$2"; shift ;;
     --first-seed) first_seed="$2"; shift ;;
-    *) echo "usage: scripts/demo.sh [--quick|--ci] [--out DIR] [--trials N] [--first-seed N]" >&2; exit 2 ;;
+    --table1-seeds) table1_seeds_override="$2"; shift ;;
+    *) echo "usage: scripts/demo.sh [--quick|--ci] [--out DIR] [--trials N] [--first-seed N] [--table1-seeds N]" >&2
+       exit 2 ;;
   esac
   shift
 done
@@ -50,6 +54,7 @@ case "$size" in
          epochs_regressor=20; seeds=1; scenarios=2; trials=1 ;;
 esac
 [ -z "$trials_override" ] || trials=$trials_override
+[ -z "$table1_seeds_override" ] || seeds=$table1_seeds_override
 
 step "collect" "simulated data collection: ${terrains[*]} x 20 gaits, ${seconds} s each; boundary walks of ${boundary} s"
 [ -f "$out/simdata/manifest.yaml" ] ||

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The full closed-loop run: the demo's pipeline at its full size (five terrains x the 20-gait
-# grid in 6 s walks plus the boundary walks; the small model with the demo's epochs; Table I) with
-# Table II at 10 trials per method and scenario on seeds 2000-2009, which no setting was tuned on
+# grid in 6 s walks plus the boundary walks; the small model with the demo's epochs; Table I on
+# one SVC seed, not the demo's three: the run is for Table II, and a seed of Table I is ten rows
+# of about 3.5 minutes each, measured beside a CI build) with Table II at 10 trials per method and scenario on seeds 2000-2009, which no setting was tuned on
 # (seeds 0-1, 100-109 and 1000-1099 were looked at while the simulator and the data were fixed;
 # docs/evaluation.md, "The full run"). Re-running resumes where it stopped.
 #
@@ -13,4 +14,4 @@ if [ $# -gt 0 ]; then
   [ "$1" = "--out" ] && [ $# -eq 2 ] || { echo "usage: scripts/full_run.sh [--out DIR]" >&2; exit 2; }
   out="$2"
 fi
-exec scripts/demo.sh --out "$out" --trials 10 --first-seed 2000
+exec scripts/demo.sh --out "$out" --trials 10 --first-seed 2000 --table1-seeds 1
