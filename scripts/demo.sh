@@ -42,6 +42,8 @@ last_step=""
 last_time=$start
 record() { [ -z "$last_step" ] || echo "$last_step $(( $(date +%s) - last_time ))" >> "$timings"; }
 step() { record; last_step="$1"; last_time=$(date +%s); echo; echo "== [$(( last_time - start )) s] $1: ${2:-}"; }
+# Stopped by a signal (Ctrl-C, a closed terminal): the step's seconds so far count too.
+trap '[ -z "$last_step" ] || echo "$last_step (interrupted) $(( $(date +%s) - last_time ))" >> "$timings"; exit 130' INT TERM HUP
 
 $cli info
 
@@ -96,6 +98,7 @@ $cli eval scenarios --model "$out/run/model" --scenarios "$scenarios" --trials "
 
 step "report" "report.md"
 record
+last_step=""
 /usr/bin/python3 scripts/demo_report.py "$out" --timings "$timings"
 
 echo
