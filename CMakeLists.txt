@@ -61,6 +61,9 @@ find_package(OpenMP REQUIRED)
 # libsvm (Debian libsvm-dev) for Table I's support-vector classifier; no CMake or pkg-config file.
 find_path(LIBSVM_INCLUDE_DIR libsvm/svm.h REQUIRED)
 find_library(LIBSVM_LIBRARY svm REQUIRED)
+# libcsv (Debian libcsv-dev): CSV recordings; no CMake or pkg-config file either.
+find_path(LIBCSV_INCLUDE_DIR csv.h REQUIRED)
+find_library(LIBCSV_LIBRARY csv REQUIRED)
 # Debian's python3-torch is installed for /usr/bin/python3; a pyenv python first on PATH lacks it.
 set(CROSSGAIT_PYTHON "/usr/bin/python3" CACHE FILEPATH "Python with PyTorch, for the parity tests")
 
@@ -103,6 +106,7 @@ add_library(crossgait
   crossgait/data/mcap_reader.cpp
   crossgait/data/ros2_messages.cpp
   crossgait/data/manifest.cpp
+  crossgait/data/csv_recording.cpp
   crossgait/data/synchroniser.cpp
   crossgait/data/dataset.cpp
   crossgait/data/importer.cpp
@@ -134,7 +138,7 @@ target_include_directories(crossgait PUBLIC
   "$<BUILD_INTERFACE:${CMAKE_BINARY_DIR}/generated>")
 target_link_libraries(crossgait PUBLIC ${TORCH_LIBRARIES} ${OpenCV_LIBS} yaml-cpp spdlog::spdlog
   ${HDF5_LIBRARIES} PkgConfig::ZSTD PkgConfig::LZ4 ${ROS1_LIBRARIES} ${CMAKE_DL_LIBS})
-target_link_libraries(crossgait PRIVATE DNNL::dnnl ${OpenMP_CXX_LIBRARIES})
+target_link_libraries(crossgait PRIVATE DNNL::dnnl ${OpenMP_CXX_LIBRARIES} ${LIBCSV_LIBRARY})
 target_include_directories(crossgait SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS} ${HDF5_INCLUDE_DIRS}
   ${ROS1_INCLUDE_DIRS})
 target_compile_options(crossgait PRIVATE ${CROSSGAIT_WARNINGS})
@@ -251,6 +255,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/models/losses_test.cpp
     crossgait/data/image_preprocess_test.cpp
     crossgait/data/manifest_test.cpp
+    crossgait/data/csv_recording_test.cpp
     crossgait/data/synchroniser_test.cpp
     crossgait/data/mcap_reader_test.cpp
     crossgait/data/ros2_messages_test.cpp

@@ -19,6 +19,7 @@ add_library(crossgait_parsers STATIC
   crossgait/data/ros1_bag_reader.cpp
   crossgait/data/ros1_messages.cpp
   crossgait/data/manifest.cpp
+  crossgait/data/csv_recording.cpp
   crossgait/config/config.cpp
   crossgait/config/methods.cpp
   crossgait/util/atomic_file.cpp
@@ -26,8 +27,11 @@ add_library(crossgait_parsers STATIC
 target_include_directories(crossgait_parsers PUBLIC "${CMAKE_SOURCE_DIR}" "${CMAKE_BINARY_DIR}/generated")
 target_include_directories(crossgait_parsers SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS} ${ROS1_INCLUDE_DIRS})
 target_compile_options(crossgait_parsers PUBLIC ${FUZZ_FLAGS})
+# libcsv (Debian libcsv-dev), as the main build finds it.
+find_path(LIBCSV_INCLUDE_DIR csv.h REQUIRED)
+find_library(LIBCSV_LIBRARY csv REQUIRED)
 target_link_libraries(crossgait_parsers PUBLIC ${OpenCV_LIBS} yaml-cpp PkgConfig::ZSTD PkgConfig::LZ4
-                      ${ROS1_LIBRARIES})
+                      ${ROS1_LIBRARIES} ${LIBCSV_LIBRARY})
 
 # The checkpoint reader (pickle machine, torch archives) and what it needs of LibTorch.
 add_library(crossgait_checkpoint_parsers STATIC
@@ -38,10 +42,11 @@ target_link_libraries(crossgait_checkpoint_parsers PUBLIC crossgait_parsers ${TO
 # (std::vector of the incomplete c10::IValue in a constexpr destructor).
 set_target_properties(crossgait_checkpoint_parsers PROPERTIES CXX_STANDARD 17)
 
-set(CROSSGAIT_FUZZ_TARGETS recording image_decode manifest config pickle torch_archive)
+set(CROSSGAIT_FUZZ_TARGETS recording image_decode manifest csv config pickle torch_archive)
 set(fuzz_source_recording crossgait/data/recording_fuzz.cpp)
 set(fuzz_source_image_decode crossgait/data/image_decode_fuzz.cpp)
 set(fuzz_source_manifest crossgait/data/manifest_fuzz.cpp)
+set(fuzz_source_csv crossgait/data/csv_fuzz.cpp)
 set(fuzz_source_config crossgait/config/config_fuzz.cpp)
 set(fuzz_source_pickle crossgait/checkpoint/pickle_fuzz.cpp)
 set(fuzz_source_torch_archive crossgait/checkpoint/torch_archive_fuzz.cpp)

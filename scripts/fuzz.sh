@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Fuzzes the parsers of untrusted bytes (recordings: ROS 1 bags and MCAP; image decoders; the
-# manifest; the config; checkpoints: the pickle machine and torch.save archives) with libFuzzer
+# manifest; CSV logs; the config; checkpoints: the pickle machine and torch.save archives) with libFuzzer
 # under AddressSanitizer and UndefinedBehaviorSanitizer.
 #
 #   scripts/fuzz.sh [--runs N | --seconds S] [TARGET ...]
-#   (targets: recording image_decode manifest config pickle torch_archive)
+#   (targets: recording image_decode manifest csv config pickle torch_archive)
 #
 # Builds the targets with clang in build-fuzz/ (only the parser sources; LibTorch for the
 # checkpoint targets), then runs each from its seed corpus in the repository
@@ -26,7 +26,7 @@ while [ $# -gt 0 ]; do
     *) targets+=("$1"); shift ;;
   esac
 done
-[ ${#targets[@]} -gt 0 ] || targets=(recording image_decode manifest config pickle torch_archive)
+[ ${#targets[@]} -gt 0 ] || targets=(recording image_decode manifest csv config pickle torch_archive)
 
 for tool in clang-14 clang++-14; do
   command -v "$tool" >/dev/null || { echo "fuzz.sh: $tool not found: run scripts/setup.sh (it installs clang-14 and libfuzzer-14-dev)" >&2; exit 1; }

@@ -19,6 +19,7 @@ PACKAGES=(
   clang-14 libfuzzer-14-dev                 # scripts/fuzz.sh: the parsers' libFuzzer targets
   libhdf5-dev python3-h5py                  # datasets (h5py: the tests' independent reader/writer)
   libsvm-dev python3-sklearn                # Table I's SVC (sklearn: the tests' reference)
+  libcsv-dev                                # CSV recordings (per-sensor logs that are not bags)
   libzstd-dev liblz4-dev                    # MCAP chunk compression
   librosbag-dev libroscpp-dev libsensor-msgs-dev libstd-msgs-dev libgeometry-msgs-dev
   ros-core python3-rosbag python3-sensor-msgs  # ROS 1 bags (python3-rosbag: the tests' reader)

@@ -1,7 +1,9 @@
 // Data subcommands: import (manifest -> dataset), dataset info, label (gait-cost table + plots).
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <iomanip>
@@ -88,9 +90,14 @@ void run_dataset_info(const std::string& file) {
   if (!info.recordings.empty()) {
     std::cout << "  recordings:\n";
     for (const auto& r : info.recordings) {
-      std::cout << "    " << std::left << std::setw(6) << data::split_name(r.split) << std::setw(14)
-                << r.terrain << " gait (" << r.gait.step_height << ", " << r.gait.hip_splay
-                << ") m  " << std::right << std::setw(6) << r.windows << " windows  " << r.file << "\n";
+      std::cout << "    " << std::left << std::setw(6) << data::split_name(r.split) << std::setw(14) << r.terrain;
+      if (std::isfinite(r.gait.step_height)) {
+        std::cout << " gait (" << r.gait.step_height << ", " << r.gait.hip_splay << ") m  ";
+      } else {
+        std::cout << " gait none  ";
+      }
+      std::cout << std::right << std::setw(6) << r.windows << " windows  " << (r.images ? "" : "(no camera)  ")
+                << r.file << "\n";
     }
   }
   if (!info.mean.empty()) {
@@ -122,6 +129,10 @@ void run_label(const LabelOptions& o) {
   }
   std::vector<gait::TrialTerms> trials;
   for (const auto& r : info.recordings) trials.push_back(r.terms);
+  if (std::none_of(trials.begin(), trials.end(), [](const gait::TrialTerms& t) { return t.samples > 0; })) {
+    throw data::DatasetError(o.dataset + ": no recording is a gait trial (all 'gait: none' or gait_cost: false): "
+                             "there is no gait to label; the encoders and Table I train without labels");
+  }
   auto table = gait::compute_labels(trials, config.cost);
   data::write_labels(o.dataset, table);
   const std::filesystem::path dir = o.out_dir.empty() ? o.dataset + ".labels" : o.out_dir;
@@ -151,14 +162,18 @@ void add_data_commands(CLI::App& app) {
     auto m = data::load_manifest(*manifest);
     ImportProgressBar bar;
     auto report = data::import_dataset(m, *out, {config, std::ref(bar)});
-    for (const auto& r : report.recordings) std::cout << r.summary() << "\n";
+    for (const auto& r : report.recordings) {
+      std::cout << r.summary() << "\n";
+      for (const auto& w : r.warnings) std::cerr << "warning: " << w << "\n";
+    }
+    for (const auto& w : report.warnings) std::cerr << "warning: " << w << "\n";
     std::cout << "wrote " << *out << ": " << report.windows << " windows from "
               << report.recordings.size() << " recordings in " << std::fixed << std::setprecision(1)
               << report.seconds << " s (" << report.windows / std::max(report.seconds, 1e-9)
               << " windows/s, " << report.bytes_read / 1e6 / std::max(report.seconds, 1e-9)
               << " MB/s)\n"
               << std::defaultfloat << std::setprecision(6);  // back to the stream defaults
-    print_labels(report.labels);
+    if (!report.labels.rows.empty()) print_labels(report.labels);
   });
 
   // dataset info

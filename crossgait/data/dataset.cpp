@@ -172,6 +172,7 @@ struct DatasetWriter::Impl {
   std::filesystem::path file, tmp;
   H5::H5File h5;
   int channels = 0, window = 0;
+  bool images = true;
   struct ClassBuffers {
     H5::DataSet time_series, image, gait, stamp, recording;
     std::vector<float> ts, gaits;
@@ -186,7 +187,7 @@ struct DatasetWriter::Impl {
   void flush(ClassBuffers& c) {
     const hsize_t n = c.stamps.size();
     append_rows(c.time_series, H5::PredType::NATIVE_FLOAT, c.ts.data(), n);
-    append_rows(c.image, H5::PredType::NATIVE_UINT8, c.images.data(), n);
+    if (images) append_rows(c.image, H5::PredType::NATIVE_UINT8, c.images.data(), n);
     append_rows(c.gait, H5::PredType::NATIVE_FLOAT, c.gaits.data(), n);
     append_rows(c.stamp, H5::PredType::NATIVE_DOUBLE, c.stamps.data(), n);
     append_rows(c.recording, H5::PredType::NATIVE_INT32, c.recordings.data(), n);
@@ -196,7 +197,7 @@ struct DatasetWriter::Impl {
 
 DatasetWriter::DatasetWriter(const std::filesystem::path& file, std::vector<std::string> classes,
                              std::vector<std::string> channel_names, int window,
-                             double sample_rate_hz, const std::string& source_manifest)
+                             double sample_rate_hz, const std::string& source_manifest, bool images)
     : impl_(std::make_unique<Impl>()) {
   H5::Exception::dontPrint();
   impl_->file = file;
@@ -204,6 +205,7 @@ DatasetWriter::DatasetWriter(const std::filesystem::path& file, std::vector<std:
   impl_->tmp += ".tmp-" + std::to_string(::getpid());
   impl_->channels = static_cast<int>(channel_names.size());
   impl_->window = window;
+  impl_->images = images;
   with_file_errors(file, "creating the dataset", [&] {
     impl_->h5 = H5::H5File(impl_->tmp.string(), H5F_ACC_TRUNC);
     auto root = impl_->h5.openGroup("/");
@@ -219,7 +221,7 @@ DatasetWriter::DatasetWriter(const std::filesystem::path& file, std::vector<std:
       const auto ch = static_cast<hsize_t>(impl_->channels), t = static_cast<hsize_t>(window);
       const hsize_t s = kDatasetImageSize;
       c.time_series = create_extendible(g, "time_series", H5::PredType::NATIVE_FLOAT, {ch, t});
-      c.image = create_extendible(g, "image", H5::PredType::NATIVE_UINT8, {s, s, 3});
+      if (images) c.image = create_extendible(g, "image", H5::PredType::NATIVE_UINT8, {s, s, 3});
       c.gait = create_extendible(g, "gait", H5::PredType::NATIVE_FLOAT, {2});
       c.stamp = create_extendible(g, "stamp", H5::PredType::NATIVE_DOUBLE, {});
       c.recording = create_extendible(g, "recording", H5::PredType::NATIVE_INT32, {});
@@ -245,7 +247,13 @@ void DatasetWriter::append(int class_index, const float* time_series, const uint
   auto& c = impl_->classes.at(static_cast<size_t>(class_index));
   const size_t ts_size = static_cast<size_t>(impl_->channels) * static_cast<size_t>(impl_->window);
   c.ts.insert(c.ts.end(), time_series, time_series + ts_size);
-  c.images.insert(c.images.end(), image, image + kImageBytes);
+  if (impl_->images) {
+    if (image) {
+      c.images.insert(c.images.end(), image, image + kImageBytes);
+    } else {
+      c.images.resize(c.images.size() + kImageBytes, 0);  // compresses to nothing in the chunk
+    }
+  }
   c.gaits.push_back(static_cast<float>(gait.step_height));
   c.gaits.push_back(static_cast<float>(gait.hip_splay));
   c.stamps.push_back(stamp);
@@ -265,7 +273,9 @@ void DatasetWriter::finish(const std::vector<RecordingRow>& recordings,
     std::vector<float> gaits;
     std::vector<int64_t> windows;
     std::vector<double> terms;
+    std::vector<uint8_t> images;
     for (const auto& r : recordings) {
+      images.push_back(r.images && impl_->images ? 1 : 0);
       files.push_back(r.file);
       terrains.push_back(r.terrain);
       splits.push_back(static_cast<int32_t>(r.split));
@@ -282,6 +292,7 @@ void DatasetWriter::finish(const std::vector<RecordingRow>& recordings,
     write_array(g, "gait", H5::PredType::NATIVE_FLOAT, gaits, {n, 2});
     write_array(g, "windows", H5::PredType::NATIVE_INT64, windows, {n});
     write_array(g, "terms", H5::PredType::NATIVE_DOUBLE, terms, {n, 4});
+    write_array(g, "images", H5::PredType::NATIVE_UINT8, images, {n});
     write_string_attr(g, "split_names", "0 train, 1 val, 2 test");
     write_string_attr(g, "terms_columns",
                       "angular_velocity_rms, vertical_acceleration_rms, joint_effort_rms, samples");
@@ -289,7 +300,7 @@ void DatasetWriter::finish(const std::vector<RecordingRow>& recordings,
     const hsize_t c = mean.size();
     write_array(norm, "mean", H5::PredType::NATIVE_FLOAT, mean, {c});
     write_array(norm, "std", H5::PredType::NATIVE_FLOAT, std, {c});
-    write_labels_group(impl_->h5, labels);
+    if (!labels.rows.empty()) write_labels_group(impl_->h5, labels);  // none: no recording had a gait
     impl_->h5.close();
     return 0;
   });
@@ -361,7 +372,7 @@ DatasetReader::DatasetReader(const std::filesystem::path& file) : impl_(std::mak
       }
       int32_t version = 0;
       root.openAttribute("format_version").read(H5::PredType::NATIVE_INT32, &version);
-      if (version != kDatasetFormatVersion) {
+      if (version != kDatasetFormatVersion && version != 1) {
         throw DatasetError(file.string() + ": dataset format version " + std::to_string(version) +
                            ", this build reads version " + std::to_string(kDatasetFormatVersion) +
                            ": re-import the recordings with this build's `crossgait import`");
@@ -384,16 +395,30 @@ DatasetReader::DatasetReader(const std::filesystem::path& file) : impl_(std::mak
         throw DatasetError(file.string() + ": no class groups with 'time_series' and 'image'");
       }
     }
+    bool first_class = true;
     for (const auto& name : info_.classes) {
       auto g = impl_->h5.openGroup("/" + name);
+      if (!g.nameExists("time_series")) throw DatasetError(file.string() + ": /" + name + " holds no time_series");
       auto ts = g.openDataSet("time_series");
-      auto im = g.openDataSet("image");
-      hsize_t ts_dims[3] = {0, 0, 0}, im_dims[4] = {0, 0, 0, 0};
-      if (ts.getSpace().getSimpleExtentNdims() != 3 || im.getSpace().getSimpleExtentNdims() != 4) {
+      const bool has_image = g.nameExists("image");
+      if (first_class) info_.images = has_image;
+      first_class = false;
+      if (has_image != info_.images) {
+        throw DatasetError(file.string() + ": /" + name + (has_image ? " holds" : " lacks") +
+                           " an image dataset, unlike the first terrain: a damaged file? re-import it");
+      }
+      hsize_t ts_dims[3] = {0, 0, 0}, im_dims[4] = {0, kDatasetImageSize, kDatasetImageSize, 3};
+      H5::DataSet im;
+      if (has_image) im = g.openDataSet("image");
+      if (ts.getSpace().getSimpleExtentNdims() != 3 || (has_image && im.getSpace().getSimpleExtentNdims() != 4)) {
         throw DatasetError(file.string() + ": /" + name + " must hold time_series [N, C, T] and image [N, H, W, 3]");
       }
       ts.getSpace().getSimpleExtentDims(ts_dims);
-      im.getSpace().getSimpleExtentDims(im_dims);
+      if (has_image) {
+        im.getSpace().getSimpleExtentDims(im_dims);
+      } else {
+        im_dims[0] = ts_dims[0];
+      }
       if (ts_dims[0] != im_dims[0] || im_dims[1] != kDatasetImageSize || im_dims[2] != kDatasetImageSize ||
           im_dims[3] != 3) {
         throw DatasetError(file.string() + ": /" + name + ": time_series and image disagree (" +
@@ -419,11 +444,14 @@ DatasetReader::DatasetReader(const std::filesystem::path& file) : impl_(std::mak
       auto gaits = read_array<float>(g, "gait", H5::PredType::NATIVE_FLOAT);
       auto windows = read_array<int64_t>(g, "windows", H5::PredType::NATIVE_INT64);
       auto terms = read_array<double>(g, "terms", H5::PredType::NATIVE_DOUBLE);
+      std::vector<uint8_t> images(files.size(), info_.images ? 1 : 0);  // version 1: every recording had a camera
+      if (g.nameExists("images")) images = read_array<uint8_t>(g, "images", H5::PredType::NATIVE_UINT8);
       for (size_t i = 0; i < files.size(); ++i) {
         RecordingRow r{files[i], terrains[i], static_cast<Split>(splits[i]),
                        {gaits[2 * i], gaits[2 * i + 1]}, windows[i], {}};
         r.terms = {terrains[i], r.gait, terms[4 * i], terms[4 * i + 1], terms[4 * i + 2],
                    static_cast<uint64_t>(terms[4 * i + 3])};
+        r.images = images.at(i) != 0;
         info_.recordings.push_back(r);
       }
     }
@@ -458,7 +486,13 @@ void DatasetReader::read(int class_index, int64_t index, float* time_series, uin
       ds.read(out, type, memory, space);
     };
     if (time_series) read_row(impl_->time_series[c], H5::PredType::NATIVE_FLOAT, time_series);
-    if (image) read_row(impl_->image[c], H5::PredType::NATIVE_UINT8, image);
+    if (image) {
+      if (!info_.images) {
+        throw DatasetError(impl_->file.string() + ": holds no camera images (its recordings had no camera): "
+                           "only the time-series stages and the no_vision variant train on it");
+      }
+      read_row(impl_->image[c], H5::PredType::NATIVE_UINT8, image);
+    }
     return 0;
   });
 }

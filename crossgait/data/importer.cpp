@@ -8,17 +8,25 @@
 #include <optional>
 #include <sstream>
 
+#include "crossgait/data/csv_recording.h"
 #include "crossgait/data/image_crop.h"
 
 namespace crossgait::data {
 
 std::string RecordingReport::summary() const {
   std::ostringstream out;
-  out << file << " [" << terrain << ", " << split_name(split) << "]: " << windows << " windows from "
-      << frames << " frames";
+  out << file << " [" << terrain << ", " << split_name(split) << "]: " << windows << " windows from ";
+  if (camera) {
+    out << frames << " frames";
+  } else {
+    out << frames << " window ends (no camera)";
+  }
   if (frames_without_window) out << " (" << frames_without_window << " without a full window)";
   if (frames_outside_range) out << ", " << frames_outside_range << " frames outside time_range";
   out << "; " << sync.summary();
+  for (const auto& csv : csv_files) {
+    if (csv.truncated_last_line || csv.repeated_times || csv.backward_times) out << "; " << csv.summary();
+  }
   return out.str();
 }
 
@@ -103,36 +111,62 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
   const auto classes = manifest.terrains();
   const auto splits = assign_splits(manifest, static_cast<unsigned>(c.train.seed));
   SyncOptions sync_options{c.ts.sample_rate_hz, c.ts.window, 0.25, {}};
-  const int channels = c.ts.input_channels, window = c.ts.window;
+  // The channel count follows the data (the first recording's IMU + proprioceptive channels).
+  int channels = 0;
+  const int window = c.ts.window;
 
   std::unique_ptr<DatasetWriter> writer;
   ImportReport report;
   std::vector<RecordingRow> rows;
-  std::vector<double> sum(static_cast<size_t>(channels), 0), sum_sq(static_cast<size_t>(channels), 0);
+  std::vector<double> sum, sum_sq;
   uint64_t train_samples = 0;
-  std::vector<float> ts(static_cast<size_t>(channels * window));
+  std::vector<float> ts;
   std::vector<std::string> joint_names;
+
+  // Image datasets only when some recording has a camera (a dataset of CSV logs holds none).
+  const bool any_camera = std::any_of(manifest.recordings.begin(), manifest.recordings.end(),
+                                      [](const RecordingEntry& e) { return e.has_camera(); });
+  std::vector<std::string> dataset_channels;  // the first recording's, which every other must match
+  std::string channels_from;
+  const auto add_window_statistics = [&](const RecordingReport& rec) {
+    if (rec.split != Split::kTrain) return;
+    for (int ch = 0; ch < channels; ++ch) {
+      for (int k = 0; k < window; ++k) {
+        const double x = ts[static_cast<size_t>(ch * window + k)];
+        sum[static_cast<size_t>(ch)] += x;
+        sum_sq[static_cast<size_t>(ch)] += x * x;
+      }
+    }
+    train_samples += static_cast<uint64_t>(window);
+  };
 
   for (size_t i = 0; i < manifest.recordings.size(); ++i) {
     const auto& entry = manifest.recordings[i];
-    const std::string name = entry.file.string();
+    const std::string name = entry.name();
     const std::string where = manifest.source.string() + ": recording " + std::to_string(i) + " (" + name + ")";
     RecordingReport rec;
     rec.file = name;
     rec.terrain = entry.terrain;
     rec.split = splits[i];
+    rec.camera = entry.has_camera();
     report.bytes_read += std::filesystem::file_size(entry.file);
+    if (entry.csv) report.bytes_read += std::filesystem::file_size(entry.csv->proprio.file);
 
     // Pass 1: proprioception only.
-    auto reader = open_recording(entry.file);
     auto track_options = sync_options;
-    track_options.joint_order = joint_names;  // every recording in the first one's joint order
+    // Bags: every recording in the first one's joint order. CSV: the manifest's column order.
+    track_options.joint_order = entry.csv ? entry.csv->proprio.columns : joint_names;
     ProprioceptionTrack track(track_options);
     std::vector<GaitSample> gait_samples;
-    reader->read(only(entry.topics, false),
-                 {nullptr, [&](const ImuSample& s) { track.add_imu(s); },
-                  [&](const JointStateSample& s) { track.add_joints(s); },
-                  [&](const GaitSample& s) { gait_samples.push_back(s); }});
+    const RecordingVisitor proprioception{nullptr, [&](const ImuSample& s) { track.add_imu(s); },
+                                          [&](const JointStateSample& s) { track.add_joints(s); },
+                                          [&](const GaitSample& s) { gait_samples.push_back(s); }};
+    if (entry.csv) {
+      rec.csv_files = read_csv_recording(*entry.csv, proprioception);
+      for (const auto& f : rec.csv_files) rec.warnings.insert(rec.warnings.end(), f.warnings.begin(), f.warnings.end());
+    } else {
+      open_recording(entry.file)->read(only(entry.topics, false), proprioception);
+    }
     track.finish();
     rec.sync = track.report();
     if (track.report().imu_messages == 0 || track.report().joint_messages == 0) {
@@ -140,16 +174,28 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
                            " messages on '" +
                            (track.report().imu_messages == 0 ? entry.topics.imu : entry.topics.joints) + "'");
     }
-    if (track.channels() != channels) {
-      throw RecordingError(where + ": " + std::to_string(track.channels() - 6) +
-                           " joints with effort give " + std::to_string(track.channels()) +
-                           " channels, but the config expects ts.input_channels = " +
-                           std::to_string(channels) + " (6 IMU + joints): set ts.input_channels");
+    const auto names = channel_names(track.joint_names(), entry.csv ? "" : "effort/");
+    if (dataset_channels.empty()) {
+      dataset_channels = names;
+      channels_from = name;
+    } else if (names != dataset_channels) {
+      std::string a, b;
+      for (const auto& n : names) a += (a.empty() ? "" : ", ") + n;
+      for (const auto& n : dataset_channels) b += (b.empty() ? "" : ", ") + n;
+      throw RecordingError(where + ": its channels are [" + a + "] but the first recording's (" + channels_from +
+                           ") are [" + b + "]: a dataset has one channel set; import the two robots' logs "
+                           "into separate datasets, or name the same columns");
     }
-    if (joint_names.empty()) joint_names = track.joint_names();
+    if (channels == 0) {
+      channels = track.channels();
+      sum.assign(static_cast<size_t>(channels), 0);
+      sum_sq.assign(static_cast<size_t>(channels), 0);
+      ts.resize(static_cast<size_t>(channels * window));
+    }
+    if (joint_names.empty() && !entry.csv) joint_names = track.joint_names();
     if (!writer) {
-      writer = std::make_unique<DatasetWriter>(out, classes, channel_names(joint_names), window,
-                                               c.ts.sample_rate_hz, manifest.text);
+      writer = std::make_unique<DatasetWriter>(out, classes, dataset_channels, window, c.ts.sample_rate_hz,
+                                               manifest.text, any_camera);
     }
     double from = track.start(), to = track.end();
     if (entry.time_range) {
@@ -166,48 +212,64 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
     auto terms = gait::trial_terms(entry.terrain, gait, series);
     if (!entry.gait_cost) terms.samples = 0;  // data, but no trial of the gait-cost table
 
-    // Pass 2: camera frames, each paired with the window that ends at its stamp.
     const int class_index = static_cast<int>(
         std::find(classes.begin(), classes.end(), entry.terrain) - classes.begin());
-    auto camera_reader = open_recording(entry.file);
-    camera_reader->read(only(entry.topics, true), {[&](CameraFrame&& frame) {
-                          if (frame.stamp < from || frame.stamp > to) {
-                            ++rec.frames_outside_range;
-                            return;
-                          }
-                          ++rec.frames;
-                          if (!track.window_ending_at(frame.stamp, ts.data())) {
-                            ++rec.frames_without_window;
-                            return;
-                          }
-                          auto crop = dataset_crop(frame.rgb, c.vision.crop, name);
-                          writer->append(class_index, ts.data(), crop.data, gait, frame.stamp,
-                                         static_cast<int>(i));
-                          ++rec.windows;
-                          ++report.windows;
-                          if (rec.split == Split::kTrain) {
-                            for (int ch = 0; ch < channels; ++ch) {
-                              for (int k = 0; k < window; ++k) {
-                                const double x = ts[static_cast<size_t>(ch * window + k)];
-                                sum[static_cast<size_t>(ch)] += x;
-                                sum_sq[static_cast<size_t>(ch)] += x * x;
-                              }
-                            }
-                            train_samples += static_cast<uint64_t>(window);
-                          }
-                          if (options.on_progress && rec.frames % 8 == 0) {
-                            options.on_progress({i, manifest.recordings.size(), name, rec.frames,
-                                                 rec.windows, report.windows});
-                          }
-                        },
-                                                   nullptr, nullptr});
-    if (rec.windows == 0) {
-      throw RecordingError(where + ": gave no window: " + std::to_string(rec.frames) +
-                           " camera frames on '" + entry.topics.camera + "' in range, " +
-                           std::to_string(rec.frames_without_window) +
-                           " without 4 s of proprioception before them (" + rec.sync.summary() + ")");
+    const auto progress = [&] {
+      if (options.on_progress && rec.frames % 8 == 0) {
+        options.on_progress({i, manifest.recordings.size(), name, rec.frames, rec.windows, report.windows});
+      }
+    };
+    if (entry.has_camera()) {
+      // Pass 2: camera frames, each paired with the window that ends at its stamp.
+      open_recording(entry.file)->read(only(entry.topics, true), {[&](CameraFrame&& frame) {
+                                         if (frame.stamp < from || frame.stamp > to) {
+                                           ++rec.frames_outside_range;
+                                           return;
+                                         }
+                                         ++rec.frames;
+                                         if (!track.window_ending_at(frame.stamp, ts.data())) {
+                                           ++rec.frames_without_window;
+                                           return;
+                                         }
+                                         auto crop = dataset_crop(frame.rgb, c.vision.crop, name);
+                                         writer->append(class_index, ts.data(), crop.data, gait, frame.stamp,
+                                                        static_cast<int>(i));
+                                         ++rec.windows;
+                                         ++report.windows;
+                                         add_window_statistics(rec);
+                                         progress();
+                                       },
+                                                                   nullptr, nullptr});
+    } else {
+      // No camera: windows end every window_every seconds, from the first full one. Indexed, so
+      // that the ends do not drift.
+      const double first_end = from + (window - 1) / c.ts.sample_rate_hz;
+      for (int64_t k = 0; first_end + static_cast<double>(k) * entry.window_every <= to; ++k) {
+        const double end = first_end + static_cast<double>(k) * entry.window_every;
+        ++rec.frames;
+        if (!track.window_ending_at(end, ts.data())) {
+          ++rec.frames_without_window;
+          continue;
+        }
+        writer->append(class_index, ts.data(), nullptr, gait, end, static_cast<int>(i));
+        ++rec.windows;
+        ++report.windows;
+        add_window_statistics(rec);
+        progress();
+      }
     }
-    rows.push_back({name, entry.terrain, rec.split, gait, static_cast<int64_t>(rec.windows), terms});
+    if (rec.windows == 0) {
+      const double seconds = window / c.ts.sample_rate_hz;
+      char span[64];
+      std::snprintf(span, sizeof span, "%g s", seconds);
+      throw RecordingError(where + ": gave no window: " + std::to_string(rec.frames) +
+                           (entry.has_camera() ? " camera frames on '" + entry.topics.camera + "'" : std::string(" window ends")) +
+                           " in range, " + std::to_string(rec.frames_without_window) + " without " + span +
+                           " of proprioception before them (" + rec.sync.summary() + ")");
+    }
+    RecordingRow row{name, entry.terrain, rec.split, gait, static_cast<int64_t>(rec.windows), terms};
+    row.images = entry.has_camera();
+    rows.push_back(row);
     report.recordings.push_back(rec);
     if (options.on_progress) {
       options.on_progress({i + 1, manifest.recordings.size(), name, rec.frames, rec.windows, report.windows});
@@ -229,14 +291,26 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
   }
   std::vector<gait::TrialTerms> trials;
   for (const auto& r : rows) trials.push_back(r.terms);
+  // Recordings with gaits need a label for every terrain; when no recording has a gait (a
+  // wheeled robot's logs, all 'gait: none') there are no labels at all.
+  const bool any_gait = std::any_of(manifest.recordings.begin(), manifest.recordings.end(),
+                                    [](const RecordingEntry& e) { return e.has_gait; });
   for (const auto& terrain : classes) {
+    if (!any_gait) break;
     if (std::none_of(rows.begin(), rows.end(), [&](const RecordingRow& r) { return r.terrain == terrain && r.terms.samples > 0; })) {
       throw RecordingError(manifest.source.string() + ": terrain '" + terrain + "' has no gait-cost trial (all its "
                            "recordings are marked gait_cost: false), so it would get no gait label: give it at "
                            "least one recording walked with a fixed gait that did not stall");
     }
   }
-  report.labels = gait::compute_labels(trials, c.cost);
+  if (any_gait) {
+    report.labels = gait::compute_labels(trials, c.cost);
+  } else {
+    report.labels.weights = c.cost;
+    report.warnings.push_back(manifest.source.string() +
+                              ": no recording has a gait (all 'gait: none'): the dataset has no gait labels, so the "
+                              "encoders, the fusion and Table I train on it, the regressor not");
+  }
   writer->finish(rows, mean, std, report.labels);
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
   return report;

@@ -148,7 +148,7 @@ TEST_F(ImportRoundTrip, H5pyReadsOurLayout) {
   std::ofstream(script)
       << "import sys, h5py, numpy as np\n"
          "f = h5py.File(sys.argv[1], 'r')\n"
-         "assert f.attrs['format'] == 'crossgait-dataset' and f.attrs['format_version'] == 1\n"
+         "assert f.attrs['format'] == 'crossgait-dataset' and f.attrs['format_version'] == 2\n"
          "assert list(f.attrs['class_names']) == ['smooth', 'rough'], f.attrs['class_names']\n"
          "for c in ['smooth', 'rough']:\n"
          "    ts, im = f[c]['time_series'], f[c]['image']\n"
@@ -157,7 +157,8 @@ TEST_F(ImportRoundTrip, H5pyReadsOurLayout) {
          "    assert f[c]['gait'].shape == (82, 2)\n"
          "assert abs(f['smooth']['time_series'][0, 0, 99] - 4.0) < 1e-4\n"
          "assert f['smooth']['image'][0, 0, 0, 2] == (7 * 80) % 256\n"
-         "assert 'labels' in f and f['labels']['cost'].shape == (4,)\n";
+         "assert 'labels' in f and f['labels']['cost'].shape == (4,)\n"
+         "assert list(f['recordings']['images'][:]) == [1, 1, 1, 1], f['recordings']['images'][:]\n";
   testing::run_python(script, {(*dir_ / "data.h5").string()});
 }
 

@@ -21,6 +21,11 @@ const char* split_name(Split split) {
   return "?";
 }
 
+std::string RecordingEntry::name() const {
+  if (!csv) return file.string();
+  return csv->imu.file.string() + " + " + csv->proprio.file.string();
+}
+
 std::vector<std::string> Manifest::terrains() const {
   std::vector<std::string> names;
   for (const auto& r : recordings) {
@@ -66,11 +71,82 @@ class ManifestParser {
   TopicNames topics(const YAML::Node& node, TopicNames base) const {
     if (!node) return base;
     only_keys(node, {"camera", "imu", "joints", "gait"});
-    if (node["camera"]) base.camera = node["camera"].as<std::string>();
+    if (node["camera"]) {
+      base.camera = node["camera"].as<std::string>();
+      if (base.camera == "none") base.camera.clear();  // a recording without a camera
+    }
     if (node["imu"]) base.imu = node["imu"].as<std::string>();
     if (node["joints"]) base.joints = node["joints"].as<std::string>();
     if (node["gait"]) base.gait = node["gait"].as<std::string>();
     return base;
+  }
+
+  std::vector<std::string> names(const YAML::Node& node, const std::string& field) const {
+    if (!node.IsSequence() || node.size() == 0) fail(node, "'" + field + "' must be a non-empty list of column names");
+    std::vector<std::string> out;
+    for (const auto& n : node) {
+      if (!n.IsScalar() || n.as<std::string>().empty()) fail(n, "'" + field + "' holds column names");
+      out.push_back(n.as<std::string>());
+    }
+    return out;
+  }
+
+  // A CSV stream's keys, the recording's over the defaults' (which hold no file).
+  CsvStream csv_stream(const YAML::Node& node, const YAML::Node& defaults, bool imu,
+                       const std::filesystem::path& folder) const {
+    const std::string kind = imu ? "imu" : "proprio";
+    const std::set<std::string> keys =
+        imu ? std::set<std::string>{"file", "time", "acc", "gyro", "delimiter"}
+            : std::set<std::string>{"file", "time", "channels", "delimiter"};
+    const bool has_defaults = defaults && !defaults.IsNull();  // no defaults: a null node
+    if (has_defaults) {
+      only_keys(defaults, keys);
+      if (defaults["file"]) fail(defaults["file"], "defaults." + kind + " holds the column mapping; each recording names its own 'file'");
+    }
+    only_keys(node, keys);
+    // The recording's value, else the defaults'; nothing when neither gives the key.
+    const auto get = [&](const std::string& key) -> std::optional<YAML::Node> {
+      if (node[key]) return node[key];
+      if (has_defaults && defaults[key]) return defaults[key];
+      return std::nullopt;
+    };
+    CsvStream s;
+    if (!node["file"]) fail(node, "'" + kind + "' needs 'file' (a CSV file, relative to the manifest)");
+    s.file = node["file"].as<std::string>();
+    if (s.file.is_relative()) s.file = folder / s.file;
+    std::error_code ec;
+    if (!std::filesystem::exists(s.file, ec)) fail(node["file"], "file does not exist: " + s.file.string());
+    if (const auto t = get("time")) s.time = t->as<std::string>();
+    if (const auto d = get("delimiter")) {
+      const auto text = d->as<std::string>();
+      // "\t" in double quotes is a tab; unquoted \t is the two characters
+      if (text != "," && text != ";" && text != "\t" && text != "\\t" && text != " ") {
+        fail(*d, "'delimiter' must be \",\", \";\", \"\\t\" or \" \"");
+      }
+      s.delimiter = text == "\\t" ? '\t' : text[0];
+    }
+    if (imu) {
+      const auto acc = get("acc"), gyro = get("gyro");
+      if (!acc || !gyro) fail(node, "'imu' needs 'acc' and 'gyro': three column names each (m/s^2, rad/s)");
+      s.columns = names(*acc, "imu.acc");
+      const auto g = names(*gyro, "imu.gyro");
+      if (s.columns.size() != 3 || g.size() != 3) fail(node, "'imu.acc' and 'imu.gyro' name three columns each (x, y, z)");
+      s.columns.insert(s.columns.end(), g.begin(), g.end());
+    } else {
+      const auto channels = get("channels");
+      if (!channels) fail(node, "'proprio' needs 'channels': the column names of its channels");
+      s.columns = names(*channels, "proprio.channels");
+      std::set<std::string> unique(s.columns.begin(), s.columns.end());
+      if (unique.size() != s.columns.size()) fail(*channels, "'proprio.channels' names a column twice");
+    }
+    return s;
+  }
+
+  double window_every(const YAML::Node& node, double fallback) const {
+    if (!node) return fallback;
+    const double x = number(node, "window_every");
+    if (!(x > 0) || x > 60) fail(node, "'window_every' is seconds between windows, in (0, 60]");
+    return x;
   }
 
   Manifest parse() {
@@ -91,9 +167,14 @@ class ManifestParser {
     if (!root.IsMap()) throw RecordingError(file_.string() + ": expected a map with 'recordings'");
     only_keys(root, {"defaults", "recordings"});
     TopicNames default_topics;
+    YAML::Node default_imu, default_proprio;
+    double default_window_every = kDefaultWindowEvery;
     if (root["defaults"]) {
-      only_keys(root["defaults"], {"topics"});
+      only_keys(root["defaults"], {"topics", "imu", "proprio", "window_every"});
       default_topics = topics(root["defaults"]["topics"], default_topics);
+      default_imu = root["defaults"]["imu"];
+      default_proprio = root["defaults"]["proprio"];
+      default_window_every = window_every(root["defaults"]["window_every"], default_window_every);
     }
     const auto list = root["recordings"];
     if (!list || !list.IsSequence() || list.size() == 0) {
@@ -103,21 +184,41 @@ class ManifestParser {
     for (size_t i = 0; i < list.size(); ++i) {
       const auto& node = list[i];
       context_ = "recording " + std::to_string(i) + ": ";
-      only_keys(node, {"file", "terrain", "gait", "time_range", "split", "gait_cost", "topics"});
+      only_keys(node, {"file", "imu", "proprio", "terrain", "gait", "time_range", "split", "gait_cost", "topics",
+                       "window_every"});
       RecordingEntry r;
-      if (!node["file"]) fail(node, "missing 'file'");
-      r.file = node["file"].as<std::string>();
-      context_ = "recording " + std::to_string(i) + " (" + r.file.string() + "): ";
-      if (r.file.is_relative()) r.file = folder / r.file;
-      std::error_code ec;  // a name too long or unreadable is "not there" too, not an exception
-      if (!std::filesystem::exists(r.file, ec)) {
-        fail(node["file"], "file does not exist: " + r.file.string() + (ec ? " (" + ec.message() + ")" : ""));
+      if (node["imu"] || node["proprio"]) {  // a CSV recording
+        if (node["file"]) fail(node, "give either 'file' (a bag) or 'imu' and 'proprio' (CSV files), not both");
+        if (!node["imu"] || !node["proprio"]) fail(node, "a CSV recording needs both 'imu' and 'proprio'");
+        if (node["topics"]) fail(node["topics"], "'topics' are for bags; a CSV recording names columns");
+        CsvRecording csv;
+        csv.imu = csv_stream(node["imu"], default_imu, true, folder);
+        csv.proprio = csv_stream(node["proprio"], default_proprio, false, folder);
+        r.file = csv.imu.file;
+        r.csv = std::move(csv);
+        context_ = "recording " + std::to_string(i) + " (" + r.name() + "): ";
+      } else {
+        if (!node["file"]) fail(node, "missing 'file' (a bag), or 'imu' and 'proprio' (CSV files)");
+        r.file = node["file"].as<std::string>();
+        context_ = "recording " + std::to_string(i) + " (" + r.file.string() + "): ";
+        if (r.file.is_relative()) r.file = folder / r.file;
+        std::error_code ec;  // a name too long or unreadable is "not there" too, not an exception
+        if (!std::filesystem::exists(r.file, ec)) {
+          fail(node["file"], "file does not exist: " + r.file.string() + (ec ? " (" + ec.message() + ")" : ""));
+        }
       }
+      r.window_every = window_every(node["window_every"], default_window_every);
       if (!node["terrain"]) fail(node, "missing 'terrain'");
       r.terrain = node["terrain"].as<std::string>();
       if (r.terrain.empty()) fail(node["terrain"], "'terrain' is empty");
       r.topics = topics(node["topics"], default_topics);
-      if (const auto g = node["gait"]) {
+      if (r.csv) r.topics.gait.clear();  // CSV recordings have no gait topic
+      if (const auto g = node["gait"]; g && g.IsScalar() && g.as<std::string>() == "none") {
+        r.has_gait = false;
+        r.gait_cost = false;
+        r.gait = {std::nan(""), std::nan("")};
+        r.topics.gait.clear();
+      } else if (g) {
         only_keys(g, {"step_height", "hip_splay"});
         if (!g["step_height"] || !g["hip_splay"]) fail(g, "'gait' needs step_height and hip_splay");
         r.gait = {number(g["step_height"], "gait.step_height"), number(g["hip_splay"], "gait.hip_splay")};
@@ -128,8 +229,8 @@ class ManifestParser {
         r.topics.gait.clear();  // fixed values win over a gait topic from the defaults
       } else if (r.topics.gait.empty()) {
         fail(node,
-             "missing 'gait' ({step_height, hip_splay} in metres), and no gait topic "
-             "(topics: {gait: /topic}, geometry_msgs/Vector3Stamped) to read it from");
+             "missing 'gait' ({step_height, hip_splay} in metres, or 'none' for a recording without gait "
+             "parameters), and no gait topic (topics: {gait: /topic}, geometry_msgs/Vector3Stamped) to read it from");
       }
       if (const auto t = node["time_range"]) {
         if (!t.IsSequence() || t.size() != 2) fail(t, "'time_range' must be [start, end] in s");
@@ -146,6 +247,7 @@ class ManifestParser {
       if (const auto g = node["gait_cost"]) {
         bool value = true;
         if (!YAML::convert<bool>::decode(g, value)) fail(g, "'gait_cost' must be true or false");
+        if (value && !r.has_gait) fail(g, "'gait_cost: true' needs a gait, and this recording has 'gait: none'");
         r.gait_cost = value;
       }
       m.recordings.push_back(std::move(r));

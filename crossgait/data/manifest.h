@@ -18,6 +18,23 @@
 // A gait topic (geometry_msgs/Vector3Stamped, x = step height, y = hip splay, m) may also be set
 // under defaults.topics; a recording with fixed 'gait' values ignores it. The gait must be
 // constant within a recording (one recording = one trial of the gait-cost table).
+// 'gait: none' marks a recording walked (or driven) without gait parameters: data of its
+// terrain, never a trial of the gait-cost table.
+//
+// Recordings without a camera ('topics: {camera: none}', or CSV recordings) give windows every
+// 'window_every' seconds (default 0.2; also under defaults) instead of one per camera frame.
+//
+// CSV recordings (csv_recording.h) name per-sensor files instead of 'file'; the column mapping
+// may sit under defaults and each recording give only its files:
+//
+//   defaults:
+//     imu: {time: time, acc: [ax, ay, az], gyro: [wx, wy, wz]}
+//     proprio: {time: time, channels: [curL, curR, velL, velR]}
+//   recordings:
+//     - imu: {file: imu_03.csv}
+//       proprio: {file: pro_03.csv}
+//       terrain: gravel
+//       gait: none
 #pragma once
 
 #include <filesystem>
@@ -25,6 +42,7 @@
 #include <string>
 #include <vector>
 
+#include "crossgait/data/csv_recording.h"
 #include "crossgait/data/recording.h"
 #include "crossgait/gait/gait_parameters.h"
 
@@ -33,11 +51,20 @@ namespace crossgait::data {
 enum class Split { kTrain = 0, kVal = 1, kTest = 2 };
 const char* split_name(Split split);
 
+constexpr double kDefaultWindowEvery = 0.2;  // s between windows of a recording without a camera
+
 struct RecordingEntry {
-  std::filesystem::path file;  // absolute (resolved against the manifest's folder)
+  std::filesystem::path file;  // absolute (resolved against the manifest's folder); CSV: the IMU file
+  std::optional<CsvRecording> csv;  // set: a CSV recording (then `file` is csv->imu.file)
   std::string terrain;
   gait::GaitParameters gait;   // m; read from topics.gait at import when that is set
+  bool has_gait = true;        // false: 'gait: none' (then gait_cost is false)
   bool gait_from_topic() const { return !topics.gait.empty(); }
+  // Camera frames to pair windows with; else windows every window_every seconds.
+  bool has_camera() const { return !csv && !topics.camera.empty(); }
+  double window_every = kDefaultWindowEvery;  // s, recordings without a camera
+  // The recording's name in reports: the file, or a CSV recording's files.
+  std::string name() const;
   std::optional<std::pair<double, double>> time_range;  // s from the first message
   std::optional<Split> split;
   // false: the windows are data of the terrain, but the recording is no trial of the gait-cost

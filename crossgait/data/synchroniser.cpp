@@ -22,9 +22,9 @@ std::string SyncReport::summary() const {
   return out.str();
 }
 
-std::vector<std::string> channel_names(const std::vector<std::string>& joint_names) {
+std::vector<std::string> channel_names(const std::vector<std::string>& joint_names, const std::string& prefix) {
   std::vector<std::string> names = {"acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z"};
-  for (const auto& j : joint_names) names.push_back("effort/" + j);
+  for (const auto& j : joint_names) names.push_back(prefix + j);
   return names;
 }
 

@@ -83,7 +83,9 @@ inline void interpolate_sample(double t0, const double* v0, double t1, const dou
   for (size_t c = 0; c < n; ++c) out[c] = (1 - w) * v0[c] + w * v1[c];
 }
 
-// The canonical channel names: acc_x ... gyro_z, then effort/<joint>.
-std::vector<std::string> channel_names(const std::vector<std::string>& joint_names);
+// The canonical channel names: acc_x ... gyro_z, then <prefix><joint> (bags: effort/<joint>;
+// CSV recordings: the column names as they are).
+std::vector<std::string> channel_names(const std::vector<std::string>& joint_names,
+                                       const std::string& prefix = "effort/");
 
 }  // namespace crossgait::data
