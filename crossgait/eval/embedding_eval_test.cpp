@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <random>
 #include <opencv2/imgcodecs.hpp>
 #include <regex>
 #include <sstream>
@@ -250,6 +251,96 @@ TEST_F(EvalEmbeddings, BadInputIsAClearErrorAndWritesNothing) {
   EXPECT_NE(r.output.find("narrow.h5: windows are 12 x 100"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find(model), std::string::npos) << r.output;
   EXPECT_FALSE(fs::exists(out));
+}
+
+// A wheeled robot's logs as a user brings them, through the commands the docs give: per-sensor
+// CSV files (IMU at 100 Hz, four motor channels at 50 Hz), no camera, no gait. Import gives a
+// 10-channel dataset; `train --variant no_vision` trains the time-series encoder and the
+// fusion (the MAE and the regressor have nothing to learn and are skipped); Table I's
+// w/o-vision row classifies the held-out recordings' terrains far above chance (1/3). The
+// image variants are refused, naming the recordings without images.
+TEST(EvalEmbeddingsWithoutCamera, CsvLogsOfAWheeledRobotGiveTheWithoutVisionRow) {
+  const auto dir = testing::make_temp_dir("eval_csv_logs");
+  std::mt19937 rng(11);
+  std::normal_distribution<double> noise(0, 1);
+  const std::vector<std::string> terrains = {"asphalt", "gravel", "grass"};
+  std::ofstream manifest(dir / "manifest.yaml");
+  manifest << "defaults:\n"
+              "  imu: {time: stamp, acc: [ax, ay, az], gyro: [gx, gy, gz]}\n"
+              "  proprio: {time: stamp, channels: [current_left, current_right, speed_left, speed_right]}\n"
+              "  window_every: 0.25\n"
+              "recordings:\n";
+  for (size_t c = 0; c < terrains.size(); ++c) {
+    // Each terrain shakes the body at its own frequency and loads the motors differently.
+    const double shake_hz = 2.0 + 3.0 * static_cast<double>(c), shake = 0.8 + 0.6 * static_cast<double>(c);
+    const double load = 1.0 + 0.8 * static_cast<double>(c);
+    for (int r = 0; r < 5; ++r) {
+      const std::string stem = terrains[c] + "_" + std::to_string(r);
+      const double phase = 1.7 * r, t0 = 1000.0 + 100.0 * r;
+      std::ofstream imu(dir / ("imu_" + stem + ".csv")), motors(dir / ("motors_" + stem + ".csv"));
+      imu << "stamp,ax,ay,az,gx,gy,gz\n";
+      motors << "stamp,current_left,current_right,speed_left,speed_right\n";
+      char line[256];
+      for (int k = 0; k <= 20 * 100; ++k) {
+        const double t = k / 100.0, s = std::sin(2 * M_PI * shake_hz * t + phase);
+        std::snprintf(line, sizeof line, "%.4f,%.5f,%.5f,%.5f,%.5f,%.5f,%.5f\n", t0 + t, 0.2 * noise(rng),
+                      0.2 * noise(rng), 9.81 + shake * s + 0.3 * noise(rng), 0.1 * shake * s + 0.05 * noise(rng),
+                      0.05 * noise(rng), 0.02 * noise(rng));
+        imu << line;
+      }
+      for (int k = 0; k <= 20 * 50; ++k) {
+        const double t = k / 50.0, s = std::sin(2 * M_PI * shake_hz * t + phase);
+        std::snprintf(line, sizeof line, "%.4f,%.5f,%.5f,%.5f,%.5f\n", t0 + t, load + 0.3 * s + 0.2 * noise(rng),
+                      load - 0.3 * s + 0.2 * noise(rng), 1.0 + 0.1 * noise(rng), 1.0 + 0.1 * noise(rng));
+        motors << line;
+      }
+      manifest << "  - imu: {file: imu_" << stem << ".csv}\n    proprio: {file: motors_" << stem
+               << ".csv}\n    terrain: " << terrains[c] << "\n    gait: none\n    split: "
+               << (r < 3 ? "train" : r == 3 ? "val" : "test") << "\n";
+    }
+  }
+  manifest.close();
+  std::ofstream(dir / "tiny.yaml") << testing::kTinyConfigYaml;
+  const std::string cli = testing::cli_path().string();
+  const auto config = " --config " + (dir / "tiny.yaml").string();
+
+  auto r = testing::run_command(cli + " import" + config + " --manifest " + (dir / "manifest.yaml").string() +
+                                " --out " + (dir / "logs.h5").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("window ends (no camera)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("no gait labels"), std::string::npos) << r.output;
+
+  // An image variant is refused before any training, naming recordings without images.
+  r = testing::run_command(cli + " train" + config + " --data " + (dir / "logs.h5").string() + " --out " +
+                           (dir / "run").string());
+  EXPECT_NE(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("reads camera images, but 15 recording(s) have none"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("imu_asphalt_0.csv"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("--variant no_vision"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "run" / "mae" / "checkpoint.pt"));
+
+  r = testing::run_command(cli + " train" + config + " --variant no_vision --data " + (dir / "logs.h5").string() +
+                           " --out " + (dir / "run").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("ts.input_channels follows the dataset: 10 channels (the config says 18)"),
+            std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("stage mae: skipped"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("stage regressor: skipped"), std::string::npos) << r.output;
+  const auto model = dir / "run" / "variants" / "no_vision" / "model";
+  ASSERT_TRUE(fs::exists(model / "bundle.yaml")) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "run" / "mae" / "checkpoint.pt"));
+
+  r = testing::run_command(cli + " eval embeddings --model " + model.string() + " --data " +
+                           (dir / "logs.h5").string() + " --seeds 1 --masking paper --out " + (dir / "table").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("cross_gait: not trained in this run"), std::string::npos) << r.output;
+  const auto results = read_csv(dir / "table" / "results.csv");
+  ASSERT_EQ(results.size(), 2u) << testing::read_text(dir / "table" / "results.csv");  // header + w/o vision
+  EXPECT_EQ(results[1][0], "no_vision");
+  const double accuracy = std::stod(results[1][12]);
+  std::printf("[ result   ] w/o-vision row on CSV logs: test accuracy %.1f %% (chance 33.3 %%)\n", 100 * accuracy);
+  EXPECT_GT(accuracy, 0.6) << testing::read_text(dir / "table" / "table.md");
+  EXPECT_NE(testing::read_text(dir / "table" / "table.md").find("CROSS-GAiT w/o Vision"), std::string::npos);
 }
 
 TEST(EvalSpreadSubset, KeepsEachClassInProportionEvenlySpaced) {

@@ -114,6 +114,7 @@ struct RosNode::Impl {
   // The tick thread's view of what reached the engine (for the tick log).
   double imu_last = std::numeric_limits<double>::quiet_NaN();
   double joints_last = std::numeric_limits<double>::quiet_NaN();
+  bool channels_match = false;  // a joint-state message carried every channel the model reads
   runtime::TickOutput last;
   ros::Time last_now;
   bool ticked = false;
@@ -166,6 +167,13 @@ struct RosNode::Impl {
   void on_joints(const boost::shared_ptr<const ros1::JointState>& msg) {
     try {
       const auto sample = ros1::from_ros(*msg);
+      if (!channels_match) {  // checked until one message carries the model's channels
+        const auto why = engine->missing_channels(sample.names);
+        if (!why.empty()) {
+          ROS_ERROR_THROTTLE(10.0, "joint states topic %s: %s", config.ros.joint_states_topic.c_str(), why.c_str());
+        }
+        channels_match = why.empty();
+      }
       engine->on_joints(sample);
       joints_last = sample.stamp;
       std::lock_guard<std::mutex> lock(counters_mutex);

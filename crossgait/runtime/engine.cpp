@@ -59,6 +59,23 @@ const char* health_name(Health health) {
   return "?";
 }
 
+std::string Engine::missing_channels(const std::vector<std::string>& offered) const {
+  const auto wanted = joint_names_of(bundle_);
+  std::vector<std::string> missing;
+  for (const auto& w : wanted) {
+    if (std::find(offered.begin(), offered.end(), w) == offered.end()) missing.push_back(w);
+  }
+  if (missing.empty()) return "";
+  const auto list = [](const std::vector<std::string>& names) {
+    std::string out;
+    for (const auto& n : names) out += (out.empty() ? "" : ", ") + n;
+    return out;
+  };
+  return "the model reads the channels [" + list(wanted) + "] (besides the IMU), but the joint states offer [" +
+         list(offered) + "]: " + std::to_string(missing.size()) + " missing (" + list(missing) +
+         "); this model was trained on another robot's channels: use a bundle trained on this robot's logs";
+}
+
 uint64_t Engine::frame_seed(double stamp) {
   return static_cast<uint64_t>(std::llround(stamp * 1e9));
 }
@@ -69,6 +86,11 @@ Engine::Engine(bundle::ModelBundle bundle, EngineOptions options)
       proprioception_(joint_names_of(bundle_), bundle_.config.ts.sample_rate_hz, bundle_.config.ts.window,
                       /*max_gap_s=*/0.25, bundle_.config.runtime.clock_jump_s),
       window_(bundle_.config.window) {
+  if (bundle_.labels.empty()) {
+    throw std::invalid_argument(
+        "model bundle: trained on recordings without gait parameters ('gait: none'), so it holds no trained gait "
+        "regressor: it serves Table I and the encoders, not a robot; train on recordings with gaits to deploy");
+  }
   bundle_.to(torch::kCPU);
   if (options.caching_allocator) install_caching_cpu_allocator();
   at::set_num_threads(runtime_.threads);  // process-wide (see engine.h)

@@ -80,6 +80,8 @@ struct EngineOptions {
 
 class Engine {
  public:
+  // std::invalid_argument for a bundle that cannot drive a robot (no gait regressor: trained on
+  // recordings without gait parameters) or whose channels disagree with its config.
   explicit Engine(bundle::ModelBundle bundle, EngineOptions options = {});
   ~Engine();
   Engine(const Engine&) = delete;
@@ -99,6 +101,10 @@ class Engine {
   void wait_for_vision();
 
   EngineStats stats() const;
+  // Empty when joint states with these names carry every proprioceptive channel the model
+  // reads; else a message naming the model's channels and the offered ones (a bundle trained on
+  // a wheeled robot's motor currents, fed a legged robot's joint efforts).
+  std::string missing_channels(const std::vector<std::string>& offered) const;
   const bundle::ModelBundle& bundle() const { return bundle_; }
 
   // The masking seed of a frame (mask_at_inference: paper): a function of its stamp, so the

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 #include <iostream>
@@ -306,6 +307,33 @@ TEST(EngineVisionPrecision, AnUnusablePrecisionIsAnErrorAtConstruction) {
     }
   }
   EXPECT_THROW(parse_vision_precision("fp16"), std::invalid_argument);
+}
+
+// A bundle trained on another robot's channels (a wheeled robot's motor currents) is named as
+// such when a legged robot's joint efforts arrive; one without a gait regressor (trained on logs
+// with 'gait: none') is refused outright.
+TEST(EngineChannels, JointStatesWithoutTheModelsChannelsAreNamedAndABundleWithoutGaitsIsRefused) {
+  auto bundle = bundle::load_model_bundle(make_bundle());
+  Engine engine(std::move(bundle), {.vision_thread = false});
+  EXPECT_EQ(engine.missing_channels(joint_names()), "");
+  auto shuffled = joint_names();
+  std::reverse(shuffled.begin(), shuffled.end());
+  shuffled.push_back("extra");
+  EXPECT_EQ(engine.missing_channels(shuffled), "");  // by name, in any order
+  const std::vector<std::string> wheels = {"current_left", "current_right"};
+  const auto why = engine.missing_channels(wheels);
+  EXPECT_NE(why.find("[joint0, joint1,"), std::string::npos) << why;
+  EXPECT_NE(why.find("offer [current_left, current_right]"), std::string::npos) << why;
+  EXPECT_NE(why.find("12 missing"), std::string::npos) << why;
+
+  auto without_gaits = bundle::load_model_bundle(make_bundle());
+  without_gaits.labels.clear();
+  try {
+    Engine refused(std::move(without_gaits), {.vision_thread = false});
+    ADD_FAILURE() << "a bundle without gait labels was accepted";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("gait: none"), std::string::npos) << e.what();
+  }
 }
 
 TEST(EngineThreads, TheEngineSetsLibTorchsThreadCount) {

@@ -116,20 +116,31 @@ struct FusionStageModelImpl : nn::Module {
 class Trainer {
  public:
   explicit Trainer(const TrainOptions& options)
-      : options_(options), config_(options.config), device_(training_device(options.config)),
-        data_(options.data, options.config) {
+      : options_(options), config_(with_dataset_channels(options.config, options.data)),
+        device_(training_device(options.config)), data_(options.data, config_) {
     config_.fusion.variant = find_variant(options.variant).fusion;
   }
 
   TrainResult run() {
     torch::set_num_threads(config_.train.threads);
+    if (config_.ts.input_channels != options_.config.ts.input_channels) {
+      message("ts.input_channels follows the dataset: " + std::to_string(config_.ts.input_channels) +
+              " channels (the config says " + std::to_string(options_.config.ts.input_channels) + ")");
+    }
+    check_modalities();
     // Fail before hours of training, not at the last stage.
-    if (!options_.only_stage || *options_.only_stage == Stage::kRegressor) data_.gait_labels();
+    if (!skipped(Stage::kRegressor) && (!options_.only_stage || *options_.only_stage == Stage::kRegressor)) {
+      data_.gait_labels();
+    }
     check_run_folder();
     TrainResult result;
     const Stage order[] = {Stage::kMae, Stage::kTimeSeries, Stage::kFusion, Stage::kRegressor};
     for (Stage s : order) {
       if (options_.only_stage && *options_.only_stage != s) continue;
+      if (skipped(s)) {
+        message("stage " + std::string(stage_name(s)) + ": skipped (" + skip_reason(s) + ")");
+        continue;
+      }
       result.stages.push_back(run_stage(s));
     }
     if (all_complete()) {
@@ -145,6 +156,45 @@ class Trainer {
  private:
   void message(const std::string& text) const {
     if (options_.on_message) options_.on_message(text);
+  }
+
+  // The channel count is the dataset's (the time-series encoder's input width follows the data).
+  static Config with_dataset_channels(Config config, const fs::path& data) {
+    try {
+      config.ts.input_channels = data::DatasetReader(data).info().channels;
+    } catch (const data::DatasetError&) {
+      // TrainingData reports the file's problem
+    }
+    return config;
+  }
+
+  // A dataset with recordings that have no camera trains only the variants that read no image
+  // (then the MAE has nothing to learn); one whose recordings carry no gait trains no regressor.
+  void check_modalities() {
+    const auto without_images = data_.recordings_without_images();
+    const bool images = models::make_fusion(config_)->uses_image();
+    if (!without_images.empty() && images) {
+      std::string list;
+      for (size_t i = 0; i < without_images.size() && i < 5; ++i) list += (i ? ", " : "") + without_images[i];
+      if (without_images.size() > 5) list += ", ... (" + std::to_string(without_images.size()) + " in all)";
+      throw TrainingError(options_.data.string() + ": variant " + options_.variant + " reads camera images, but " +
+                          std::to_string(without_images.size()) + " recording(s) have none: " + list +
+                          ": train `--variant no_vision` (time series only), or import without those recordings");
+    }
+    skip_mae_ = !without_images.empty();
+    skip_regressor_ = data_.recordings_without_gait();
+  }
+
+  bool skipped(Stage s) const {
+    return (s == Stage::kMae && skip_mae_) || (s == Stage::kRegressor && skip_regressor_);
+  }
+  std::string skip_reason(Stage s) const {
+    if (s == Stage::kMae) {
+      return "the dataset has recordings without camera images; variant " + options_.variant +
+             " reads none, and its bundle's vision encoder stays untrained";
+    }
+    return "no recording has a gait ('gait: none'): no gait labels to regress; the bundle serves Table I and "
+           "the encoders, and the runtime refuses it";
   }
 
   const StageConfig& hyper(Stage s) const {
@@ -178,6 +228,7 @@ class Trainer {
   }
 
   bool complete(Stage s) const {
+    if (skipped(s)) return true;
     const auto file = checkpoint_of(s);
     if (!fs::exists(file)) return false;
     return completed_epochs(s) >= hyper(s).epochs;
@@ -227,16 +278,16 @@ class Trainer {
 
   bundle::ModelBundle assemble_bundle() const {
     bundle::ModelBundle b = bundle::ModelBundle::with_fresh_modules(config_);
-    load_frozen(Stage::kMae, *b.vision);
+    if (!skipped(Stage::kMae)) load_frozen(Stage::kMae, *b.vision);
     load_frozen(Stage::kTimeSeries, *b.ts);
     FusionStageModelImpl fusion_model(b.fusion, config_);
     load_frozen(Stage::kFusion, fusion_model);
-    load_frozen(Stage::kRegressor, *b.regressor);
+    if (!skipped(Stage::kRegressor)) load_frozen(Stage::kRegressor, *b.regressor);
     b.classes = data_.info().classes;
     b.channel_names = data_.info().channel_names;
     b.mean = data_.mean();
     b.std = data_.std();
-    b.labels = data_.gait_labels();
+    if (!skipped(Stage::kRegressor)) b.labels = data_.gait_labels();  // empty: no regressor
     b.to(torch::kCPU);
     return b;
   }
@@ -645,6 +696,7 @@ class Trainer {
   Config config_;
   torch::Device device_;
   TrainingData data_;
+  bool skip_mae_ = false, skip_regressor_ = false;  // check_modalities()
   int64_t steps_this_call_ = 0;  // optimiser steps over every stage, for kill_after_steps
 };
 

@@ -2,6 +2,7 @@
 
 #include <opencv2/core.hpp>
 
+#include <algorithm>
 #include <cmath>
 
 #include "crossgait/data/image_preprocess.h"
@@ -59,9 +60,8 @@ TrainingData::TrainingData(const std::filesystem::path& file, const Config& conf
     const size_t channels = static_cast<size_t>(info.channels), window = static_cast<size_t>(info.window);
     std::vector<double> sum(channels, 0), sum_sq(channels, 0);
     std::vector<float> ts(channels * window);
-    std::vector<uint8_t> image(data::kDatasetImageSize * data::kDatasetImageSize * 3);
     for (const auto& ref : splits_[0]) {
-      reader_.read(ref.cls, ref.index, ts.data(), image.data());
+      reader_.read(ref.cls, ref.index, ts.data(), nullptr);
       for (size_t ch = 0; ch < channels; ++ch) {
         for (size_t k = 0; k < window; ++k) {
           const double x = ts[ch * window + k];
@@ -98,6 +98,21 @@ std::map<std::string, gait::GaitParameters> TrainingData::gait_labels() const {
   return info.labels->best;
 }
 
+bool TrainingData::recordings_without_gait() const {
+  const auto& rows = reader_.info().recordings;
+  return !rows.empty() && std::none_of(rows.begin(), rows.end(), [](const data::RecordingRow& r) {
+    return std::isfinite(r.gait.step_height);
+  });
+}
+
+std::vector<std::string> TrainingData::recordings_without_images() const {
+  std::vector<std::string> out;
+  for (const auto& r : reader_.info().recordings) {
+    if (!r.images || !reader_.info().images) out.push_back(r.file);
+  }
+  return out;
+}
+
 torch::Tensor TrainingData::gait_targets() const {
   const auto labels = gait_labels();
   const auto& classes = reader_.info().classes;
@@ -124,7 +139,8 @@ Batch TrainingData::load(const std::vector<SampleRef>& refs, BatchContent conten
   auto labels = b.labels.accessor<int64_t, 1>();
   for (int64_t i = 0; i < n; ++i) {
     const auto& ref = refs[static_cast<size_t>(i)];
-    reader_.read(ref.cls, ref.index, ts.data(), rgb.data);
+    // Only what the batch holds: a time-series batch never reads (or needs) an image.
+    reader_.read(ref.cls, ref.index, content.series ? ts.data() : nullptr, content.images ? rgb.data : nullptr);
     labels[i] = ref.cls;
     if (content.series) {
       float* out = b.series[i].data_ptr<float>();

@@ -70,6 +70,11 @@ class TrainingData {
   // label table; TrainingError naming the dataset and `crossgait label` if it has none.
   torch::Tensor gait_targets() const;
   std::map<std::string, gait::GaitParameters> gait_labels() const;
+  // True when the dataset's recordings were all made without gait parameters ('gait: none': a
+  // wheeled robot's logs): it can have no gait labels, and the regressor stage has nothing to learn.
+  bool recordings_without_gait() const;
+  // The recordings whose windows carry no camera crop (empty for the authors' layout).
+  std::vector<std::string> recordings_without_images() const;
 
   // Reads and converts windows (not thread-safe: one reader at a time, the prefetcher's).
   Batch load(const std::vector<SampleRef>& refs, BatchContent content) const;
