@@ -208,11 +208,28 @@ foreach(lib roscpp rosconsole xmlrpcpp topic_tools boost_system boost_thread)
   find_library(ROSCPP_LIB_${lib} ${lib} REQUIRED)
   list(APPEND ROSCPP_LIBRARIES ${ROSCPP_LIB_${lib}})
 endforeach()
+# What both nodes report (health, diagnostics values, the tick log), free of either middleware.
+add_library(crossgait_node_status STATIC crossgait/ros/node_status.cpp)
+target_link_libraries(crossgait_node_status PUBLIC crossgait::crossgait)
+target_compile_options(crossgait_node_status PRIVATE ${CROSSGAIT_WARNINGS})
+target_precompile_headers(crossgait_node_status REUSE_FROM crossgait)
 add_library(crossgait_ros STATIC crossgait/ros/node.cpp)
 add_library(crossgait::ros ALIAS crossgait_ros)
-target_link_libraries(crossgait_ros PUBLIC crossgait::crossgait ${ROSCPP_LIBRARIES})
+target_link_libraries(crossgait_ros PUBLIC crossgait::crossgait crossgait_node_status ${ROSCPP_LIBRARIES})
 target_compile_options(crossgait_ros PRIVATE ${CROSSGAIT_WARNINGS})
 target_precompile_headers(crossgait_ros REUSE_FROM crossgait)
+
+# The ROS 2 node (crossgait/ros/ros2_node): Eclipse Cyclone DDS (Debian cyclonedds-dev), private
+# to this library as roscpp is to the one above; idlc (cyclonedds-tools) generates the ROS 2
+# message types from crossgait/ros/ros2_msgs.idl.
+find_package(CycloneDDS REQUIRED)
+idlc_generate(TARGET crossgait_ros2_msgs FILES crossgait/ros/ros2_msgs.idl WARNINGS no-implicit-extensibility)
+add_library(crossgait_ros2 STATIC crossgait/ros/ros2_node.cpp)
+add_library(crossgait::ros2 ALIAS crossgait_ros2)
+target_link_libraries(crossgait_ros2 PUBLIC crossgait::crossgait crossgait_node_status
+                      PRIVATE crossgait_ros2_msgs CycloneDDS::ddsc)
+target_compile_options(crossgait_ros2 PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${CROSSGAIT_WARNINGS}>)
+# No shared precompiled header: idlc's generated C source compiles into this target too.
 
 add_executable(crossgait_cli
   crossgait/cli/main.cpp
@@ -232,7 +249,7 @@ add_executable(crossgait_cli
   bench/runtime_bench.cpp
 )
 set_target_properties(crossgait_cli PROPERTIES OUTPUT_NAME crossgait RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/bin")
-target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim crossgait::eval crossgait::ros CLI11::CLI11)
+target_link_libraries(crossgait_cli PRIVATE crossgait::crossgait crossgait::sim crossgait::eval crossgait::ros crossgait::ros2 CLI11::CLI11)
 target_compile_options(crossgait_cli PRIVATE ${CROSSGAIT_WARNINGS})
 target_precompile_headers(crossgait_cli REUSE_FROM crossgait)
 set_source_files_properties(crossgait/cli/sim_command.cpp crossgait/cli/eval_scenarios_command.cpp
@@ -299,13 +316,18 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/eval/scenario_eval_test.cpp
     crossgait/eval/engine_gait_source_test.cpp
     crossgait/ros/node_test.cpp
+    crossgait/ros/ros2_node_test.cpp
+    crossgait/testing/tick_replay.cpp
   )
   set_source_files_properties(crossgait/sim/robot_test.cpp crossgait/sim/terrain_test.cpp
     crossgait/sim/gait_controller_test.cpp crossgait/sim/simulator_test.cpp crossgait/sim/world_builder_test.cpp
     crossgait/sim/gait_source_test.cpp crossgait/sim/scenario_test.cpp crossgait/sim/collect_test.cpp crossgait/testing/test_fixture.cpp crossgait/config/methods_test.cpp
     crossgait/eval/confusion_plot_test.cpp crossgait/testing/malloc_counter.cpp
     PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
-  target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim crossgait::eval crossgait::ros GTest::gtest GTest::gtest_main)
+  # eProsima Fast DDS (Debian libfastrtps-dev): the ROS 2 node test's independent participant.
+  find_package(fastrtps REQUIRED)
+  target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim crossgait::eval crossgait::ros
+                        crossgait::ros2 fastrtps fastcdr GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})
   target_compile_definitions(crossgait_tests PRIVATE
     CROSSGAIT_SOURCE_DIR="${CMAKE_SOURCE_DIR}"

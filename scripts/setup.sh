@@ -25,6 +25,8 @@ PACKAGES=(
   ros-core python3-rosbag python3-sensor-msgs  # ROS 1 bags (python3-rosbag: the tests' reader)
   libbz2-dev                                # the bag check decompresses bz2 chunks itself
   libtopic-tools-dev libdiagnostic-msgs-dev python3-diagnostic-msgs  # the ROS 1 node (crossgait node)
+  cyclonedds-dev cyclonedds-tools           # the ROS 2 node (crossgait node --ros2): Cyclone DDS, its IDL compiler
+  libfastrtps-dev                           # Fast DDS: the ROS 2 node test's independent participant
   libmujoco-dev libqhull-dev                # the simulator (MuJoCo 2.2.2; its CMake config needs qhull)
   libegl-dev libegl-mesa0 libgl1-mesa-dri libopengl-dev  # headless camera rendering (EGL, Mesa)
 )

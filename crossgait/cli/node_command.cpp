@@ -1,4 +1,5 @@
-// crossgait node: the ROS 1 node around the runtime engine (crossgait/ros/node.h).
+// crossgait node: the ROS 1 node around the runtime engine (crossgait/ros/node.h), or with --ros2
+// the ROS 2 node on DDS (crossgait/ros/ros2_node.h).
 #include <spdlog/spdlog.h>
 
 #include <atomic>
@@ -8,6 +9,7 @@
 #include "crossgait/bundle/model_bundle.h"
 #include "crossgait/cli/common.h"
 #include "crossgait/ros/node.h"
+#include "crossgait/ros/ros2_node.h"
 
 namespace crossgait::cli {
 namespace {
@@ -22,18 +24,23 @@ extern "C" void request_stop(int /*signal*/) { g_stop.store(true); }
 void add_node_command(CLI::App& app) {
   struct Args {
     std::string model, config, tick_log;
+    bool ros2 = false, use_sim_time = false;
   };
   auto a = std::make_shared<Args>();
   auto* node = app.add_subcommand(
-      "node", "Run the ROS 1 node: camera, IMU and joint states in; gait parameters, health and diagnostics out");
+      "node", "Run the ROS 1 node (or with --ros2 the ROS 2 node): camera, IMU and joint states in; gait parameters, "
+              "health and diagnostics out");
   node->add_option("--model", a->model, "A trained model bundle (RUN/model)")->required();
   node->add_option("--config", a->config,
                    "YAML with runtime: and/or ros: sections, overriding the bundle's (the model itself "
                    "always comes from the bundle)")
       ->check(CLI::ExistingFile);
   node->add_option("--tick-log", a->tick_log, "Write a CSV line per control tick (inputs and outputs) to FILE");
+  node->add_flag("--ros2", a->ros2,
+                 "Run as a ROS 2 node on DDS (Cyclone DDS; domain ROS_DOMAIN_ID; discovery per CYCLONEDDS_URI)");
+  node->add_flag("--use-sim-time", a->use_sim_time, "ROS 2: ticks follow /clock (ros2 bag play --clock)");
   node->allow_extras();  // ROS remappings (/imu:=/robot/imu, __ns:=robot) go to ros::init
-  node->footer("Stop with Ctrl-C. Needs a ROS master (roscore; ROS_MASTER_URI).");
+  node->footer("Stop with Ctrl-C. ROS 1 needs a ROS master (roscore; ROS_MASTER_URI); ROS 2 needs none.");
   node->callback([a, node] {
     auto bundle = bundle::load_model_bundle(a->model);
     if (!a->config.empty()) {
@@ -42,10 +49,28 @@ void add_node_command(CLI::App& app) {
       bundle.config.ros = merged.ros;
     }
     torch::set_num_threads(bundle.config.runtime.threads);
-    rosnode::init_ros(bundle.config.ros.node_name, node->remaining());
     struct sigaction action {};
     action.sa_handler = request_stop;
     sigemptyset(&action.sa_mask);
+    if (a->ros2) {
+      if (!node->remaining().empty()) {
+        throw CLI::ValidationError("--ros2", "unknown argument '" + node->remaining().front() +
+                                                 "': the ROS 2 node takes its topics from the config's ros: section");
+      }
+      sigaction(SIGINT, &action, nullptr);
+      sigaction(SIGTERM, &action, nullptr);
+      ros2node::Ros2Node ros2_node(std::move(bundle), {.tick_log = a->tick_log, .use_sim_time = a->use_sim_time});
+      spdlog::info("crossgait ROS 2 node running (model {}); Ctrl-C stops it", a->model);
+      ros2_node.spin(g_stop);
+      const auto c = ros2_node.counters();
+      spdlog::info("crossgait node stopped: {} camera messages ({} unusable), {} IMU, {} joint states received",
+                   c.camera_messages, c.frames_unusable, c.imu_messages, c.joint_messages);
+      return;
+    }
+    if (a->use_sim_time) {
+      throw CLI::ValidationError("--use-sim-time", "is for --ros2; the ROS 1 node follows the /use_sim_time parameter");
+    }
+    rosnode::init_ros(bundle.config.ros.node_name, node->remaining());
     sigaction(SIGINT, &action, nullptr);
     sigaction(SIGTERM, &action, nullptr);
     rosnode::RosNode ros_node(std::move(bundle), {.tick_log = a->tick_log});

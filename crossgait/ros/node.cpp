@@ -13,6 +13,7 @@
 #include <system_error>
 
 #include "crossgait/data/ros1_messages.h"
+#include "crossgait/ros/node_status.h"
 #include "crossgait/ros/ros_messages.h"
 #include "crossgait/runtime/engine.h"
 #include "crossgait/util/atomic_file.h"
@@ -25,41 +26,11 @@ namespace fs = std::filesystem;
 namespace ros1 = data::ros1;
 using runtime::Health;
 
-// Degraded but driving the safe gait is WARN; a model that gives non-finite output is ERROR.
-int8_t diagnostic_level(Health health) {
-  switch (health) {
-    case Health::kNominal: return DiagnosticStatus::OK;
-    case Health::kStarting:
-    case Health::kCameraLost:
-    case Health::kProprioceptionLost: return DiagnosticStatus::WARN;
-    case Health::kFault: return DiagnosticStatus::ERROR;
-  }
-  return DiagnosticStatus::ERROR;
-}
-
-const char* health_sentence(Health health) {
-  switch (health) {
-    case Health::kNominal: return "nominal: the model's gait";
-    case Health::kStarting: return "starting: safe gait until 4 s of IMU/joint history and a first camera frame";
-    case Health::kCameraLost: return "camera lost: no new camera frame within runtime.camera_timeout_s; decaying to the safe gait";
-    case Health::kProprioceptionLost: return "proprioception lost: IMU or joint states stale or gappy; decaying to the safe gait";
-    case Health::kFault: return "fault: the model gave a non-finite output; decaying to the safe gait";
-  }
-  return "?";
-}
-
 KeyValue key_value(const std::string& key, const std::string& value) {
   KeyValue kv;
   kv.key = ros1::to_ros(key);
   kv.value = ros1::to_ros(value);
   return kv;
-}
-
-std::string number(double x) {
-  std::ostringstream s;
-  s.precision(6);
-  s << x;
-  return s.str();
 }
 
 }  // namespace
@@ -122,8 +93,7 @@ struct RosNode::Impl {
   mutable std::mutex counters_mutex;  // the camera thread counts too
   NodeCounters counters;
 
-  std::FILE* log = nullptr;
-  fs::path log_partial;
+  std::unique_ptr<TickLog> log;
 
   void on_camera(const boost::shared_ptr<const topic_tools::ShapeShifter>& msg) {
     {
@@ -209,18 +179,12 @@ struct RosNode::Impl {
     health.data = ros1::to_ros(runtime::health_name(last.health));
     health_pub.publish(health);
 
-    if (log) {
-      NodeCounters c;
-      {
-        std::lock_guard<std::mutex> lock(counters_mutex);
-        c = counters;
-      }
-      std::fprintf(log, "%.17g,%s,%.17g,%.17g,%.17g,%.17g,%.17g,%llu,%.17g,%llu,%.17g\n", last.stamp,
-                   runtime::health_name(last.health), last.gait.step_height, last.gait.hip_splay,
-                   last.proposal.step_height, last.proposal.hip_splay, last.image_age_s,
-                   static_cast<unsigned long long>(c.imu_messages), imu_last,
-                   static_cast<unsigned long long>(c.joint_messages), joints_last);
+    NodeCounters c;
+    {
+      std::lock_guard<std::mutex> lock(counters_mutex);
+      c = counters;
     }
+    log->write(last, c, imu_last, joints_last);
   }
 
   void on_diagnostics(const ros::TimerEvent& /*event*/) {
@@ -233,34 +197,11 @@ struct RosNode::Impl {
     DiagnosticStatus status;
     status.name = ros1::to_ros(ros::this_node::getName() + ": gait adaptation");
     status.hardware_id = ros1::to_ros(ros::this_node::getName());
-    status.level = ticked ? diagnostic_level(last.health) : static_cast<int8_t>(DiagnosticStatus::STALE);
+    status.level = static_cast<int8_t>(ticked ? diagnostic_level(last.health) : DiagnosticLevel::kStale);
     status.message = ros1::to_ros(ticked ? health_sentence(last.health) : "no control tick yet (waiting for ROS time?)");
-    const auto& p = stats.proprioception;
-    const std::pair<const char*, std::string> values[] = {
-        {"health", ticked ? runtime::health_name(last.health) : "none"},
-        {"ticks", std::to_string(stats.ticks)},
-        {"ticks_nominal", std::to_string(stats.ticks_nominal)},
-        {"control_rate_hz", number(config.runtime.control_rate_hz)},
-        {"frames_received", std::to_string(stats.frames_received)},
-        {"frames_encoded", std::to_string(stats.frames_encoded)},
-        {"frames_superseded", std::to_string(stats.frames_superseded)},
-        {"frames_frozen", std::to_string(stats.frames_frozen)},
-        {"frames_rejected", std::to_string(stats.frames_rejected)},
-        {"frames_unusable", std::to_string(c.frames_unusable)},
-        {"camera_raw_images", std::to_string(c.raw_images)},
-        {"camera_compressed_images", std::to_string(c.compressed_images)},
-        {"image_age_s", ticked ? number(last.image_age_s) : "inf"},
-        {"imu_accepted", std::to_string(p.imu_accepted)},
-        {"joints_accepted", std::to_string(p.joints_accepted)},
-        {"dropped_samples", std::to_string(p.non_finite + p.backwards + p.missing_joints + c.joints_malformed)},
-        {"dropped_non_finite", std::to_string(p.non_finite)},
-        {"dropped_backwards", std::to_string(p.backwards)},
-        {"dropped_missing_joints", std::to_string(p.missing_joints + c.joints_malformed)},
-        {"clock_jumps", std::to_string(p.clock_jumps)},
-        {"step_height_m", ticked ? number(last.gait.step_height) : "nan"},
-        {"hip_splay_m", ticked ? number(last.gait.hip_splay) : "nan"},
-    };
-    for (const auto& [key, value] : values) status.values.push_back(key_value(key, value));
+    for (const auto& [key, value] : diagnostic_values(stats, c, ticked ? &last : nullptr, config.runtime.control_rate_hz)) {
+      status.values.push_back(key_value(key, value));
+    }
     DiagnosticArray array;
     array.header.stamp = ros::Time::now();
     array.status.push_back(std::move(status));
@@ -269,19 +210,7 @@ struct RosNode::Impl {
 
   void close_log() {
     if (!log) return;
-    const bool ok = std::fflush(log) == 0;
-    std::fclose(log);
-    log = nullptr;
-    if (!ok) {
-      ROS_ERROR("tick log: could not complete %s (the rows so far are in %s)", options.tick_log.c_str(),
-                log_partial.c_str());
-      return;
-    }
-    try {
-      util::commit_file(log_partial, options.tick_log);
-    } catch (const util::FileWriteError& e) {
-      ROS_ERROR("tick log: %s", e.what());
-    }
+    if (const auto error = log->close(); !error.empty()) ROS_ERROR("%s", error.c_str());
   }
 
   void shutdown() {
@@ -314,17 +243,10 @@ RosNode::RosNode(bundle::ModelBundle bundle, NodeOptions options) : impl_(std::m
                        "master (e.g. export ROS_MASTER_URI=http://robot:11311)");
   }
   d.engine = std::make_unique<runtime::Engine>(std::move(bundle));
-  if (!d.options.tick_log.empty()) {
-    d.log_partial = d.options.tick_log;
-    d.log_partial += ".partial";
-    d.log = std::fopen(d.log_partial.c_str(), "w");
-    if (!d.log) {
-      throw RosNodeError(d.log_partial.string() + ": cannot write the tick log (does its folder exist?)");
-    }
-    std::setvbuf(d.log, nullptr, _IOLBF, 0);  // whole lines, so a crash leaves a readable file
-    std::fprintf(d.log,
-                 "stamp,health,step_height,hip_splay,proposal_step_height,proposal_hip_splay,image_age_s,"
-                 "imu_messages,imu_last_stamp,joint_messages,joints_last_stamp\n");
+  try {
+    d.log = std::make_unique<TickLog>(d.options.tick_log);
+  } catch (const std::runtime_error& e) {
+    throw RosNodeError(e.what());
   }
   d.running = true;
   d.nh = std::make_unique<ros::NodeHandle>();

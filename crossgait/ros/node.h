@@ -29,6 +29,7 @@
 
 #include "crossgait/bundle/model_bundle.h"
 #include "crossgait/config/config.h"
+#include "crossgait/ros/node_status.h"
 
 namespace crossgait::rosnode {
 
@@ -41,15 +42,6 @@ struct NodeOptions {
   // A CSV line per tick (its inputs and outputs: docs/ros.md), written to `<file>.partial` and
   // renamed to `file` when the node stops; "": none.
   std::filesystem::path tick_log;
-};
-
-// What the node counted itself, beside the engine's EngineStats.
-struct NodeCounters {
-  uint64_t camera_messages = 0;
-  uint64_t raw_images = 0, compressed_images = 0;  // converted and handed to the engine
-  uint64_t frames_unusable = 0;   // camera messages that could not be converted to RGB
-  uint64_t imu_messages = 0, joint_messages = 0;
-  uint64_t joints_malformed = 0;  // effort count differs from the name count: dropped
 };
 
 // ros::init with `node_name` and ROS's own command-line arguments (remappings like

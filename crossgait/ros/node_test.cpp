@@ -28,15 +28,14 @@
 #include <sstream>
 #include <thread>
 
-#include "crossgait/data/ros1_bag_reader.h"
 #include "crossgait/data/ros1_bag_writer.h"
 #include "crossgait/data/ros1_messages.h"
-#include "crossgait/data/synchroniser.h"
 #include "crossgait/ros/ros_messages.h"
 #include "crossgait/testing/test_support.h"
 #include "crossgait/runtime/engine.h"
 #include "crossgait/testing/test_bundle.h"
 #include "crossgait/testing/child_process.h"
+#include "crossgait/testing/tick_replay.h"
 
 namespace crossgait::rosnode {
 namespace {
@@ -64,33 +63,21 @@ fs::path make_bundle(const fs::path& dir) { return testing::save_tiny_engine_bun
 
 
 // IMU 200 Hz, joints 100 Hz, camera 20 Hz (rgb8 Image, or PNG CompressedImage) over
-// [kT0, kT0 + seconds).
+// [kT0, kT0 + seconds): testing::make_drive's.
 fs::path write_bag(const fs::path& file, double seconds, const std::string& camera_topic, bool compressed) {
   data::Ros1BagWriter bag(file);
   const data::TopicNames topics;
-  for (int i = 0; i < static_cast<int>(seconds * 200); ++i) {
-    const double t = kT0 + i / 200.0, u = i / 200.0;
-    if (i % 10 == 0) bag.write_camera(camera_topic, {t, testing::test_picture(i / 10)}, compressed);
-    data::ImuSample imu{t, {0.3 * std::sin(5 * u), 0.1 * u, 9.81 + std::sin(11 * u)}, {0.2 * std::cos(3 * u), 0.0, 0.05}};
-    if (std::abs(t - kNaNImuAt) < 1e-9) imu.angular_velocity[1] = std::nan("");
-    bag.write_imu(topics.imu, imu);
-    if (i % 2 == 0) {
-      data::JointStateSample s{t, joint_names(), {}};
-      for (int j = 0; j < 12; ++j) s.effort.push_back(5 * std::sin(2 * u + j) + j);
-      bag.write_joints(topics.joints, s);
+  const auto drive = testing::make_drive(kT0, seconds, kNaNImuAt, joint_names());
+  size_t frame = 0, joint = 0;
+  for (const auto& imu : drive.imu) {
+    if (frame < drive.frames.size() && drive.frames[frame].stamp <= imu.stamp) {
+      bag.write_camera(camera_topic, drive.frames[frame++], compressed);
     }
+    bag.write_imu(topics.imu, imu);
+    if (joint < drive.joints.size() && drive.joints[joint].stamp <= imu.stamp) bag.write_joints(topics.joints, drive.joints[joint++]);
   }
   bag.close();
   return file;
-}
-
-bool wait_until(double timeout_s, const std::function<bool()>& done) {
-  const auto until = Clock::now() + std::chrono::duration<double>(timeout_s);
-  while (Clock::now() < until) {
-    if (done()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return done();
 }
 
 // Whether the master lists `node` among `topic`'s subscribers.
@@ -108,56 +95,8 @@ bool subscribes(const std::string& node, const std::string& topic) {
   return false;
 }
 
-struct TickRow {
-  double stamp;
-  std::string health;
-  double step_height, hip_splay, proposal_step_height, proposal_hip_splay, image_age_s;
-  uint64_t imu_messages;
-  double imu_last;
-  uint64_t joint_messages;
-  double joints_last;
-};
-
-std::vector<TickRow> read_tick_log(const fs::path& file) {
-  std::ifstream in(file);
-  std::string line;
-  std::getline(in, line);  // header
-  std::vector<TickRow> rows;
-  while (std::getline(in, line)) {
-    std::istringstream s(line);
-    std::vector<std::string> f;
-    for (std::string cell; std::getline(s, cell, ',');) f.push_back(cell);
-    if (f.size() != 11) throw std::runtime_error(file.string() + ": bad line: " + line);
-    rows.push_back({std::strtod(f[0].c_str(), nullptr), f[1], std::strtod(f[2].c_str(), nullptr),
-                    std::strtod(f[3].c_str(), nullptr), std::strtod(f[4].c_str(), nullptr),
-                    std::strtod(f[5].c_str(), nullptr), std::strtod(f[6].c_str(), nullptr),
-                    std::stoull(f[7]), std::strtod(f[8].c_str(), nullptr), std::stoull(f[9]),
-                    std::strtod(f[10].c_str(), nullptr)});
-  }
-  return rows;
-}
-
 std::string value_of(const DiagnosticArray& d, const std::string& key) {
   return diagnostic_value(d, key).value_or("(missing)");
-}
-
-// The index in `stamps` of the first message the node received: the same for every tick, or
-// the node lost messages in between (then the offline replay would not be exact).
-template <class F>
-std::optional<size_t> first_received(const std::vector<TickRow>& rows, const std::vector<double>& stamps, F field) {
-  std::optional<size_t> first;
-  for (const auto& r : rows) {
-    const auto [count, last] = field(r);
-    if (count == 0) continue;
-    const auto at = std::find(stamps.begin(), stamps.end(), last);
-    if (at == stamps.end()) return std::nullopt;
-    const auto index = static_cast<size_t>(at - stamps.begin());
-    if (index + 1 < count) return std::nullopt;
-    const size_t k = index + 1 - count;
-    if (first && *first != k) return std::nullopt;
-    first = k;
-  }
-  return first;
 }
 
 TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
@@ -173,7 +112,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   testing::ChildProcess roscore({testing::find_program("roscore", "ros-core").string(), "-p", std::to_string(port)}, dir / "roscore.log");
   ros::init(ros::M_string{{"__master", master}}, "crossgait_node_test",
             ros::init_options::NoSigintHandler | ros::init_options::AnonymousName);
-  ASSERT_TRUE(wait_until(20, [] { return ros::master::check(); })) << "roscore did not start:\n" << roscore.log();
+  ASSERT_TRUE(testing::wait_until(20, [] { return ros::master::check(); })) << "roscore did not start:\n" << roscore.log();
   ros::param::set("/use_sim_time", true);
 
   // What the node publishes, as it arrives.
@@ -212,7 +151,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   testing::ChildProcess node({testing::cli_path().string(), "node", "--model", model.string(), "--config", (dir / "node.yaml").string(),
               "--tick-log", tick_log.string()},
              dir / "node.log");
-  const bool ready = wait_until(30, [&] {
+  const bool ready = testing::wait_until(30, [&] {
     return subscribes("/" + topics.node_name, topics.imu_topic) && subscribes("/" + topics.node_name, topics.joint_states_topic) &&
            subscribes("/" + topics.node_name, topics.camera_topic) && gait_sub.getNumPublishers() > 0 &&
            health_sub.getNumPublishers() > 0 && diagnostics_sub.getNumPublishers() > 0 && bad_camera.getNumSubscribers() > 0;
@@ -236,7 +175,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   // Good bgr8 frames in the nominal phase, stamped now (this process is on the bag's clock too):
   // they compete with the bag's frames like any frame, and the replay below includes them.
   std::vector<data::CameraFrame> raw_frames;
-  for (int k = 0; k < 5 && wait_until(kSeconds + 10, [&] { return ros::Time::now().toSec() > kT0 + 4.5 + 0.4 * k; }); ++k) {
+  for (int k = 0; k < 5 && testing::wait_until(kSeconds + 10, [&] { return ros::Time::now().toSec() > kT0 + 4.5 + 0.4 * k; }); ++k) {
     data::CameraFrame frame{ros::Time::now().toSec() - 0.0012, testing::test_picture(500 + k)};
     ros1::Image good;
     good.header.stamp = ros::Time(frame.stamp);
@@ -283,7 +222,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
     testing::ChildProcess second({testing::cli_path().string(), "node", "--model", model.string(), "--config",
                   (dir / "compressed.yaml").string()},
                  dir / "node_compressed.log");
-    ASSERT_TRUE(wait_until(30, [&] {
+    ASSERT_TRUE(testing::wait_until(30, [&] {
       return subscribes("/" + topics.node_name, topic) && subscribes("/" + topics.node_name, topics.imu_topic) &&
              diagnostics_sub.getNumPublishers() > 0 && gait_sub.getNumPublishers() > 0;
     })) << second.log();
@@ -309,7 +248,7 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
   EXPECT_EQ(value_of(compressed_diagnostics.back(), "camera_raw_images"), "0");
 
   std::lock_guard<std::mutex> lock(mutex);
-  const auto rows = read_tick_log(tick_log);
+  const auto rows = testing::read_tick_log(tick_log);
   ASSERT_GT(rows.size(), 100u) << node.log();
 
   // (a) The rate, on ROS time: ticks are a ros::Timer on the bag's /clock.
@@ -348,64 +287,16 @@ TEST(RosNode, PublishesTheOfflineEnginesOutputAtTheConfiguredRate) {
     EXPECT_EQ(g.hip_splay, rows[i].hip_splay);
   }
 
-  // (c) Each tick replayed offline on exactly the inputs the node had.
-  std::vector<data::ImuSample> imu;
-  std::vector<data::JointStateSample> joints;
-  std::vector<data::CameraFrame> frames;
-  data::Ros1BagReader reader(bag);
-  reader.read(data::TopicNames{}, {.on_camera = [&](data::CameraFrame&& f) { frames.push_back(std::move(f)); },
-                                  .on_imu = [&](const data::ImuSample& s) { imu.push_back(s); },
-                                  .on_joints = [&](const data::JointStateSample& s) { joints.push_back(s); },
-                                  .on_gait = nullptr});
-  frames.insert(frames.end(), raw_frames.begin(), raw_frames.end());
-  std::vector<double> imu_stamps, joint_stamps;
-  for (const auto& s : imu) imu_stamps.push_back(s.stamp);
-  for (const auto& s : joints) joint_stamps.push_back(s.stamp);
-  const auto imu_first = first_received(rows, imu_stamps, [](const TickRow& r) { return std::pair{r.imu_messages, r.imu_last}; });
-  const auto joints_first =
-      first_received(rows, joint_stamps, [](const TickRow& r) { return std::pair{r.joint_messages, r.joints_last}; });
-  ASSERT_TRUE(imu_first && joints_first) << "the node lost IMU or joint messages mid-stream";
-
-  auto offline_bundle = bundle::load_model_bundle(model);
-  offline_bundle.config.runtime = bundle_config.runtime;
-  const int threads = torch::get_num_threads();
-  torch::set_num_threads(bundle_config.runtime.threads);  // the node's: the same reduction order
-  runtime::Engine offline(std::move(offline_bundle), {.vision_thread = false});
-  size_t imu_fed = 0, joints_fed = 0, nominal = 0, matched = 0, on_raw_frame = 0;
-  double last_frame = std::nan(""), max_diff = 0;
-  for (const auto& r : rows) {
-    for (; imu_fed < r.imu_messages; ++imu_fed) offline.on_imu(imu[*imu_first + imu_fed]);
-    for (; joints_fed < r.joint_messages; ++joints_fed) offline.on_joints(joints[*joints_first + joints_fed]);
-    if (std::isfinite(r.image_age_s)) {
-      const double frame_stamp = r.stamp - r.image_age_s;
-      const auto f = std::min_element(frames.begin(), frames.end(), [&](const auto& a, const auto& b) {
-        return std::abs(a.stamp - frame_stamp) < std::abs(b.stamp - frame_stamp);
-      });
-      ASSERT_LT(std::abs(f->stamp - frame_stamp), 1e-6) << "tick " << r.stamp << ": no bag frame at " << frame_stamp;
-      on_raw_frame += f - frames.begin() >= static_cast<std::ptrdiff_t>(frames.size() - raw_frames.size());
-      if (f->stamp != last_frame) {
-        offline.on_camera(*f);
-        ASSERT_TRUE(offline.encode_pending_frame());
-        last_frame = f->stamp;
-      }
-    }
-    const auto out = offline.tick(r.stamp);
-    double diff = std::max(std::abs(out.gait.step_height - r.step_height), std::abs(out.gait.hip_splay - r.hip_splay));
-    if (out.health == runtime::Health::kNominal) {
-      ++nominal;
-      diff = std::max({diff, std::abs(out.proposal.step_height - r.proposal_step_height),
-                       std::abs(out.proposal.hip_splay - r.proposal_hip_splay)});
-    }
-    EXPECT_EQ(runtime::health_name(out.health), r.health) << "tick " << r.stamp;
-    EXPECT_LE(diff, 1e-6) << "tick " << r.stamp;
-    if (runtime::health_name(out.health) == r.health && diff <= 1e-6) ++matched;
-    max_diff = std::max(max_diff, diff);
-  }
-  torch::set_num_threads(threads);
-  std::cout << "[ node     ] offline replay: " << matched << " of " << rows.size() << " ticks match (" << nominal
-            << " nominal), max |difference| " << max_diff << "; first IMU/joint message received: #" << *imu_first
-            << "/#" << *joints_first << "; " << on_raw_frame << " ticks on the test's bgr8 frames\n";
-  EXPECT_GT(nominal, 60u);  // >= 3 s of nominal ticks: the model really ran online
+  // (c) Each tick replayed offline on exactly the inputs the node had (the bag is make_drive's).
+  const auto replay = testing::replay_offline(rows, testing::make_drive(kT0, kSeconds, kNaNImuAt, joint_names()),
+                                              raw_frames, model, bundle_config.runtime);
+  for (const auto& f : replay.failures) ADD_FAILURE() << f;
+  std::cout << "[ node     ] offline replay: " << replay.matched << " of " << rows.size() << " ticks match ("
+            << replay.nominal << " nominal), max |difference| " << replay.max_difference
+            << "; first IMU/joint message received: #" << replay.imu_first.value_or(0) << "/#"
+            << replay.joints_first.value_or(0) << "; " << replay.on_extra_frames << " ticks on the test's bgr8 frames\n";
+  EXPECT_EQ(replay.matched, rows.size());
+  EXPECT_GT(replay.nominal, 60u);  // >= 3 s of nominal ticks: the model really ran online
 
   // (d) Health every tick, diagnostics at their rate, and the counters they report.
   ASSERT_EQ(healths.size(), rows.size());

@@ -14,6 +14,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <optional>
 #include <sstream>
@@ -23,6 +24,16 @@
 #include <vector>
 
 namespace crossgait::testing {
+
+// Polls `done` every 50 ms until it holds or `timeout_s` passes; its last answer.
+inline bool wait_until(double timeout_s, const std::function<bool()>& done) {
+  const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  while (std::chrono::steady_clock::now() < until) {
+    if (done()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return done();
+}
 
 // A TCP port on 127.0.0.1 that nothing listens on now.
 inline int free_loopback_port() {

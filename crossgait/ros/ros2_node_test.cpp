@@ -1,0 +1,537 @@
+// The ROS 2 node end to end against an independent ROS 2 participant: the `crossgait node --ros2`
+// CLI as a subprocess on Cyclone DDS, and this process on eProsima Fast DDS (the default
+// middleware of ROS 2 Humble and Jazzy), with the ROS 2 message layouts written here by hand
+// (fastcdr), not generated from the node's IDL. Discovery on the loopback interface only, by
+// unicast peers (this machine's loopback has no multicast), on a domain of its own.
+//
+// The test replays a drive (IMU 200 Hz, joints 100 Hz, rgb8 camera 20 Hz) with /clock at 200 Hz
+// in real time, the node on use_sim_time, and records /gait_parameters, the health and
+// /diagnostics. As in the ROS 1 node's test, every tick is replayed offline on exactly the
+// inputs the node's tick log says it had, and must match. The interop pitfalls ROS 2
+// implementations meet are part of the drive: the IMU is written in XCDR2 (its frame_id makes
+// XCDR1 and XCDR2 lay the doubles out differently), the joint states by a transient-local
+// writer, the camera by a best-effort one and the rest by reliable ones; the last 1.5 s of camera
+// frames arrive as PNG CompressedImage on the same topic, from a second participant.
+#include "crossgait/ros/ros2_node.h"
+
+#include <fastcdr/Cdr.h>
+#include <fastcdr/FastBuffer.h>
+#include <fastdds/dds/domain/DomainParticipant.hpp>
+#include <fastdds/dds/domain/DomainParticipantFactory.hpp>
+#include <fastdds/dds/publisher/DataWriter.hpp>
+#include <fastdds/dds/publisher/Publisher.hpp>
+#include <fastdds/dds/subscriber/DataReader.hpp>
+#include <fastdds/dds/subscriber/SampleInfo.hpp>
+#include <fastdds/dds/subscriber/Subscriber.hpp>
+#include <fastdds/dds/topic/TopicDataType.hpp>
+#include <fastdds/rtps/transport/UDPv4TransportDescriptor.h>
+#include <fastrtps/utils/IPLocator.h>
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <mutex>
+#include <thread>
+
+#include "crossgait/bundle/model_bundle.h"
+#include "crossgait/ros/node.h"
+#include "crossgait/testing/child_process.h"
+#include "crossgait/testing/test_bundle.h"
+#include "crossgait/testing/test_support.h"
+#include "crossgait/testing/tick_replay.h"
+
+namespace crossgait::ros2node {
+namespace {
+
+namespace fs = std::filesystem;
+namespace dds = eprosima::fastdds::dds;
+using Clock = std::chrono::steady_clock;
+using eprosima::fastcdr::Cdr;
+using Payload = eprosima::fastrtps::rtps::SerializedPayload_t;
+
+constexpr double kRateHz = 30;
+const char* kOverrides = "runtime: {control_rate_hz: 30}\nros: {diagnostics_rate_hz: 4}\n";
+constexpr double kT0 = 100.0, kSeconds = 8.0, kNaNImuAt = 105.5;
+
+std::vector<std::string> joint_names() {
+  std::vector<std::string> names;
+  for (int j = 0; j < 12; ++j) names.push_back("joint" + std::to_string(j));
+  return names;
+}
+
+// --- ROS 2 messages, laid out by hand from their .msg definitions -----------------------------
+
+struct Stamp {
+  int32_t sec = 0;
+  uint32_t nanosec = 0;
+};
+Stamp stamp_of(double t) {
+  const double whole = std::floor(t);
+  return {static_cast<int32_t>(whole), static_cast<uint32_t>(std::llround((t - whole) * 1e9))};
+}
+double seconds_of(const Stamp& s) { return s.sec + s.nanosec * 1e-9; }
+
+void write_header(Cdr& c, const Stamp& s, const std::string& frame) { c << s.sec << s.nanosec << frame; }
+void read_header(Cdr& c, Stamp& s, std::string& frame) { c >> s.sec >> s.nanosec >> frame; }
+
+// Each message type: its DDS name, how it is written and read (XCDR1 through fastcdr).
+struct ImuMsg {
+  static constexpr const char* kName = "sensor_msgs::msg::dds_::Imu_";
+  data::ImuSample s;
+  void write(Cdr& c) const {
+    write_header(c, stamp_of(s.stamp), "base");
+    const std::array<double, 9> zero{};
+    c << 0.0 << 0.0 << 0.0 << 1.0 << zero;  // orientation (unknown), its covariance
+    c << s.angular_velocity[0] << s.angular_velocity[1] << s.angular_velocity[2] << zero;
+    c << s.linear_acceleration[0] << s.linear_acceleration[1] << s.linear_acceleration[2] << zero;
+  }
+};
+struct JointStateMsg {
+  static constexpr const char* kName = "sensor_msgs::msg::dds_::JointState_";
+  data::JointStateSample s;
+  void write(Cdr& c) const {
+    write_header(c, stamp_of(s.stamp), "");
+    c << s.names << std::vector<double>() << std::vector<double>() << s.effort;
+  }
+};
+struct ImageMsg {
+  static constexpr const char* kName = "sensor_msgs::msg::dds_::Image_";
+  double stamp = 0;
+  cv::Mat rgb;
+  void write(Cdr& c) const {
+    write_header(c, stamp_of(stamp), "camera");
+    c << static_cast<uint32_t>(rgb.rows) << static_cast<uint32_t>(rgb.cols) << std::string("rgb8") << uint8_t{0}
+      << static_cast<uint32_t>(rgb.cols * 3);
+    c << std::vector<uint8_t>(rgb.data, rgb.data + rgb.total() * 3);
+  }
+};
+struct CompressedImageMsg {
+  static constexpr const char* kName = "sensor_msgs::msg::dds_::CompressedImage_";
+  double stamp = 0;
+  std::vector<uint8_t> png;
+  void write(Cdr& c) const {
+    write_header(c, stamp_of(stamp), "camera");
+    c << std::string("png") << png;
+  }
+};
+struct ClockMsg {
+  static constexpr const char* kName = "rosgraph_msgs::msg::dds_::Clock_";
+  double t = 0;
+  void write(Cdr& c) const {
+    const auto s = stamp_of(t);
+    c << s.sec << s.nanosec;
+  }
+};
+struct GaitMsg {
+  static constexpr const char* kName = "geometry_msgs::msg::dds_::Vector3Stamped_";
+  Stamp stamp;
+  std::string frame;
+  double x = 0, y = 0, z = 0;
+  void read(Cdr& c) { read_header(c, stamp, frame), c >> x >> y >> z; }
+};
+struct StringMsg {
+  static constexpr const char* kName = "std_msgs::msg::dds_::String_";
+  std::string data;
+  void read(Cdr& c) { c >> data; }
+};
+struct DiagnosticsMsg {
+  static constexpr const char* kName = "diagnostic_msgs::msg::dds_::DiagnosticArray_";
+  Stamp stamp;
+  std::string frame;
+  struct Status {
+    uint8_t level = 0;
+    std::string name, message, hardware_id;
+    std::vector<std::pair<std::string, std::string>> values;
+  };
+  std::vector<Status> status;
+  void read(Cdr& c) {
+    read_header(c, stamp, frame);
+    uint32_t n = 0;
+    c >> n;
+    status.resize(n);
+    for (auto& s : status) {
+      uint32_t m = 0;
+      c >> s.level >> s.name >> s.message >> s.hardware_id >> m;
+      s.values.resize(m);
+      for (auto& [k, v] : s.values) c >> k >> v;
+    }
+  }
+  std::string value(const std::string& key) const {
+    if (status.empty()) return "(missing)";
+    for (const auto& [k, v] : status[0].values) {
+      if (k == key) return v;
+    }
+    return "(missing)";
+  }
+};
+
+// XCDR2 (final type: no headers, 8-byte values aligned to 4) of an Imu, written byte by byte.
+std::vector<uint8_t> imu_xcdr2(const ImuMsg& m) {
+  std::vector<uint8_t> out = {0x00, 0x07, 0x00, 0x00};  // PLAIN_CDR2, little-endian
+  const auto align4 = [&] {
+    while ((out.size() - 4) % 4) out.push_back(0);
+  };
+  const auto put = [&](const void* p, size_t n) {
+    align4();
+    out.insert(out.end(), static_cast<const uint8_t*>(p), static_cast<const uint8_t*>(p) + n);
+  };
+  const auto s = stamp_of(m.s.stamp);
+  put(&s.sec, 4), put(&s.nanosec, 4);
+  const char frame[] = "base";
+  const uint32_t length = sizeof frame;
+  put(&length, 4);
+  out.insert(out.end(), frame, frame + length);  // 17 bytes so far: XCDR1 would pad to 24, XCDR2 to 20
+  const double orientation[4] = {0, 0, 0, 1}, zero[9] = {};
+  for (double v : orientation) put(&v, 8);
+  for (double v : zero) put(&v, 8);
+  for (double v : m.s.angular_velocity) put(&v, 8);
+  for (double v : zero) put(&v, 8);
+  for (double v : m.s.linear_acceleration) put(&v, 8);
+  for (double v : zero) put(&v, 8);
+  return out;
+}
+
+template <class Msg>
+class CdrType : public dds::TopicDataType {
+ public:
+  explicit CdrType(bool xcdr2 = false) : xcdr2_(xcdr2) {
+    setName(Msg::kName);
+    m_typeSize = 1 << 20;
+    m_isGetKeyDefined = false;  // ROS 2 topics are keyless
+  }
+  bool serialize(void* data, Payload* payload) override {
+    const Msg& m = *static_cast<const Msg*>(data);
+    if constexpr (std::is_same_v<Msg, ImuMsg>) {
+      if (xcdr2_) {
+        const auto bytes = imu_xcdr2(m);
+        std::memcpy(payload->data, bytes.data(), bytes.size());
+        payload->length = static_cast<uint32_t>(bytes.size());
+        return true;
+      }
+    }
+    if constexpr (requires { m.write(std::declval<Cdr&>()); }) {
+      eprosima::fastcdr::FastBuffer buffer(reinterpret_cast<char*>(payload->data), payload->max_size);
+      Cdr c(buffer, Cdr::LITTLE_ENDIANNESS, Cdr::DDS_CDR);
+      payload->encapsulation = CDR_LE;
+      c.serialize_encapsulation();
+      m.write(c);
+      payload->length = static_cast<uint32_t>(c.getSerializedDataLength());
+      return true;
+    }
+    return false;
+  }
+  bool deserialize(Payload* payload, void* data) override {
+    if constexpr (requires(Msg& m) { m.read(std::declval<Cdr&>()); }) {
+      eprosima::fastcdr::FastBuffer buffer(reinterpret_cast<char*>(payload->data), payload->length);
+      Cdr c(buffer, Cdr::DEFAULT_ENDIAN, Cdr::DDS_CDR);
+      c.read_encapsulation();
+      static_cast<Msg*>(data)->read(c);
+      return true;
+    }
+    return false;
+  }
+  std::function<uint32_t()> getSerializedSizeProvider(void*) override {
+    return [] { return 1u << 20; };
+  }
+  void* createData() override { return new Msg(); }
+  void deleteData(void* data) override { delete static_cast<Msg*>(data); }
+  bool getKey(void*, eprosima::fastrtps::rtps::InstanceHandle_t*, bool) override { return false; }
+
+ private:
+  bool xcdr2_;
+};
+
+// A Fast DDS participant on the loopback interface only, discovering by unicast on 127.0.0.1.
+class Peer {
+ public:
+  explicit Peer(int domain) {
+    dds::DomainParticipantQos qos;
+    qos.name("crossgait_ros2_node_test");
+    qos.transport().use_builtin_transports = false;
+    auto udp = std::make_shared<eprosima::fastdds::rtps::UDPv4TransportDescriptor>();
+    udp->interfaceWhiteList.push_back("127.0.0.1");
+    qos.transport().user_transports.push_back(udp);
+    eprosima::fastrtps::rtps::Locator_t peer;
+    eprosima::fastrtps::rtps::IPLocator::setIPv4(peer, "127.0.0.1");
+    qos.wire_protocol().builtin.initialPeersList.push_back(peer);
+    qos.wire_protocol().builtin.metatrafficMulticastLocatorList.clear();
+    participant_ = dds::DomainParticipantFactory::get_instance()->create_participant(domain, qos);
+    if (!participant_) throw std::runtime_error("Fast DDS: no participant");
+    publisher_ = participant_->create_publisher(dds::PUBLISHER_QOS_DEFAULT);
+    subscriber_ = participant_->create_subscriber(dds::SUBSCRIBER_QOS_DEFAULT);
+  }
+  ~Peer() {
+    participant_->delete_contained_entities();
+    dds::DomainParticipantFactory::get_instance()->delete_participant(participant_);
+  }
+
+  template <class Msg>
+  dds::Topic* topic(const std::string& name, bool xcdr2 = false) {
+    dds::TypeSupport type(new CdrType<Msg>(xcdr2));
+    const std::string type_name = type.get_type_name();
+    if (!participant_->find_type(type_name).empty() || type.register_type(participant_) == ReturnCode::RETCODE_OK) {
+      auto* t = participant_->create_topic(name, type_name, dds::TOPIC_QOS_DEFAULT);
+      if (!t) throw std::runtime_error("Fast DDS: no topic " + name);
+      return t;
+    }
+    throw std::runtime_error("Fast DDS: cannot register " + type_name);
+  }
+
+  dds::DataWriter* writer(dds::Topic* t, bool reliable, bool transient_local = false, bool xcdr2 = false) {
+    dds::DataWriterQos q = dds::DATAWRITER_QOS_DEFAULT;
+    q.reliability().kind = reliable ? dds::RELIABLE_RELIABILITY_QOS : dds::BEST_EFFORT_RELIABILITY_QOS;
+    q.durability().kind = transient_local ? dds::TRANSIENT_LOCAL_DURABILITY_QOS : dds::VOLATILE_DURABILITY_QOS;
+    q.history().kind = dds::KEEP_LAST_HISTORY_QOS;
+    q.history().depth = 10;
+    q.representation().m_value.push_back(xcdr2 ? dds::XCDR2_DATA_REPRESENTATION : dds::XCDR_DATA_REPRESENTATION);
+    auto* w = publisher_->create_datawriter(t, q);
+    if (!w) throw std::runtime_error("Fast DDS: no writer on " + t->get_name());
+    return w;
+  }
+
+  dds::DataReader* reader(dds::Topic* t) {
+    dds::DataReaderQos q = dds::DATAREADER_QOS_DEFAULT;
+    q.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
+    q.history().kind = dds::KEEP_ALL_HISTORY_QOS;
+    auto* r = subscriber_->create_datareader(t, q);
+    if (!r) throw std::runtime_error("Fast DDS: no reader on " + t->get_name());
+    return r;
+  }
+
+ private:
+  using ReturnCode = eprosima::fastrtps::types::ReturnCode_t;
+  dds::DomainParticipant* participant_ = nullptr;
+  dds::Publisher* publisher_ = nullptr;
+  dds::Subscriber* subscriber_ = nullptr;
+};
+
+int matched(dds::DataWriter* w) {
+  dds::PublicationMatchedStatus s;
+  w->get_publication_matched_status(s);
+  return s.current_count;
+}
+int matched(dds::DataReader* r) {
+  dds::SubscriptionMatchedStatus s;
+  r->get_subscription_matched_status(s);
+  return s.current_count;
+}
+
+template <class Msg>
+std::vector<Msg> take_all(dds::DataReader* r) {
+  std::vector<Msg> out;
+  Msg m;
+  dds::SampleInfo info;
+  while (r->take_next_sample(&m, &info) == eprosima::fastrtps::types::ReturnCode_t::RETCODE_OK) {
+    if (info.valid_data) out.push_back(m);
+  }
+  return out;
+}
+
+// Cyclone DDS for the node: loopback only, unicast discovery (docs/ros.md).
+const char* kCycloneLoopback =
+    "<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces>"
+    "<AllowMulticast>false</AllowMulticast></General><Discovery><Peers><Peer address=\"127.0.0.1\"/></Peers>"
+    "<ParticipantIndex>auto</ParticipantIndex><MaxAutoParticipantIndex>20</MaxAutoParticipantIndex></Discovery>"
+    "</Domain></CycloneDDS>";
+
+TEST(Ros2NodeNames, RosNamesMapToDdsTopicsAndBadNamesAreRefused) {
+  EXPECT_EQ(dds_topic_name("/imu"), "rt/imu");
+  EXPECT_EQ(dds_topic_name("/camera/image_raw/compressed"), "rt/camera/image_raw/compressed");
+  EXPECT_EQ(dds_topic_name("joint_states"), "rt/joint_states");
+  for (const char* bad : {"", "/imu/", "//imu", "/imu-raw", "/cam era"}) {
+    EXPECT_THROW(dds_topic_name(bad), Ros2NodeError) << bad;
+  }
+  ::setenv("ROS_DOMAIN_ID", "42", 1);
+  EXPECT_EQ(domain_id_from_environment(), 42);
+  ::setenv("ROS_DOMAIN_ID", "300", 1);
+  EXPECT_THROW(domain_id_from_environment(), Ros2NodeError);
+  ::setenv("ROS_DOMAIN_ID", "x", 1);
+  EXPECT_THROW(domain_id_from_environment(), Ros2NodeError);
+  ::unsetenv("ROS_DOMAIN_ID");
+  EXPECT_EQ(domain_id_from_environment(), 0);
+}
+
+TEST(Ros2Node, AFastDdsPeerGetsTheOfflineEnginesOutputAtTheConfiguredRate) {
+  const auto dir = testing::make_temp_dir("ros2_node");
+  const auto model = testing::save_tiny_engine_bundle(dir, joint_names());
+  { std::ofstream(dir / "node.yaml") << kOverrides; }
+  const int domain = 100 + static_cast<int>(::getpid() % 100);  // a domain of its own
+  ::setenv("ROS_DOMAIN_ID", std::to_string(domain).c_str(), 1);
+  ::setenv("CYCLONEDDS_URI", kCycloneLoopback, 1);
+  const RosConfig names;  // the defaults: the override file changes only rates
+
+  Peer peer(domain);
+  auto* imu_writer = peer.writer(peer.topic<ImuMsg>(dds_topic_name(names.imu_topic), true), true, false, true);
+  auto* joints_writer = peer.writer(peer.topic<JointStateMsg>(dds_topic_name(names.joint_states_topic)), true, true);
+  auto* camera_writer = peer.writer(peer.topic<ImageMsg>(dds_topic_name(names.camera_topic)), false);
+  auto* clock_writer = peer.writer(peer.topic<ClockMsg>("rt/clock"), false);
+  auto* gait_reader = peer.reader(peer.topic<GaitMsg>(dds_topic_name(names.gait_topic)));
+  auto* health_reader = peer.reader(peer.topic<StringMsg>(dds_topic_name(names.health_topic)));
+  auto* diagnostics_reader = peer.reader(peer.topic<DiagnosticsMsg>(dds_topic_name(names.diagnostics_topic)));
+  // Fast DDS has one type per topic name in a participant: the compressed frames come from a second.
+  Peer second(domain);
+  auto* compressed_writer = second.writer(second.topic<CompressedImageMsg>(dds_topic_name(names.camera_topic)), true);
+
+  const auto tick_log = dir / "ticks.csv";
+  testing::ChildProcess node({testing::cli_path().string(), "node", "--ros2", "--use-sim-time", "--model", model.string(),
+                              "--config", (dir / "node.yaml").string(), "--tick-log", tick_log.string()},
+                             dir / "node.log");
+  const bool ready = testing::wait_until(30, [&] {
+    return matched(imu_writer) && matched(joints_writer) && matched(camera_writer) && matched(clock_writer) &&
+           matched(compressed_writer) && matched(gait_reader) && matched(health_reader) && matched(diagnostics_reader);
+  });
+  ASSERT_TRUE(ready) << "the node and the Fast DDS peer did not match: imu " << matched(imu_writer) << ", joints "
+                     << matched(joints_writer) << ", camera " << matched(camera_writer) << ", clock " << matched(clock_writer)
+                     << ", compressed " << matched(compressed_writer) << ", gait " << matched(gait_reader) << ", health "
+                     << matched(health_reader) << ", diagnostics " << matched(diagnostics_reader) << "\n"
+                     << node.log();
+
+  // The drive at 200 Hz of /clock in real time: each step's samples, then the clock. From
+  // kPngFrom on, the camera's frames go as PNG CompressedImage on the same topic.
+  constexpr double kPngFrom = kT0 + 6.5;
+  const auto drive = testing::make_drive(kT0, kSeconds, kNaNImuAt, joint_names());
+  size_t raw_sent = 0, png_sent = 0;
+  const auto start = Clock::now();
+  size_t joint = 0, frame = 0;
+  for (size_t i = 0; i < drive.imu.size(); ++i) {
+    const double t = drive.imu[i].stamp;
+    std::this_thread::sleep_until(start + std::chrono::duration<double>(t - kT0));
+    if (frame < drive.frames.size() && drive.frames[frame].stamp <= t) {
+      const auto& f = drive.frames[frame++];
+      if (f.stamp < kPngFrom) {
+        ImageMsg m{f.stamp, f.rgb};
+        camera_writer->write(&m);
+        ++raw_sent;
+      } else {
+        cv::Mat bgr;
+        cv::cvtColor(f.rgb, bgr, cv::COLOR_RGB2BGR);
+        CompressedImageMsg c{f.stamp, {}};
+        cv::imencode(".png", bgr, c.png);
+        compressed_writer->write(&c);
+        ++png_sent;
+      }
+    }
+    ImuMsg imu{drive.imu[i]};
+    imu_writer->write(&imu);
+    if (joint < drive.joints.size() && drive.joints[joint].stamp <= t) {
+      JointStateMsg j{drive.joints[joint]};
+      joints_writer->write(&j);
+      ++joint;
+    }
+    ClockMsg clock{t};
+    clock_writer->write(&clock);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));  // the last messages in flight
+  const auto stopped = node.stop(SIGINT, 10.0);
+  ASSERT_TRUE(stopped.has_value()) << "the node ignored SIGINT:\n" << node.log();
+  EXPECT_EQ(*stopped, 0) << node.log();
+  ASSERT_TRUE(fs::exists(tick_log)) << "no tick log (renamed at a clean stop):\n" << node.log();
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const auto gaits = take_all<GaitMsg>(gait_reader);
+  const auto healths = take_all<StringMsg>(health_reader);
+  const auto diagnostics = take_all<DiagnosticsMsg>(diagnostics_reader);
+  const auto rows = testing::read_tick_log(tick_log);
+  ASSERT_GT(rows.size(), 100u) << node.log();
+
+  // (a) The rate on the simulated clock, and what the topic carries: the tick log's values.
+  ASSERT_EQ(gaits.size(), rows.size()) << "every tick's gait reaches the Fast DDS reader";
+  double max_gap = 0, min_gap = 1;
+  for (size_t i = 1; i < gaits.size(); ++i) {
+    const double gap = seconds_of(gaits[i].stamp) - seconds_of(gaits[i - 1].stamp);
+    max_gap = std::max(max_gap, gap);
+    min_gap = std::min(min_gap, gap);
+  }
+  const double span = seconds_of(gaits.back().stamp) - seconds_of(gaits.front().stamp);
+  const double rate = static_cast<double>(gaits.size() - 1) / span;
+  std::cout << "[ node     ] ROS 2: " << gaits.size() << " gait messages over " << span << " s of /clock time: " << rate
+            << " Hz (configured " << kRateHz << " Hz), gaps between ticks " << min_gap << " to " << max_gap << " s\n";
+  EXPECT_NEAR(rate, kRateHz, 0.03 * kRateHz);
+  EXPECT_LT(max_gap, 4.0 / kRateHz);
+  EXPECT_GT(min_gap, 0);
+  const auto w = bundle::load_model_bundle(model).config.window;
+  for (size_t i = 0; i < gaits.size(); ++i) {
+    ASSERT_TRUE(std::isfinite(gaits[i].x) && std::isfinite(gaits[i].y)) << i;
+    EXPECT_GE(gaits[i].x, w.step_height_min - 1e-12);
+    EXPECT_LE(gaits[i].x, w.step_height_max + 1e-12);
+    EXPECT_GE(gaits[i].y, w.hip_splay_min - 1e-12);
+    EXPECT_LE(gaits[i].y, w.hip_splay_max + 1e-12);
+    EXPECT_NEAR(seconds_of(gaits[i].stamp), rows[i].stamp, 1e-9);
+    EXPECT_EQ(gaits[i].x, rows[i].step_height);
+    EXPECT_EQ(gaits[i].y, rows[i].hip_splay);
+    EXPECT_EQ(gaits[i].z, 0.0);
+  }
+
+  // (b) Each tick replayed offline on exactly the inputs the node had (the XCDR2 IMU included).
+  size_t on_png = 0;
+  for (const auto& r : rows) on_png += std::isfinite(r.image_age_s) && r.stamp - r.image_age_s >= kPngFrom - 1e-9;
+  const auto runtime = rosnode::with_runtime_overrides(bundle::load_model_bundle(model).config, dir / "node.yaml").runtime;
+  const auto replay = testing::replay_offline(rows, drive, {}, model, runtime);
+  for (const auto& f : replay.failures) ADD_FAILURE() << f;
+  std::cout << "[ node     ] ROS 2 offline replay: " << replay.matched << " of " << replay.ticks << " ticks match ("
+            << replay.nominal << " nominal), max |difference| " << replay.max_difference << "; "
+            << on_png << " ticks on the PNG frames\n";
+  EXPECT_EQ(replay.matched, rows.size());
+  EXPECT_GT(on_png, 10u);  // the CompressedImage path fed the model
+  EXPECT_GT(replay.nominal, 60u);
+
+  // (c) Health every tick, diagnostics at their rate with the ROS 1 node's keys.
+  ASSERT_EQ(healths.size(), rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) EXPECT_EQ(healths[i].data, rows[i].health) << i;
+  EXPECT_EQ(healths.front().data, "starting");
+  EXPECT_EQ(healths.back().data, "nominal");
+  ASSERT_GE(diagnostics.size(), 15u) << "4 Hz over ~8 s of /clock";
+  const auto& d = diagnostics.back();
+  ASSERT_EQ(d.status.size(), 1u);
+  EXPECT_EQ(d.status[0].level, 0) << d.status[0].message;
+  EXPECT_EQ(d.value("health"), "nominal");
+  EXPECT_EQ(d.value("dropped_non_finite"), "1");
+  EXPECT_EQ(d.value("frames_unusable"), "0");
+  // The last diagnostics came up to 0.25 s of /clock before the drive's end: not every frame.
+  EXPECT_GE(std::stoul(d.value("camera_compressed_images")), png_sent - 8);
+  EXPECT_LE(std::stoul(d.value("camera_compressed_images")), png_sent);
+  EXPECT_GE(std::stoul(d.value("camera_raw_images")), raw_sent * 9 / 10);  // best effort: may drop
+  EXPECT_LE(std::stoul(d.value("camera_raw_images")), raw_sent);
+  // Diagnostics go out on the tick's thread right after a tick: its counts are that tick's row's
+  // (less the IMU sample with the NaN, once it has arrived).
+  const auto row = std::find_if(rows.begin(), rows.end(), [&](const testing::TickRow& r) {
+    return std::abs(r.stamp - seconds_of(d.stamp)) < 1e-9;
+  });
+  ASSERT_NE(row, rows.end()) << "no tick at the diagnostics' stamp " << seconds_of(d.stamp);
+  EXPECT_EQ(std::stoul(d.value("imu_accepted")), row->imu_messages - (row->imu_last >= kNaNImuAt ? 1 : 0));
+  EXPECT_EQ(std::stoul(d.value("joints_accepted")), row->joint_messages);
+  bool warned_while_starting = false;
+  for (const auto& a : diagnostics) warned_while_starting |= a.value("health") == "starting" && a.status[0].level == 1;
+  EXPECT_TRUE(warned_while_starting);
+  ::unsetenv("ROS_DOMAIN_ID");
+}
+
+TEST(Ros2Node, ACliErrorNamesWhatToFix) {
+  const auto dir = testing::make_temp_dir("ros2_node_errors");
+  const auto model = testing::save_tiny_engine_bundle(dir, joint_names());
+  auto r = testing::run_command("ROS_DOMAIN_ID=999 " + testing::cli_path().string() + " node --ros2 --model " + model.string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("ROS_DOMAIN_ID='999' is not a ROS 2 domain"), std::string::npos) << r.output;
+  // A Cyclone configuration naming an interface that does not exist: no participant.
+  r = testing::run_command("CYCLONEDDS_URI='<CycloneDDS><Domain id=\"any\"><General><Interfaces><NetworkInterface "
+                           "name=\"no_such_interface\"/></Interfaces></General></Domain></CycloneDDS>' " +
+                           testing::cli_path().string() + " node --ros2 --model " + model.string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("cannot create the DDS participant"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("CYCLONEDDS_URI"), std::string::npos) << r.output;
+  std::ofstream(dir / "bad.yaml") << "ros: {imu_topic: /imu-raw}\n";
+  r = testing::run_command(testing::cli_path().string() + " node --ros2 --model " + model.string() + " --config " +
+                           (dir / "bad.yaml").string());
+  EXPECT_NE(r.output.find("'/imu-raw' is not a ROS 2 topic name"), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace crossgait::ros2node
