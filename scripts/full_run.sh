@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # The full closed-loop run: the demo's pipeline at its full size (five terrains x the 20-gait
 # grid in 6 s walks plus the boundary walks; the small model with the demo's epochs; Table I on
-# one SVC seed, not the demo's three: the run is for Table II, and a seed of Table I is ten rows
-# of about 3.5 minutes each, measured beside a CI build) with Table II at 10 trials per method and scenario on seeds 2000-2009, which no setting was tuned on
+# one SVC seed, not the demo's three: the run is for Table II, and a seed of Table I is ten rows,
+# 879 s in the measured run) with Table II at 10 trials per method and scenario on seeds
+# 2000-2009, which no setting was tuned on
 # (seeds 0-1, 100-109 and 1000-1099 were looked at while the simulator and the data were fixed;
-# docs/evaluation.md, "The full run"). Re-running resumes where it stopped.
+# docs/evaluation.md, "The full run": 84 min here). Re-running resumes where it stopped.
 #
 #   scripts/full_run.sh [--out DIR]      (default: full)
 set -euo pipefail
