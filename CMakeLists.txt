@@ -224,7 +224,7 @@ target_precompile_headers(crossgait_ros REUSE_FROM crossgait)
 # message types from crossgait/ros/ros2_msgs.idl.
 find_package(CycloneDDS REQUIRED)
 idlc_generate(TARGET crossgait_ros2_msgs FILES crossgait/ros/ros2_msgs.idl WARNINGS no-implicit-extensibility)
-add_library(crossgait_ros2 STATIC crossgait/ros/ros2_node.cpp)
+add_library(crossgait_ros2 STATIC crossgait/ros/ros2_node.cpp crossgait/ros/ros2_replay.cpp)
 add_library(crossgait::ros2 ALIAS crossgait_ros2)
 target_link_libraries(crossgait_ros2 PUBLIC crossgait::crossgait crossgait_node_status
                       PRIVATE crossgait_ros2_msgs CycloneDDS::ddsc)
@@ -317,6 +317,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/eval/engine_gait_source_test.cpp
     crossgait/ros/node_test.cpp
     crossgait/ros/ros2_node_test.cpp
+    crossgait/ros/ros2_replay_test.cpp
     crossgait/testing/tick_replay.cpp
   )
   set_source_files_properties(crossgait/sim/robot_test.cpp crossgait/sim/terrain_test.cpp

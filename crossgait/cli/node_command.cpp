@@ -4,12 +4,14 @@
 
 #include <atomic>
 #include <csignal>
+#include <iostream>
 #include <memory>
 
 #include "crossgait/bundle/model_bundle.h"
 #include "crossgait/cli/common.h"
 #include "crossgait/ros/node.h"
 #include "crossgait/ros/ros2_node.h"
+#include "crossgait/ros/ros2_replay.h"
 
 namespace crossgait::cli {
 namespace {
@@ -79,6 +81,39 @@ void add_node_command(CLI::App& app) {
     const auto c = ros_node.counters();
     spdlog::info("crossgait node stopped: {} camera messages ({} unusable), {} IMU, {} joint states received",
                  c.camera_messages, c.frames_unusable, c.imu_messages, c.joint_messages);
+  });
+
+  // replay: a recording onto DDS for the ROS 2 node.
+  struct ReplayArgs {
+    std::string file;
+    ros2node::ReplayOptions options;
+  };
+  auto r = std::make_shared<ReplayArgs>();
+  auto* replay = app.add_subcommand(
+      "replay", "Publish a recording's camera, IMU and joint states and /clock on ROS 2 (DDS), as ros2 bag play --clock");
+  replay->add_option("recording", r->file, "MCAP (ROS 2) or ROS 1 bag")->required()->check(CLI::ExistingFile);
+  replay->add_option("--rate", r->options.rate, "Recording seconds per wall second (0: as fast as possible)")
+      ->check(CLI::Range(0.0, 1000.0));
+  replay->add_option("--clock-hz", r->options.clock_hz, "/clock messages per recording second")->check(CLI::Range(1.0, 10000.0));
+  replay->add_option("--delay", r->options.delay_s, "Seconds to let subscribers discover the publishers first")
+      ->check(CLI::Range(0.0, 60.0));
+  replay->add_option("--camera-topic", r->options.camera_topic, "Camera topic (default: the recording's Image topic)");
+  replay->add_option("--imu-topic", r->options.imu_topic, "IMU topic (default: the recording's Imu topic)");
+  replay->add_option("--joints-topic", r->options.joints_topic, "Joint states topic (default: the recording's JointState topic)");
+  replay->footer("Discovery and domain as for `crossgait node --ros2` (CYCLONEDDS_URI, ROS_DOMAIN_ID). Ctrl-C stops it.");
+  replay->callback([r] {
+    struct sigaction action {};
+    action.sa_handler = request_stop;
+    sigemptyset(&action.sa_mask);
+    sigaction(SIGINT, &action, nullptr);
+    sigaction(SIGTERM, &action, nullptr);
+    const auto report = ros2node::replay_recording(r->file, r->options, g_stop, [](const ros2node::ReplayReport& p) {
+      spdlog::info("replay: {:.1f} s of the recording in {:.1f} s", p.last_stamp - p.first_stamp, p.wall_s);
+    });
+    std::cout << "replayed " << r->file << ": " << report.camera << " camera frames (" << report.topics.camera << "), "
+              << report.imu << " IMU (" << report.topics.imu << "), " << report.joints << " joint states ("
+              << report.topics.joints << "), " << report.clock << " /clock; " << report.last_stamp - report.first_stamp
+              << " s of recording in " << report.wall_s << " s\n";
   });
 }
 
