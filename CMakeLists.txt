@@ -104,6 +104,7 @@ add_library(crossgait
   crossgait/data/ros1_bag_writer.cpp
   crossgait/data/ros1_messages.cpp
   crossgait/data/mcap_reader.cpp
+  crossgait/data/mcap_writer.cpp
   crossgait/data/ros2_messages.cpp
   crossgait/data/manifest.cpp
   crossgait/data/csv_recording.cpp
@@ -275,6 +276,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/data/csv_recording_test.cpp
     crossgait/data/synchroniser_test.cpp
     crossgait/data/mcap_reader_test.cpp
+    crossgait/data/mcap_writer_test.cpp
     crossgait/data/ros2_messages_test.cpp
     crossgait/data/ros1_bag_test.cpp
     crossgait/data/importer_test.cpp

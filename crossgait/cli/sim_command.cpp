@@ -165,7 +165,7 @@ void add_sim_commands(CLI::App& app) {
   sim_cmd->require_subcommand(1);
 
   // sim collect
-  auto* collect = sim_cmd->add_subcommand("collect", "Walk every (terrain, gait, speed); write ROS 1 bags + manifest.yaml");
+  auto* collect = sim_cmd->add_subcommand("collect", "Walk every (terrain, gait, speed); write ROS 1 bags (or ROS 2 MCAP) + manifest.yaml");
   auto co = std::make_shared<CommonSimOptions>();
   auto out = std::make_shared<std::string>();
   auto compressed = std::make_shared<bool>(false);
@@ -177,7 +177,10 @@ void add_sim_commands(CLI::App& app) {
                       "Seconds of each boundary walk (a course of alternating strips per pair of terrains, "
                       "walked with each one's label gait; 0: none; default 20)")
       ->check(CLI::Range(0.0, 600.0));
-  collect->callback([co, out, compressed, boundary_seconds] {
+  auto format = std::make_shared<std::string>("bag");
+  collect->add_option("--format", *format, "bag (ROS 1 bags) or mcap (ROS 2 bags: rosbag2's MCAP profile, zstd chunks)")
+      ->check(CLI::IsMember({"bag", "mcap"}));
+  collect->callback([co, out, compressed, boundary_seconds, format] {
     sim::CollectOptions o;
     o.out = *out;
     o.terrains = co->terrains;
@@ -185,6 +188,7 @@ void add_sim_commands(CLI::App& app) {
     o.config = sim_config(*co);
     o.seed = co->seed;
     o.compressed_images = *compressed;
+    o.format = *format == "mcap" ? data::RecordingFormat::kMcap : data::RecordingFormat::kRos1Bag;
     o.boundary_seconds = *boundary_seconds;
     TrialProgressBar bar;
     o.progress = std::ref(bar);

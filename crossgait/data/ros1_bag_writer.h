@@ -12,13 +12,13 @@
 #include <memory>
 #include <string>
 
-#include "crossgait/data/recording.h"
+#include "crossgait/data/recording_writer.h"
 
 namespace crossgait::data {
 
 enum class BagCompression { kNone, kBz2, kLz4 };
 
-class Ros1BagWriter {
+class Ros1BagWriter : public RecordingWriter {
  public:
   // Creates `<path>.tmp-<pid>`; RecordingError if it cannot.
   explicit Ros1BagWriter(const std::filesystem::path& path,
@@ -26,7 +26,7 @@ class Ros1BagWriter {
   // Closes (publishes) the bag, except while unwinding from an exception thrown after
   // construction: then the temporary file is removed, so an aborted run leaves no bag behind.
   // Errors are logged, as a destructor cannot throw.
-  ~Ros1BagWriter();
+  ~Ros1BagWriter() override;
   Ros1BagWriter(const Ros1BagWriter&) = delete;
   Ros1BagWriter& operator=(const Ros1BagWriter&) = delete;
 
@@ -34,18 +34,18 @@ class Ros1BagWriter {
   // compressed_png as sensor_msgs/CompressedImage, format "rgb8; png compressed bgr8" (what
   // ROS's compressed image transport writes; lossless).
   void write_camera(const std::string& topic, const CameraFrame& frame,
-                    bool compressed_png = false);
+                    bool compressed_png = false) override;
   // sensor_msgs/Imu: accelerations and rates; orientation unknown (covariance[0] = -1, as the
   // message documents), other covariances zero.
-  void write_imu(const std::string& topic, const ImuSample& sample);
+  void write_imu(const std::string& topic, const ImuSample& sample) override;
   // sensor_msgs/JointState with name and effort (position and velocity left empty).
-  void write_joints(const std::string& topic, const JointStateSample& sample);
+  void write_joints(const std::string& topic, const JointStateSample& sample) override;
   // geometry_msgs/Vector3Stamped: x = step height (m), y = hip splay (m), z = 0.
-  void write_gait(const std::string& topic, double stamp, double step_height, double hip_splay);
+  void write_gait(const std::string& topic, double stamp, double step_height, double hip_splay) override;
 
   // Writes the index and renames the file to `path`; RecordingError if that fails. Further
   // writes are a bug (CROSSGAIT_DEMAND aborts); a second close() does nothing.
-  void close();
+  void close() override;
 
   const std::filesystem::path& path() const;
   // Where the bag is while being written.

@@ -10,7 +10,7 @@
 #include <iomanip>
 #include <sstream>
 
-#include "crossgait/data/ros1_bag_writer.h"
+#include "crossgait/data/recording_writer.h"
 #include "crossgait/data/synchroniser.h"
 #include "crossgait/sim/scenario.h"
 #include "crossgait/sim/simulator.h"
@@ -227,7 +227,8 @@ CollectReport collect(const CollectOptions& o) {
   const double total = o.config.settle_seconds + o.config.seconds_per_trial;
   // One walk into one bag, the gait on its own topic too.
   auto record = [&](const TrialSpec& spec, const SimConfig& config, const std::filesystem::path& file) {
-    data::Ros1BagWriter bag(file);
+    const auto writer = data::open_recording_writer(file, o.format);
+    auto& bag = *writer;
     double next_gait_stamp = 0;
     data::RecordingVisitor sink;
     sink.on_imu = [&](const data::ImuSample& s) { bag.write_imu(topics.imu, s); };
@@ -247,7 +248,7 @@ CollectReport collect(const CollectOptions& o) {
   const size_t total_walks = specs.size() + boundary_specs.size() * 2 * static_cast<size_t>(o.boundary_repeats);
   for (const auto& spec : specs) {
     const std::string name = spec.terrain + "_h" + cm(spec.gait.step_height) + "_s" + cm(spec.gait.hip_splay) +
-                             "_v" + cm(spec.speed) + ".bag";
+                             "_v" + cm(spec.speed) + data::recording_extension(o.format);
     const auto file = o.out / "bags" / name;
     const TrialOutcome outcome = record(spec, o.config, file);
     if (!outcome.fell) {
@@ -306,7 +307,8 @@ CollectReport collect(const CollectOptions& o) {
       spec.course = strip_course(k == 0 ? a : b, k == 0 ? b : a, o.strip_length,
                                  spec.speed * boundary_config.seconds_per_trial * 1.2 + 6);
       const std::string name = "boundary_" + a + "_" + b + "_h" + cm(spec.gait.step_height) + "_s" +
-                               cm(spec.gait.hip_splay) + (repeat ? "_" + std::to_string(repeat + 1) : "") + ".bag";
+                               cm(spec.gait.hip_splay) + (repeat ? "_" + std::to_string(repeat + 1) : "") +
+                               data::recording_extension(o.format);
       const auto file = o.out / "bags" / name;
       auto outcome = record(spec, boundary_config, file);
       if (o.progress) o.progress({done, total_walks, &outcome});

@@ -11,6 +11,7 @@
 
 #include "crossgait/config/config.h"
 #include "crossgait/data/recording.h"
+#include "crossgait/data/recording_writer.h"
 #include "crossgait/gait/gait_cost.h"
 #include "crossgait/sim/gait_source.h"
 #include "crossgait/sim/sim_config.h"
@@ -91,6 +92,7 @@ struct CollectOptions {
   CostConfig weights;
   unsigned seed = 0;
   bool compressed_images = false;    // PNG CompressedImage instead of raw Image
+  data::RecordingFormat format = data::RecordingFormat::kRos1Bag;  // ROS 1 bags or ROS 2 MCAP
   // Boundary walks: for each pair of terrains, a course of alternating strips walked once with
   // each terrain's label gait, so that the model sees the camera on one terrain while the legs
   // are still in the other (docs/simulator.md). 0: none.
