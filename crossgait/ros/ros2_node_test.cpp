@@ -120,7 +120,7 @@ TEST(Ros2Node, AFastDdsPeerGetsTheOfflineEnginesOutputAtTheConfiguredRate) {
     if (frame < drive.frames.size() && drive.frames[frame].stamp <= t) {
       const auto& f = drive.frames[frame++];
       if (f.stamp < kPngFrom) {
-        ImageMsg m{f.stamp, f.rgb};
+        ImageMsg m{f.stamp, f.rgb, {}};
         camera_writer->write(&m);
         ++raw_sent;
       } else {
