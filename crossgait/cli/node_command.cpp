@@ -21,6 +21,20 @@ static_assert(std::atomic<bool>::is_always_lock_free, "set from a signal handler
 
 extern "C" void request_stop(int /*signal*/) { g_stop.store(true); }
 
+// Ctrl-C (SIGINT) and SIGTERM set g_stop, so the node or the replay ends cleanly.
+void stop_on_sigint_and_sigterm() {
+  struct sigaction action {};
+  action.sa_handler = request_stop;
+  sigemptyset(&action.sa_mask);
+  sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGTERM, &action, nullptr);
+}
+
+void log_stopped(const rosnode::NodeCounters& c) {
+  spdlog::info("crossgait node stopped: {} camera messages ({} unusable), {} IMU, {} joint states received",
+               c.camera_messages, c.frames_unusable, c.imu_messages, c.joint_messages);
+}
+
 }  // namespace
 
 void add_node_command(CLI::App& app) {
@@ -51,36 +65,27 @@ void add_node_command(CLI::App& app) {
       bundle.config.ros = merged.ros;
     }
     torch::set_num_threads(bundle.config.runtime.threads);
-    struct sigaction action {};
-    action.sa_handler = request_stop;
-    sigemptyset(&action.sa_mask);
     if (a->ros2) {
       if (!node->remaining().empty()) {
         throw CLI::ValidationError("--ros2", "unknown argument '" + node->remaining().front() +
                                                  "': the ROS 2 node takes its topics from the config's ros: section");
       }
-      sigaction(SIGINT, &action, nullptr);
-      sigaction(SIGTERM, &action, nullptr);
+      stop_on_sigint_and_sigterm();
       ros2node::Ros2Node ros2_node(std::move(bundle), {.tick_log = a->tick_log, .use_sim_time = a->use_sim_time});
       spdlog::info("crossgait ROS 2 node running (model {}); Ctrl-C stops it", a->model);
       ros2_node.spin(g_stop);
-      const auto c = ros2_node.counters();
-      spdlog::info("crossgait node stopped: {} camera messages ({} unusable), {} IMU, {} joint states received",
-                   c.camera_messages, c.frames_unusable, c.imu_messages, c.joint_messages);
+      log_stopped(ros2_node.counters());
       return;
     }
     if (a->use_sim_time) {
       throw CLI::ValidationError("--use-sim-time", "is for --ros2; the ROS 1 node follows the /use_sim_time parameter");
     }
     rosnode::init_ros(bundle.config.ros.node_name, node->remaining());
-    sigaction(SIGINT, &action, nullptr);
-    sigaction(SIGTERM, &action, nullptr);
+    stop_on_sigint_and_sigterm();
     rosnode::RosNode ros_node(std::move(bundle), {.tick_log = a->tick_log});
     spdlog::info("crossgait node running ({}; model {}); Ctrl-C stops it", rosnode::master_uri(), a->model);
     ros_node.spin(g_stop);
-    const auto c = ros_node.counters();
-    spdlog::info("crossgait node stopped: {} camera messages ({} unusable), {} IMU, {} joint states received",
-                 c.camera_messages, c.frames_unusable, c.imu_messages, c.joint_messages);
+    log_stopped(ros_node.counters());
   });
 
   // replay: a recording onto DDS for the ROS 2 node.
@@ -102,11 +107,7 @@ void add_node_command(CLI::App& app) {
   replay->add_option("--joints-topic", r->options.joints_topic, "Joint states topic (default: the recording's JointState topic)");
   replay->footer("Discovery and domain as for `crossgait node --ros2` (CYCLONEDDS_URI, ROS_DOMAIN_ID). Ctrl-C stops it.");
   replay->callback([r] {
-    struct sigaction action {};
-    action.sa_handler = request_stop;
-    sigemptyset(&action.sa_mask);
-    sigaction(SIGINT, &action, nullptr);
-    sigaction(SIGTERM, &action, nullptr);
+    stop_on_sigint_and_sigterm();
     const auto report = ros2node::replay_recording(r->file, r->options, g_stop, [](const ros2node::ReplayReport& p) {
       spdlog::info("replay: {:.1f} s of the recording in {:.1f} s", p.last_stamp - p.first_stamp, p.wall_s);
     });

@@ -101,7 +101,6 @@ struct Ros2Node::Impl {
   double imu_last = std::numeric_limits<double>::quiet_NaN(), joints_last = imu_last;
   bool channels_match = false;
   runtime::TickOutput last;
-  bool ticked = false;
   std::unique_ptr<rosnode::TickLog> log;
 
   mutable std::mutex counters_mutex;  // the camera thread counts too
@@ -211,7 +210,6 @@ struct Ros2Node::Impl {
 
   void tick(double t) {
     last = engine->tick(t);
-    ticked = true;
     geometry_msgs_msg_dds__Vector3Stamped_ gait{};
     gait.header.stamp = time_of(t);
     gait.header.frame_id = const_cast<char*>("");
@@ -219,35 +217,28 @@ struct Ros2Node::Impl {
     dds_write(gait_writer, &gait);
     std_msgs_msg_dds__String_ health{const_cast<char*>(runtime::health_name(last.health))};
     dds_write(health_writer, &health);
-    NodeCounters c;
-    {
-      std::lock_guard<std::mutex> lock(counters_mutex);
-      c = counters;
-    }
-    log->write(last, c, imu_last, joints_last);
+    log->write(last, snapshot(), imu_last, joints_last);
   }
 
+  NodeCounters snapshot() const {
+    std::lock_guard<std::mutex> lock(counters_mutex);
+    return counters;
+  }
+
+  // Called right after tick(t): the diagnostics report what that tick saw.
   void publish_diagnostics(double t) {
-    NodeCounters c;
-    {
-      std::lock_guard<std::mutex> lock(counters_mutex);
-      c = counters;
-    }
-    const auto values = rosnode::diagnostic_values(engine->stats(), c, ticked ? &last : nullptr,
-                                                   config.runtime.control_rate_hz);
+    const auto values = rosnode::diagnostic_values(engine->stats(), snapshot(), &last, config.runtime.control_rate_hz);
     std::vector<diagnostic_msgs_msg_dds__KeyValue_> kv;
     for (const auto& [key, value] : values) kv.push_back({const_cast<char*>(key.c_str()), const_cast<char*>(value.c_str())});
     const std::string name = config.ros.node_name + ": gait adaptation";
     diagnostic_msgs_msg_dds__DiagnosticStatus_ status{};
-    status.level = static_cast<uint8_t>(ticked ? rosnode::diagnostic_level(last.health) : rosnode::DiagnosticLevel::kStale);
+    status.level = static_cast<uint8_t>(rosnode::diagnostic_level(last.health));
     status.name = const_cast<char*>(name.c_str());
-    status.message = const_cast<char*>(ticked ? rosnode::health_sentence(last.health)
-                                              : options.use_sim_time ? "no control tick yet (waiting for /clock?)"
-                                                                     : "no control tick yet");
+    status.message = const_cast<char*>(rosnode::health_sentence(last.health));
     status.hardware_id = const_cast<char*>(config.ros.node_name.c_str());
     status.values = {static_cast<uint32_t>(kv.size()), static_cast<uint32_t>(kv.size()), kv.data(), false};
     diagnostic_msgs_msg_dds__DiagnosticArray_ array{};
-    array.header.stamp = time_of(std::isfinite(t) ? t : 0.0);
+    array.header.stamp = time_of(t);
     array.header.frame_id = const_cast<char*>("");
     array.status = {1, 1, &status, false};
     dds_write(diagnostics_writer, &array);
@@ -351,9 +342,6 @@ void Ros2Node::spin(const std::atomic<bool>& stop) {
   if (const auto error = d.log->close(); !error.empty()) spdlog::error("{}", error);
 }
 
-NodeCounters Ros2Node::counters() const {
-  std::lock_guard<std::mutex> lock(impl_->counters_mutex);
-  return impl_->counters;
-}
+NodeCounters Ros2Node::counters() const { return impl_->snapshot(); }
 
 }  // namespace crossgait::ros2node

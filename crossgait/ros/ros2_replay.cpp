@@ -1,6 +1,5 @@
 #include "crossgait/ros/ros2_replay.h"
 
-#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <thread>
@@ -82,13 +81,13 @@ ReplayReport replay_recording(const std::filesystem::path& file, const ReplayOpt
   // Before the message stamped `t`: wait until its wall time, step /clock up to it.
   const auto advance = [&](double t) {
     if (stop.load()) throw Stopped{};
+    if (started && t <= report.last_stamp) return;  // no step back in time
     if (!started) {
       started = true;
-      report.first_stamp = report.last_stamp = t;
+      report.first_stamp = t;
       next_clock = t;
       last_progress = t;
     }
-    if (t <= report.last_stamp && report.camera + report.imu + report.joints > 0) return;  // no step back in time
     if (options.rate > 0) {
       std::this_thread::sleep_until(wall_start + std::chrono::duration<double>((t - report.first_stamp) / options.rate));
     }
@@ -97,7 +96,7 @@ ReplayReport replay_recording(const std::filesystem::path& file, const ReplayOpt
       dds_write(clock_writer, &clock);
       ++report.clock;
     }
-    report.last_stamp = std::max(report.last_stamp, t);
+    report.last_stamp = t;  // later than any before (see above)
     if (on_progress && t - last_progress >= 1.0) {
       last_progress = t;
       report.wall_s = std::chrono::duration<double>(Clock::now() - wall_start).count();
