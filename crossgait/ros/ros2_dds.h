@@ -4,11 +4,13 @@
 #pragma once
 
 #include <dds/dds.h>
+#include <spdlog/spdlog.h>
 
 #include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
+#include <deque>
 #include <memory>
 #include <string>
 
@@ -30,6 +32,34 @@ inline builtin_interfaces_msg_dds__Time_ time_of(double seconds) {
 inline double wall_now() {
   return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
 }
+
+// Discovery is where ROS 2 set-ups go wrong, so every match and unmatch of an endpoint is logged
+// under its ROS name. Holds the labels the listeners point at: it must outlive the entities.
+class MatchLog {
+ public:
+  using Listener = std::unique_ptr<dds_listener_t, void (*)(dds_listener_t*)>;
+
+  // A listener for an endpoint labelled `label`; DDS copies it when the endpoint is created.
+  Listener listener(std::string label) {
+    void* arg = const_cast<char*>(labels_.emplace_back(std::move(label)).c_str());
+    dds_listener_t* l = dds_create_listener(arg);
+    dds_lset_publication_matched(l, on_publication_matched);
+    dds_lset_subscription_matched(l, on_subscription_matched);
+    return {l, dds_delete_listener};
+  }
+
+ private:
+  static void on_publication_matched(dds_entity_t, const dds_publication_matched_status_t status, void* arg) {
+    spdlog::info("{}: a subscriber {} ({} now)", static_cast<const char*>(arg),
+                 status.current_count_change >= 0 ? "matched" : "left", status.current_count);
+  }
+  static void on_subscription_matched(dds_entity_t, const dds_subscription_matched_status_t status, void* arg) {
+    spdlog::info("{}: a publisher {} ({} now)", static_cast<const char*>(arg),
+                 status.current_count_change >= 0 ? "matched" : "left", status.current_count);
+  }
+
+  std::deque<std::string> labels_;  // a deque: growing it moves no label
+};
 
 // A DDS call that returned an error code: the message names what failed.
 inline dds_entity_t check(dds_entity_t entity, const std::string& what) {

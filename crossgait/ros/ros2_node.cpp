@@ -95,6 +95,7 @@ struct Ros2Node::Impl {
   dds_entity_t gait_writer = 0, health_writer = 0, diagnostics_writer = 0;
   dds_entity_t camera_stop = 0;  // guard condition that ends the camera thread
   std::thread camera_thread;
+  detail::MatchLog match_log;  // the listeners' labels: a member, so it outlives ~Impl's dds_delete
 
   // Tick-thread state.
   double sim_now = std::numeric_limits<double>::quiet_NaN();  // the last /clock time
@@ -263,36 +264,33 @@ Ros2Node::Ros2Node(bundle::ModelBundle bundle, Ros2NodeOptions options) : impl_(
     throw Ros2NodeError(e.what());
   }
   d.participant = detail::create_participant(domain);
+  spdlog::info("crossgait ROS 2 node on DDS domain {} (Cyclone DDS): {}, {}, {} in; {} at {} Hz, {}, {} out{}", domain,
+               r.camera_topic, r.imu_topic, r.joint_states_topic, r.gait_topic, d.config.runtime.control_rate_hz,
+               r.health_topic, r.diagnostics_topic, d.options.use_sim_time ? "; use_sim_time: ticks follow /clock" : "");
   const auto topic = [&](const dds_topic_descriptor_t* type, const std::string& name) {
     return check(dds_create_topic(d.participant, type, name.c_str(), nullptr, nullptr), "DDS topic " + name);
   };
   const auto deep = detail::make_qos(false, 1000, false), shallow = detail::make_qos(false, 2, false),
              clock_qos = detail::make_qos(false, 10, false), out = detail::make_qos(true, 10, true);
-  d.imu_reader = check(dds_create_reader(d.participant, topic(&sensor_msgs_msg_dds__Imu__desc, imu), deep.get(), nullptr), imu);
-  d.joints_reader =
-      check(dds_create_reader(d.participant, topic(&sensor_msgs_msg_dds__JointState__desc, joints), deep.get(), nullptr), joints);
+  const auto reader = [&](const dds_topic_descriptor_t* type, const std::string& name, const detail::Qos& qos,
+                          const std::string& label) {
+    return check(dds_create_reader(d.participant, topic(type, name), qos.get(), d.match_log.listener(label).get()), name);
+  };
+  const auto writer = [&](const dds_topic_descriptor_t* type, const std::string& name, const std::string& label) {
+    return check(dds_create_writer(d.participant, topic(type, name), out.get(), d.match_log.listener(label).get()), name);
+  };
+  d.imu_reader = reader(&sensor_msgs_msg_dds__Imu__desc, imu, deep, r.imu_topic);
+  d.joints_reader = reader(&sensor_msgs_msg_dds__JointState__desc, joints, deep, r.joint_states_topic);
   // The camera topic in both types: a reader matches only the publisher of its own type.
-  d.raw_reader =
-      check(dds_create_reader(d.participant, topic(&sensor_msgs_msg_dds__Image__desc, camera), shallow.get(), nullptr), camera);
-  d.compressed_reader = check(
-      dds_create_reader(d.participant, topic(&sensor_msgs_msg_dds__CompressedImage__desc, camera), shallow.get(), nullptr),
-      camera);
-  if (d.options.use_sim_time) {
-    d.clock_reader = check(
-        dds_create_reader(d.participant, topic(&rosgraph_msgs_msg_dds__Clock__desc, "rt/clock"), clock_qos.get(), nullptr),
-        "rt/clock");
-  }
-  d.gait_writer =
-      check(dds_create_writer(d.participant, topic(&geometry_msgs_msg_dds__Vector3Stamped__desc, gait), out.get(), nullptr), gait);
-  d.health_writer = check(dds_create_writer(d.participant, topic(&std_msgs_msg_dds__String__desc, health), out.get(), nullptr), health);
-  d.diagnostics_writer = check(
-      dds_create_writer(d.participant, topic(&diagnostic_msgs_msg_dds__DiagnosticArray__desc, diagnostics), out.get(), nullptr),
-      diagnostics);
+  d.raw_reader = reader(&sensor_msgs_msg_dds__Image__desc, camera, shallow, r.camera_topic + " (Image)");
+  d.compressed_reader =
+      reader(&sensor_msgs_msg_dds__CompressedImage__desc, camera, shallow, r.camera_topic + " (CompressedImage)");
+  if (d.options.use_sim_time) d.clock_reader = reader(&rosgraph_msgs_msg_dds__Clock__desc, "rt/clock", clock_qos, "/clock");
+  d.gait_writer = writer(&geometry_msgs_msg_dds__Vector3Stamped__desc, gait, r.gait_topic);
+  d.health_writer = writer(&std_msgs_msg_dds__String__desc, health, r.health_topic);
+  d.diagnostics_writer = writer(&diagnostic_msgs_msg_dds__DiagnosticArray__desc, diagnostics, r.diagnostics_topic);
   d.camera_stop = check(dds_create_guardcondition(d.participant), "DDS guard condition");
   d.camera_thread = std::thread([&d] { d.camera_loop(); });
-  spdlog::info("crossgait ROS 2 node on DDS domain {} (Cyclone DDS): {}, {}, {} in; {} at {} Hz, {}, {} out{}", domain,
-               r.camera_topic, r.imu_topic, r.joint_states_topic, r.gait_topic, d.config.runtime.control_rate_hz,
-               r.health_topic, r.diagnostics_topic, d.options.use_sim_time ? "; use_sim_time: ticks follow /clock" : "");
 }
 
 Ros2Node::~Ros2Node() = default;

@@ -97,9 +97,18 @@ TEST(Ros2Node, AFastDdsPeerGetsTheOfflineEnginesOutputAtTheConfiguredRate) {
   testing::ChildProcess node({testing::cli_path().string(), "node", "--ros2", "--use-sim-time", "--model", model.string(),
                               "--config", (dir / "node.yaml").string(), "--tick-log", tick_log.string()},
                              dir / "node.log");
+  // Both sides of every match: the peer's statuses, and the node's log of its own (discovery is
+  // asymmetric, and a volatile writer's samples before its match reach no one).
+  const auto node_matched = [&](const std::string& line) { return node.log().find(line) != std::string::npos; };
+  const std::vector<std::string> node_lines = {
+      names.imu_topic + ": a publisher matched", names.joint_states_topic + ": a publisher matched",
+      names.camera_topic + " (Image): a publisher matched", names.camera_topic + " (CompressedImage): a publisher matched",
+      "/clock: a publisher matched", names.gait_topic + ": a subscriber matched",
+      names.health_topic + ": a subscriber matched", names.diagnostics_topic + ": a subscriber matched"};
   const bool ready = testing::wait_until(30, [&] {
     return matched(imu_writer) && matched(joints_writer) && matched(camera_writer) && matched(clock_writer) &&
-           matched(compressed_writer) && matched(gait_reader) && matched(health_reader) && matched(diagnostics_reader);
+           matched(compressed_writer) && matched(gait_reader) && matched(health_reader) && matched(diagnostics_reader) &&
+           std::all_of(node_lines.begin(), node_lines.end(), node_matched);
   });
   ASSERT_TRUE(ready) << "the node and the Fast DDS peer did not match: imu " << matched(imu_writer) << ", joints "
                      << matched(joints_writer) << ", camera " << matched(camera_writer) << ", clock " << matched(clock_writer)
@@ -155,7 +164,11 @@ TEST(Ros2Node, AFastDdsPeerGetsTheOfflineEnginesOutputAtTheConfiguredRate) {
   ASSERT_GT(rows.size(), 100u) << node.log();
 
   // (a) The rate on the simulated clock, and what the topic carries: the tick log's values.
-  ASSERT_EQ(gaits.size(), rows.size()) << "every tick's gait reaches the Fast DDS reader";
+  ASSERT_EQ(gaits.size(), rows.size()) << "every tick's gait reaches the Fast DDS reader: ticks from " << rows.front().stamp
+                                       << " to " << rows.back().stamp << " s, gaits received from "
+                                       << (gaits.empty() ? NAN : seconds_of(gaits.front().stamp)) << " to "
+                                       << (gaits.empty() ? NAN : seconds_of(gaits.back().stamp)) << " s\n"
+                                       << node.log();
   double max_gap = 0, min_gap = 1;
   for (size_t i = 1; i < gaits.size(); ++i) {
     const double gap = seconds_of(gaits[i].stamp) - seconds_of(gaits[i - 1].stamp);

@@ -57,6 +57,7 @@ ReplayReport replay_recording(const std::filesystem::path& file, const ReplayOpt
   }
 
   const int domain = options.domain_id >= 0 ? options.domain_id : domain_id_from_environment();
+  detail::MatchLog match_log;  // outlives the participant
   const dds_entity_t participant = detail::create_participant(domain);
   struct Delete {
     dds_entity_t p;
@@ -66,7 +67,7 @@ ReplayReport replay_recording(const std::filesystem::path& file, const ReplayOpt
   const auto writer = [&](const dds_topic_descriptor_t* type, const std::string& ros_name) {
     const auto name = ros_name == "/clock" ? std::string("rt/clock") : dds_topic_name(ros_name);
     const auto t = check(dds_create_topic(participant, type, name.c_str(), nullptr, nullptr), "DDS topic " + name);
-    return check(dds_create_writer(participant, t, qos.get(), nullptr), "DDS writer " + name);
+    return check(dds_create_writer(participant, t, qos.get(), match_log.listener(ros_name).get()), "DDS writer " + name);
   };
   const dds_entity_t camera_writer = names.camera.empty() ? 0 : writer(&sensor_msgs_msg_dds__Image__desc, names.camera);
   const dds_entity_t imu_writer = writer(&sensor_msgs_msg_dds__Imu__desc, names.imu);

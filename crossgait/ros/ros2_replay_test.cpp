@@ -56,9 +56,12 @@ TEST(Ros2Replay, ASubscriberOnFastDdsGetsEveryMessageAndTheClockAtTheRate) {
   auto* camera = peer.reader(peer.topic<ImageMsg>("rt/front/image"));
   auto* clock = peer.reader(peer.topic<ClockMsg>("rt/clock"));
 
+  // The delay outlasts Fast DDS's 3 s heartbeat period: a discovery message lost to load is
+  // resent within it, so each of the replay's writers has matched before the first message.
+  constexpr double kDelay = 4.0;
   const auto start = std::chrono::steady_clock::now();
   const auto r = testing::run_command(testing::cli_path().string() + " replay " + (dir / "drive.bag").string() +
-                                      " --rate 2 --delay 2");
+                                      " --rate 2 --delay " + std::to_string(kDelay));
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("40 camera frames (/front/image), 400 IMU (/base/imu), 200 joint states (/joint_states)"),
@@ -70,7 +73,7 @@ TEST(Ros2Replay, ASubscriberOnFastDdsGetsEveryMessageAndTheClockAtTheRate) {
   const auto clocks = take_all<ClockMsg>(clock);
   std::cout << "[ replay   ] " << imus.size() << " IMU, " << states.size() << " joint states, " << frames.size()
             << " frames, " << clocks.size() << " /clock received; the command took " << wall
-            << " s (2 s delay + 2 s of recording at rate 2)\n";
+            << " s (" << kDelay << " s delay + 2 s of recording at rate 2)\n";
 
   ASSERT_EQ(imus.size(), drive.imu.size());
   for (size_t i = 0; i < imus.size(); ++i) {
@@ -96,9 +99,12 @@ TEST(Ros2Replay, ASubscriberOnFastDdsGetsEveryMessageAndTheClockAtTheRate) {
   EXPECT_NEAR(clocks.front().t, drive.imu.front().stamp, 1e-9);
   EXPECT_NEAR(clocks.back().t, drive.imu.back().stamp, 1e-9);
   for (size_t i = 1; i < clocks.size(); ++i) EXPECT_GE(clocks[i].t, clocks[i - 1].t) << i;
-  // Rate 2: 2 s of recording in about 1 s (after the 2 s delay).
-  EXPECT_GT(wall, 2.0 + 0.9);
-  EXPECT_LT(wall, 2.0 + 4.0);
+  // Rate 2: 2 s of recording in about 1 s (after the delay); every match logged.
+  EXPECT_GT(wall, kDelay + 0.9);
+  EXPECT_LT(wall, kDelay + 4.0);
+  for (const char* topic : {"/base/imu", "/joint_states", "/front/image", "/clock"}) {
+    EXPECT_NE(r.output.find(std::string(topic) + ": a subscriber matched"), std::string::npos) << topic << "\n" << r.output;
+  }
   ::unsetenv("ROS_DOMAIN_ID");
 }
 
