@@ -119,6 +119,7 @@ add_library(crossgait
   crossgait/bundle/model_bundle.cpp
   crossgait/train/mae_figure.cpp
   crossgait/train/trainer.cpp
+  crossgait/train/distributed.cpp
   crossgait/train/checkpoint.cpp
   crossgait/train/optimiser.cpp
   crossgait/train/embeddings.cpp
@@ -292,6 +293,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/train/training_plot_test.cpp
     crossgait/testing/test_fixture.cpp
     crossgait/train/trainer_test.cpp
+    crossgait/train/distributed_test.cpp
     crossgait/train/training_data_test.cpp
     crossgait/bundle/model_bundle_test.cpp
     crossgait/eval/metrics_test.cpp

@@ -20,6 +20,7 @@ PACKAGES=(
   libhdf5-dev python3-h5py                  # datasets (h5py: the tests' independent reader/writer)
   libsvm-dev python3-sklearn                # Table I's SVC (sklearn: the tests' reference)
   libcsv-dev                                # CSV recordings (per-sensor logs that are not bags)
+  libgloo-dev                               # the Gloo headers LibTorch's c10d process group includes (data-parallel training)
   libzstd-dev liblz4-dev                    # MCAP chunk compression
   librosbag-dev libroscpp-dev libsensor-msgs-dev libstd-msgs-dev libgeometry-msgs-dev
   ros-core python3-rosbag python3-sensor-msgs  # ROS 1 bags (python3-rosbag: the tests' reader)

@@ -1,10 +1,20 @@
 // Training subcommands: train (the four stages, or one), export (PyTorch-readable weights).
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
+#include <cstring>
+#include <fstream>
 #include <iostream>
+#include <map>
+#include <stdexcept>
+#include <thread>
 
 #include "crossgait/bundle/model_bundle.h"
 #include "crossgait/cli/common.h"
@@ -62,6 +72,116 @@ class TrainProgressBar {
   std::chrono::steady_clock::time_point last_{};
 };
 
+// This process's command line (argv as the kernel has it).
+std::vector<std::string> own_command_line() {
+  std::ifstream in("/proc/self/cmdline", std::ios::binary);
+  std::vector<std::string> args;
+  std::string arg;
+  while (std::getline(in, arg, '\0')) args.push_back(arg);
+  return args;
+}
+
+// A TCP port free on the loopback interface now (the kernel's pick).
+int free_loopback_port() {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t size = sizeof address;
+  if (fd < 0 || ::bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0 ||
+      ::getsockname(fd, reinterpret_cast<sockaddr*>(&address), &size) != 0) {
+    if (fd >= 0) ::close(fd);
+    throw std::runtime_error(std::string("--nproc: no free port on 127.0.0.1 (") + std::strerror(errno) +
+                             "): set MASTER_PORT to a free port");
+  }
+  ::close(fd);
+  return ntohs(address.sin_port);
+}
+
+std::vector<pid_t> g_ranks;  // for the signal handler
+void forward_signal(int signal) {
+  for (pid_t pid : g_ranks) ::kill(pid, signal);
+}
+
+// --nproc N: N ranks of this same command on this machine, started as torchrun starts them.
+// When one fails, the others stop by themselves (their collectives fail, naming it); those still
+// running `grace_s` later are terminated. Returns when all have ended; throws if one failed.
+void run_local_ranks(int nproc, double grace_s) {
+  std::vector<std::string> args = own_command_line();
+  for (size_t i = 0; i < args.size(); ++i) {
+    if (args[i] == "--nproc" && i + 1 < args.size()) {
+      args.erase(args.begin() + static_cast<std::ptrdiff_t>(i), args.begin() + static_cast<std::ptrdiff_t>(i) + 2);
+      break;
+    }
+    if (args[i].rfind("--nproc=", 0) == 0) {
+      args.erase(args.begin() + static_cast<std::ptrdiff_t>(i));
+      break;
+    }
+  }
+  const char* port_text = std::getenv("MASTER_PORT");
+  const std::string port = port_text && *port_text ? port_text : std::to_string(free_loopback_port());
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  std::fprintf(stderr, "--nproc %d: ranks 0-%d on 127.0.0.1:%s\n", nproc, nproc - 1, port.c_str());
+  std::fflush(stderr);
+  std::map<pid_t, int> rank_of;
+  for (int r = 0; r < nproc; ++r) {
+    const pid_t pid = ::fork();
+    if (pid < 0) throw std::runtime_error(std::string("--nproc: fork failed: ") + std::strerror(errno));
+    if (pid == 0) {
+      ::setenv("RANK", std::to_string(r).c_str(), 1);
+      ::setenv("LOCAL_RANK", std::to_string(r).c_str(), 1);
+      ::setenv("WORLD_SIZE", std::to_string(nproc).c_str(), 1);
+      ::setenv("LOCAL_WORLD_SIZE", std::to_string(nproc).c_str(), 1);
+      ::setenv("MASTER_ADDR", "127.0.0.1", 1);
+      ::setenv("MASTER_PORT", port.c_str(), 1);
+      ::execv("/proc/self/exe", argv.data());
+      std::fprintf(stderr, "--nproc: cannot start rank %d: %s\n", r, std::strerror(errno));
+      ::_exit(127);
+    }
+    rank_of[pid] = r;
+    g_ranks.push_back(pid);
+  }
+  std::signal(SIGINT, forward_signal);
+  std::signal(SIGTERM, forward_signal);
+  int first_failed = -1, first_status = 0;
+  auto deadline = std::chrono::steady_clock::time_point::max();
+  size_t running = rank_of.size();
+  bool terminated = false;
+  while (running > 0) {
+    int status = 0;
+    const pid_t pid = ::waitpid(-1, &status, WNOHANG);
+    if (pid > 0 && rank_of.count(pid)) {
+      --running;
+      const bool ok = WIFEXITED(status) && WEXITSTATUS(status) == 0;
+      if (!ok && first_failed < 0) {
+        first_failed = rank_of[pid];
+        first_status = status;
+        deadline = std::chrono::steady_clock::now() + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                                          std::chrono::duration<double>(grace_s));
+      }
+      continue;
+    }
+    if (!terminated && std::chrono::steady_clock::now() > deadline) {
+      std::fprintf(stderr, "--nproc: %zu rank(s) still running %.0f s after rank %d failed: terminating them\n", running,
+                   grace_s, first_failed);
+      forward_signal(SIGKILL);
+      terminated = true;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  g_ranks.clear();
+  if (first_failed >= 0) {
+    const std::string how = WIFEXITED(first_status) ? "exited with status " + std::to_string(WEXITSTATUS(first_status))
+                                                    : std::string("was killed by signal ") + std::to_string(WTERMSIG(first_status));
+    throw std::runtime_error("--nproc " + std::to_string(nproc) + ": rank " + std::to_string(first_failed) + " " + how +
+                             " first (its error is above)");
+  }
+}
+
 }  // namespace
 
 void add_train_commands(CLI::App& app) {
@@ -69,7 +189,7 @@ void add_train_commands(CLI::App& app) {
       "train", "Train the model: MAE, causal CNN, fusion, regressor (resumes an interrupted run)");
   static ConfigChoice choice;
   static std::string data, out, stage, variant = std::string(kCrossGait);
-  static int threads = 0;
+  static int threads = 0, nproc = 0;
   add_config_options(*train, choice);
   train->add_option("--data", data, "Dataset from `crossgait import` (HDF5)")->required()->check(CLI::ExistingFile);
   train->add_option("--out", out, "Run folder (checkpoints, metrics, model bundle)")->required();
@@ -79,10 +199,21 @@ void add_train_commands(CLI::App& app) {
   train->add_option("--variant", variant, std::string(kCrossGait) + ", or a Table I ablation/baseline")
       ->check(CLI::IsMember(variant_names));
   train->add_option("--threads", threads, "Intra-op threads (overrides train.threads)")->check(CLI::Range(1, 256));
+  train->add_option("--nproc", nproc,
+                    "Start N data-parallel ranks on this machine (as torchrun --nproc-per-node N; ranks started "
+                    "by torchrun or by hand come from RANK, WORLD_SIZE, MASTER_ADDR, MASTER_PORT)")
+      ->check(CLI::Range(1, 64));
   train->callback([] {
     train::TrainOptions options;
     options.config = resolve_config(choice);
     if (threads > 0) options.config.train.threads = threads;
+    if (nproc > 0) {
+      if (std::getenv("WORLD_SIZE")) throw std::runtime_error("--nproc with WORLD_SIZE set: this process is a rank already");
+      run_local_ranks(nproc, options.config.train.distributed_timeout_s + 30);
+      return;
+    }
+    options.ranks = train::rank_environment_from_env();
+    const bool reports = !options.ranks || options.ranks->rank == 0;
     options.data = data;
     options.out = out;
     options.variant = variant;
@@ -91,6 +222,7 @@ void add_train_commands(CLI::App& app) {
     options.on_progress = [&](const train::TrainProgress& p) { bar(p); };
     options.on_message = [](const std::string& m) { std::fprintf(stderr, "%s\n", m.c_str()); };
     const auto result = train::train(options);
+    if (!reports) return;  // rank 0 prints the results
     for (const auto& s : result.stages) {
       std::cout << train::stage_name(s.stage) << ": " << s.epochs_run << " epochs run";
       if (s.epochs_run > 0) {

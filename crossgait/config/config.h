@@ -275,6 +275,7 @@ struct TrainConfig {
   int seed = 0;
   std::string device = "cpu";  // "cpu" or "cuda"
   int threads = 2;             // intra-op threads
+  double distributed_timeout_s = 300;  // data-parallel ranks: the longest wait for the others
 
   template <class V>
   void visit(V& v) {
@@ -285,6 +286,9 @@ struct TrainConfig {
     v("seed", seed, "random seed", Range{0, 2147483647});
     v("device", device, "compute device", std::vector<std::string>{"cpu", "cuda"});
     v("threads", threads, "intra-op threads", Range{1, 256});
+    v("distributed_timeout_s", distributed_timeout_s,
+      "data-parallel training: seconds a rank waits for the others before it stops, naming the rank that stopped",
+      Range{1, 86400});
   }
 };
 

@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <csignal>
+#include <cstdio>
 #include <cstdlib>
 #include <limits>
 #include <map>
@@ -101,6 +102,22 @@ std::vector<SampleRef> validation_refs(const TrainingData& data) {
   return refs;
 }
 
+// Anchors [begin, end) of a triplet sample drawn for a whole batch (their negatives still index
+// the whole batch).
+models::TripletSample anchors_of(const models::TripletSample& sample, int64_t begin, int64_t end) {
+  models::TripletSample part;
+  part.positive_length = sample.positive_length;
+  part.anchor_length = sample.anchor_length;
+  const auto cut = [&](const std::vector<int64_t>& v) {
+    return std::vector<int64_t>(v.begin() + begin, v.begin() + end);
+  };
+  part.anchor_begin = cut(sample.anchor_begin);
+  part.positive_begin = cut(sample.positive_begin);
+  for (const auto& k : sample.negative_series) part.negative_series.push_back(cut(k));
+  for (const auto& k : sample.negative_begin) part.negative_begin.push_back(cut(k));
+  return part;
+}
+
 // The module a fusion-stage checkpoint holds: the fusion and, for SupCon, its projection head.
 struct FusionStageModelImpl : nn::Module {
   FusionStageModelImpl(std::shared_ptr<models::FusionModule> f, const Config& config) : fusion(std::move(f)) {
@@ -123,6 +140,16 @@ class Trainer {
 
   TrainResult run() {
     torch::set_num_threads(config_.train.threads);
+    if (options_.ranks && options_.ranks->world_size > 1) {
+      if (device_.is_cuda()) {
+        throw TrainingError("train.device is cuda, but data-parallel training on CUDA needs NCCL, which this LibTorch "
+                            "(Debian's, CPU only) lacks: train on cpu, or build against a CUDA LibTorch");
+      }
+      group_ = std::make_unique<DataParallel>(
+          *options_.ranks, std::chrono::seconds(static_cast<int64_t>(std::ceil(config_.train.distributed_timeout_s))));
+      message("data-parallel rank " + std::to_string(group_->rank()) + " of " + std::to_string(group_->world_size()) +
+              " (Gloo): every global batch is split " + std::to_string(group_->world_size()) + " ways");
+    }
     if (config_.ts.input_channels != options_.config.ts.input_channels) {
       message("ts.input_channels follows the dataset: " + std::to_string(config_.ts.input_channels) +
               " channels (the config says " + std::to_string(options_.config.ts.input_channels) + ")");
@@ -133,6 +160,7 @@ class Trainer {
       data_.gait_labels();
     }
     check_run_folder();
+    if (group_) group_->barrier();
     TrainResult result;
     const Stage order[] = {Stage::kMae, Stage::kTimeSeries, Stage::kFusion, Stage::kRegressor};
     for (Stage s : order) {
@@ -144,18 +172,74 @@ class Trainer {
       result.stages.push_back(run_stage(s));
     }
     if (all_complete()) {
-      auto model = assemble_bundle();
       const auto dir = model_dir(options_.out, options_.variant);
-      bundle::save_model_bundle(model, dir);
-      message("model bundle: " + dir.string());
+      if (writes()) {
+        auto model = assemble_bundle();
+        bundle::save_model_bundle(model, dir);
+        message("model bundle: " + dir.string());
+      }
       result.model = dir;
     }
+    if (group_) group_->barrier();  // rank 0 holds the store: it leaves last
     return result;
   }
 
  private:
   void message(const std::string& text) const {
-    if (options_.on_message) options_.on_message(text);
+    if (options_.on_message && writes()) options_.on_message(text);
+  }
+  void progress(const TrainProgress& p) const {
+    if (options_.on_progress && writes()) options_.on_progress(p);
+  }
+  // Rank 0, or the only process: the one that writes the run folder and reports.
+  bool writes() const { return !group_ || group_->rank() == 0; }
+  int world() const { return group_ ? group_->world_size() : 1; }
+
+  // This rank's share of a global batch: the rank's contiguous 1/world of it.
+  template <class T>
+  std::vector<T> share_of(const std::vector<T>& batch, Stage s) const {
+    if (!group_) return batch;
+    const size_t n = batch.size(), w = static_cast<size_t>(world());
+    if (n % w != 0) {
+      throw TrainingError("train." + std::string(stage_name(s)) + ": a batch of " + std::to_string(n) +
+                          " windows does not split evenly over " + std::to_string(w) +
+                          " ranks: make train." + stage_name(s) + ".batch_size a multiple of WORLD_SIZE" +
+                          (s == Stage::kFusion ? " (fusion batches take batch_size / classes windows of each class)" : ""));
+    }
+    const size_t b = n / w, r = static_cast<size_t>(group_->rank());
+    return std::vector<T>(batch.begin() + static_cast<std::ptrdiff_t>(r * b),
+                          batch.begin() + static_cast<std::ptrdiff_t>((r + 1) * b));
+  }
+  // Rows [rank * n, (rank + 1) * n) of a tensor holding a global batch of world * n.
+  torch::Tensor rows_of_rank(const torch::Tensor& t) const {
+    if (!group_) return t;
+    const int64_t n = t.size(0) / world();
+    return t.narrow(0, group_->rank() * n, n);
+  }
+  // loss.backward(), the gradients averaged over the ranks.
+  static void backward(const torch::Tensor& loss, DataParallel::GradientAverager* averager) {
+    if (averager) {
+      averager->backward(loss);
+    } else {
+      loss.backward();
+    }
+  }
+  std::unique_ptr<DataParallel::GradientAverager> averager_for(nn::Module& model, Stage s) {
+    if (!group_) return nullptr;
+    auto averager = std::make_unique<DataParallel::GradientAverager>(*group_, model.parameters());
+    char text[160];
+    std::snprintf(text, sizeof text, "stage %s: %d ranks, %.2f MiB of gradients all-reduced per step", stage_name(s),
+                  world(), static_cast<double>(averager->bytes_per_step()) / (1 << 20));
+    message(text);
+    return averager;
+  }
+  // Every rank's rows of a batch-coupled quantity (SupCon's, VICReg's), this rank's own rows kept
+  // in the graph: the loss over the whole batch, of which backward reaches this rank's share.
+  torch::Tensor whole_batch(const torch::Tensor& mine) {
+    if (!group_) return mine;
+    const auto all = group_->all_gather_rows(mine);
+    const int64_t n = mine.size(0), r = group_->rank();
+    return torch::cat({all.narrow(0, 0, r * n), mine, all.narrow(0, (r + 1) * n, all.size(0) - (r + 1) * n)}, 0);
   }
 
   // The channel count is the dataset's (the time-series encoder's input width follows the data).
@@ -222,6 +306,7 @@ class Trainer {
                             difference + "): use a new --out, or --config " + file.string());
       }
     }
+    if (!writes()) return;
     Config to_store = config_;
     to_store.fusion.variant = FusionConfig{}.variant;  // variants are chosen with --variant
     save_config(to_store, file);
@@ -328,15 +413,22 @@ class Trainer {
     } else if (spec.on_fresh_start) {
       spec.on_fresh_start();
     }
+    if (group_) {  // every rank starts from rank 0's weights, as DDP does
+      auto tensors = spec.model->parameters();
+      for (const auto& b : spec.model->buffers()) tensors.push_back(b);
+      group_->broadcast(tensors);
+    }
     StageResult result{s, 0, std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(), 0};
     if (meta.epoch >= hp.epochs) {
-      if (!fs::exists(file)) save_stage_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);  // 0 epochs
+      if (writes() && !fs::exists(file)) save_stage_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);  // 0 epochs
+      if (group_) group_->barrier();
       epochs_done_[s] = meta.epoch;
       message("stage " + std::string(stage_name(s)) + ": complete (" + std::to_string(meta.epoch) + " epochs)");
       return result;
     }
-    MetricsLog log(dir / "metrics.csv", meta.epoch - 1);
-    const double clock_offset = log.kept().empty() ? 0.0 : log.kept().back().seconds;  // resumed
+    std::optional<MetricsLog> log;  // rank 0's
+    if (writes()) log.emplace(dir / "metrics.csv", meta.epoch - 1);
+    const double clock_offset = !log || log->kept().empty() ? 0.0 : log->kept().back().seconds;  // resumed
     const auto start = std::chrono::steady_clock::now();
     const auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
     const int64_t steps_total_left = (hp.epochs - meta.epoch) * spec.steps_per_epoch;
@@ -351,7 +443,13 @@ class Trainer {
         lr = learning_rate(hp, meta.step, spec.steps_per_epoch);
         for (auto& g : spec.optimizer->param_groups()) g.options().set_lr(lr);
       };
+      // `loss`: this rank's (averaged over the ranks here); `samples`: the global batch's.
       const auto end_step = [&](double loss, int64_t samples) {
+        if (group_) {
+          loss = group_->average(loss);
+          group_->set_activity(std::string(stage_name(s)) + " epoch " + std::to_string(epoch + 1) + " step " +
+                               std::to_string(step_in_epoch + 1));
+        }
         const auto now = std::chrono::steady_clock::now();
         const double dt = std::max(1e-9, std::chrono::duration<double>(now - last).count());
         last = now;
@@ -359,13 +457,10 @@ class Trainer {
         ++step_in_epoch;
         ++steps_done_here;
         loss_sum += loss;
-        log.append({epoch, meta.step, "train", loss, lr, static_cast<double>(samples) / dt, clock_offset + elapsed()});
-        if (options_.on_progress) {
-          const double per_step = elapsed() / static_cast<double>(steps_done_here);
-          options_.on_progress({s, "train", epoch, hp.epochs, step_in_epoch, spec.steps_per_epoch, loss,
-                                static_cast<double>(samples) / dt,
-                                per_step * static_cast<double>(steps_total_left - steps_done_here)});
-        }
+        if (log) log->append({epoch, meta.step, "train", loss, lr, static_cast<double>(samples) / dt, clock_offset + elapsed()});
+        const double per_step = elapsed() / static_cast<double>(steps_done_here);
+        progress({s, "train", epoch, hp.epochs, step_in_epoch, spec.steps_per_epoch, loss,
+                  static_cast<double>(samples) / dt, per_step * static_cast<double>(steps_total_left - steps_done_here)});
         if (!std::isfinite(loss)) {
           throw TrainingError("stage " + std::string(stage_name(s)) + ": the loss became " + std::to_string(loss) +
                               " at step " + std::to_string(meta.step) + ": lower " + "train." + stage_name(s) +
@@ -375,14 +470,14 @@ class Trainer {
       };
       spec.train_epoch(rng, begin_step, end_step);
       spec.model->eval();
-      if (options_.on_progress) {
-        options_.on_progress({s, "validate", epoch, hp.epochs, 0, 0, 0, 0, 0});
-      }
+      progress({s, "validate", epoch, hp.epochs, 0, 0, 0, 0, 0});
+      // Every rank validates on the whole validation set (the same value on each).
       const double val = spec.validate ? spec.validate() : std::numeric_limits<double>::quiet_NaN();
-      log.append({epoch, meta.step, "val", val, lr, 0, clock_offset + elapsed()});
-      if (spec.after_epoch) spec.after_epoch(epoch);
+      if (log) log->append({epoch, meta.step, "val", val, lr, 0, clock_offset + elapsed()});
+      if (spec.after_epoch && writes()) spec.after_epoch(epoch);
       meta.epoch = epoch + 1;
-      save_stage_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);
+      if (writes()) save_stage_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);
+      if (group_) group_->barrier();  // the others read it only once it is complete
       epochs_done_[s] = meta.epoch;
       result.epochs_run++;
       result.final_train_loss = loss_sum / static_cast<double>(std::max<int64_t>(1, step_in_epoch));
@@ -432,19 +527,23 @@ class Trainer {
       message("mae: initialised " + std::to_string(report.loaded.size()) + " tensors from " + file.string() +
               (report.missing.empty() ? "" : " (" + std::to_string(report.missing.size()) + " not in the file, e.g. the decoder, start fresh)"));
     };
+    const auto averager = averager_for(*mae, Stage::kMae);
     spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
                            const std::function<void(double, int64_t)>& end) {
-      auto batches = shuffled_batches(train_refs, hp.batch_size, rng, /*flips=*/true);
-      BatchPrefetcher loader(data_, batches, {true, false});
-      while (auto batch = loader.next()) {
-        Batch b = batch->to(device_);
+      const auto batches = shuffled_batches(train_refs, hp.batch_size, rng, /*flips=*/true);
+      std::vector<std::vector<SampleRef>> shares;
+      for (const auto& b : batches) shares.push_back(share_of(b, Stage::kMae));
+      BatchPrefetcher loader(data_, shares, {true, false});
+      for (const auto& global : batches) {
+        Batch b = loader.next()->to(device_);
         begin();
-        const auto noise = torch::rand({b.images.size(0), L}).to(device_);
+        // The whole batch's masking noise, drawn as one process draws it; this rank's rows of it.
+        const auto noise = rows_of_rank(torch::rand({static_cast<int64_t>(global.size()), L})).to(device_);
         auto out = mae->forward(b.images, noise);
         optimizer->zero_grad();
-        out.loss.backward();
+        backward(out.loss, averager.get());
         optimizer->step();
-        end(out.loss.item<double>(), b.images.size(0));
+        end(out.loss.item<double>(), static_cast<int64_t>(global.size()));
       }
     };
     spec.validate = [&]() -> double {
@@ -490,19 +589,24 @@ class Trainer {
                    static_cast<int64_t>(train_refs.size() <= static_cast<size_t>(hp.batch_size)
                                             ? 1 : train_refs.size() / static_cast<size_t>(hp.batch_size)),
                    {}, {}, {}, {}};
+    const auto averager = averager_for(*encoder, Stage::kTimeSeries);
     spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
                            const std::function<void(double, int64_t)>& end) {
-      auto batches = shuffled_batches(train_refs, hp.batch_size, rng, false);
-      BatchPrefetcher loader(data_, batches, {false, true});
+      const auto batches = shuffled_batches(train_refs, hp.batch_size, rng, false);
+      std::vector<std::vector<SampleRef>> shares;
+      for (const auto& b : batches) shares.push_back(share_of(b, Stage::kTimeSeries));
+      BatchPrefetcher loader(data_, shares, {false, true});
       while (auto batch = loader.next()) {
         Batch b = batch->to(device_);
         begin();
-        const int64_t n = b.series.size(0);
-        // Negatives come from the other windows of the batch (a random draw of the train split).
+        // Negatives come from the other windows of the whole batch (a random draw of the train
+        // split): every rank has the batch's series (small), and computes its own anchors' terms.
+        const auto series = group_ ? group_->all_gather_rows(b.series) : b.series;
+        const int64_t n = series.size(0), mine = b.series.size(0), first = (group_ ? group_->rank() : 0) * mine;
         const auto sample = models::draw_triplet_sample(n, n, T, config_.ts.triplet_negatives, rng);
-        auto loss = models::triplet_loss(encoder, b.series, b.series, sample);
+        auto loss = models::triplet_loss(encoder, b.series, series, group_ ? anchors_of(sample, first, first + mine) : sample);
         optimizer->zero_grad();
-        loss.backward();
+        backward(loss, averager.get());
         optimizer->step();
         end(loss.item<double>(), n);
       }
@@ -541,10 +645,8 @@ class Trainer {
     return encode_inputs(vision, ts, images, series, config_, data_, refs,
                          mix(static_cast<uint64_t>(config_.train.seed), 1234), device_,
                          [&](int64_t done, int64_t total) {
-                           if (options_.on_progress) {
-                             options_.on_progress({for_stage, std::string("encode ") + split, 0,
-                                                   hyper(for_stage).epochs, done, total, 0, 0, 0});
-                           }
+                           progress({for_stage, std::string("encode ") + split, 0, hyper(for_stage).epochs, done,
+                                     total, 0, 0, 0});
                          });
   }
 
@@ -572,15 +674,19 @@ class Trainer {
     for (int c = 0; c < classes; ++c) {
       if (!by_class[static_cast<size_t>(c)].empty()) present.push_back(c);
     }
-    const auto loss_of = [&](const torch::Tensor& z_ts, const torch::Tensor& z_img, const torch::Tensor& y) {
+    // `y`: the labels of the whole batch; z_ts, z_img: its rows, or with `shared` this rank's rows
+    // of it (the others' come from them).
+    const auto loss_of = [&](const torch::Tensor& z_ts, const torch::Tensor& z_img, const torch::Tensor& y, bool shared) {
+      const auto whole = [&](const torch::Tensor& mine) { return shared ? whole_batch(mine) : mine; };
       if (config_.fusion.variant == "sterling") {
         auto* sterling = dynamic_cast<models::SterlingFusionImpl*>(fusion.get());
         auto [v, p] = sterling->codes(z_ts, z_img);
-        return models::vicreg_loss(v, p);
+        return models::vicreg_loss(whole(v), whole(p));
       }
-      return models::supcon_loss(model.head->forward(fusion->forward(z_ts, z_img)), y,
+      return models::supcon_loss(whole(model.head->forward(fusion->forward(z_ts, z_img))), y,
                                  config_.fusion.temperature, config_.fusion.base_temperature);
     };
+    const auto averager = averager_for(model, Stage::kFusion);
     spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
                            const std::function<void(double, int64_t)>& end) {
       for (auto& list : by_class) std::shuffle(list.begin(), list.end(), rng);
@@ -600,11 +706,14 @@ class Trainer {
           }
         }
         const auto index = torch::tensor(chosen, torch::kInt64);
+        const auto mine = torch::tensor(share_of(chosen, Stage::kFusion), torch::kInt64);
         begin();
-        auto loss = loss_of(on_device(rows_of(train_set.z_ts, index)), on_device(rows_of(train_set.z_img, index)),
-                            train_set.labels.index_select(0, index).to(device_));
+        auto loss = loss_of(on_device(rows_of(train_set.z_ts, mine)), on_device(rows_of(train_set.z_img, mine)),
+                            train_set.labels.index_select(0, index).to(device_), group_ != nullptr);
         optimizer->zero_grad();
-        loss.backward();
+        // The loss is the whole batch's on every rank, each reaching its own rows: the sum of
+        // the ranks' gradients is the batch's, and the averager divides by the world size.
+        backward(group_ ? loss * world() : loss, averager.get());
         optimizer->step();
         end(loss.item<double>(), static_cast<int64_t>(chosen.size()));
       }
@@ -619,7 +728,7 @@ class Trainer {
         const auto index = torch::arange(at, std::min(m, at + batch), torch::kInt64);
         if (index.size(0) < 2) continue;
         sum += loss_of(on_device(rows_of(val_set.z_ts, index)), on_device(rows_of(val_set.z_img, index)),
-                       val_set.labels.index_select(0, index).to(device_)).item<double>() * static_cast<double>(index.size(0));
+                       val_set.labels.index_select(0, index).to(device_), false).item<double>() * static_cast<double>(index.size(0));
         count += index.size(0);
       }
       return count ? sum / static_cast<double>(count) : std::numeric_limits<double>::quiet_NaN();
@@ -664,18 +773,21 @@ class Trainer {
     const int64_t n = z_train.size(0);
     const int64_t batch = std::min<int64_t>(hp.batch_size, n);
     StageSpec spec{Stage::kRegressor, regressor.ptr().get(), optimizer.get(), std::max<int64_t>(1, n / batch), {}, {}, {}, {}};
+    const auto averager = averager_for(*regressor, Stage::kRegressor);
     spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
                            const std::function<void(double, int64_t)>& end) {
       std::vector<int64_t> order(static_cast<size_t>(n));
       std::iota(order.begin(), order.end(), 0);
       std::shuffle(order.begin(), order.end(), rng);
       for (int64_t step = 0; step < spec.steps_per_epoch; ++step) {
-        const auto index = torch::tensor(std::vector<int64_t>(order.begin() + step * batch, order.begin() + (step + 1) * batch), torch::kInt64);
+        const auto index = torch::tensor(
+            share_of(std::vector<int64_t>(order.begin() + step * batch, order.begin() + (step + 1) * batch), Stage::kRegressor),
+            torch::kInt64);
         begin();
         auto loss = torch::mse_loss(regressor->forward(z_train.index_select(0, index).to(device_)),
                                     y_train.index_select(0, index).to(device_));
         optimizer->zero_grad();
-        loss.backward();
+        backward(loss, averager.get());
         optimizer->step();
         end(loss.item<double>(), batch);
       }
@@ -698,6 +810,7 @@ class Trainer {
   TrainingData data_;
   bool skip_mae_ = false, skip_regressor_ = false;  // check_modalities()
   int64_t steps_this_call_ = 0;  // optimiser steps over every stage, for kill_after_steps
+  std::unique_ptr<DataParallel> group_;  // the data-parallel group, with more than one rank
 };
 
 }  // namespace

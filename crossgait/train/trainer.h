@@ -25,6 +25,7 @@
 #include "crossgait/bundle/model_bundle.h"
 #include "crossgait/config/config.h"
 #include "crossgait/config/methods.h"
+#include "crossgait/train/distributed.h"
 #include "crossgait/train/training_data.h"
 
 namespace crossgait::train {
@@ -55,6 +56,10 @@ struct TrainOptions {
   std::string variant = std::string(kCrossGait);  // a learned method's key
   std::function<void(const TrainProgress&)> on_progress;
   std::function<void(const std::string&)> on_message;  // "stage mae: resumed at epoch 3", ...
+  // Data-parallel ranks (distributed.h; from rank_environment_from_env()): nothing or a world of
+  // one trains in this process alone. Rank 0 alone writes the run folder; the others read the
+  // stage checkpoints it writes, so with several machines --out is on a shared filesystem.
+  std::optional<RankEnvironment> ranks;
   // Tests of resuming after kill -9: > 0 raises SIGKILL after this many optimiser steps (all
   // stages of this call together).
   int64_t kill_after_steps = 0;
