@@ -11,6 +11,7 @@
 #include <csignal>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <thread>
 
 #include "crossgait/bundle/model_bundle.h"
@@ -259,34 +260,52 @@ TEST_F(DataParallelRun, TwoRanksTakeTheStepsOfOneProcessInEveryStage) {
   }
 }
 
-TEST_F(DataParallelRun, AKilledRankStopsTheOtherNamingItAndOneProcessResumesItsCheckpoint) {
-  Config config = comparable_config();
+// Two ranks of `train --stage mae` started by hand, torchrun-style, on a 12-epoch MAE; one of
+// them is killed with SIGKILL (no goodbye but the kernel's closing its sockets) once the first
+// epoch's checkpoint is there. Returns the survivor's exit status and log.
+std::pair<int, std::string> kill_one_of_two_ranks(const fs::path& dir, const fs::path& run, int victim, Config& config) {
+  config = comparable_config();
   config.train.mae.epochs = 12;
-  const auto config_file = *dir_ / "long_mae.yaml";
+  const auto config_file = dir / "long_mae.yaml";
   save_config(config, config_file);
-  const auto run = *dir_ / "killed";
   const int port = testing::free_loopback_port();
-  std::vector<std::string> args = {testing::cli_path().string(), "train",           "--config", config_file.string(),
-                                   "--data",                     (*dir_ / "data.h5").string(), "--out",    run.string(),
-                                   "--stage",                    "mae"};
-  set_rank_environment(0, 2, port);
-  testing::ChildProcess rank0(args, *dir_ / "rank0.log");
-  set_rank_environment(1, 2, port);
-  testing::ChildProcess rank1(args, *dir_ / "rank1.log");
+  std::vector<std::string> args = {testing::cli_path().string(), "train", "--config", config_file.string(), "--data",
+                                   (dir / "data.h5").string(), "--out", run.string(), "--stage", "mae"};
+  std::unique_ptr<testing::ChildProcess> ranks[2];
+  for (int r = 0; r < 2; ++r) {
+    set_rank_environment(r, 2, port);
+    ranks[r] = std::make_unique<testing::ChildProcess>(args, run.string() + ".rank" + std::to_string(r) + ".log");
+  }
   clear_rank_environment();
-
-  // Kill rank 1 (SIGKILL: no goodbye on its sockets' behalf but the kernel's) once the first
-  // epoch's checkpoint is there.
+  auto& survivor = *ranks[1 - victim];
   const auto checkpoint = run / "mae" / "checkpoint.pt";
-  ASSERT_TRUE(testing::wait_until(60, [&] { return fs::exists(checkpoint) || rank0.wait_for(0).has_value(); }))
-      << rank0.log();
-  ASSERT_FALSE(rank0.wait_for(0).has_value()) << "rank 0 ended before the kill:\n" << rank0.log();
-  ::kill(rank1.pid(), SIGKILL);
-  const auto status = rank0.wait_for(config.train.distributed_timeout_s + 30);
-  ASSERT_TRUE(status.has_value()) << "rank 0 did not stop:\n" << rank0.log();
-  EXPECT_NE(*status, 0) << rank0.log();
-  const std::string log = rank0.log();
-  std::cout << "[ ddp      ] rank 0, after rank 1 was killed: " << log.substr(log.find("rank 0 of 2:")) << "\n";
+  EXPECT_TRUE(testing::wait_until(60, [&] { return fs::exists(checkpoint) || survivor.wait_for(0).has_value(); }))
+      << survivor.log();
+  EXPECT_FALSE(survivor.wait_for(0).has_value()) << "the run ended before the kill:\n" << survivor.log();
+  ::kill(ranks[victim]->pid(), SIGKILL);
+  const auto status = survivor.wait_for(config.train.distributed_timeout_s + 30);
+  EXPECT_TRUE(status.has_value()) << "the other rank did not stop:\n" << survivor.log();
+  const std::string log = survivor.log();
+  const size_t error = log.find("rank " + std::to_string(1 - victim) + " of 2:");
+  std::cout << "[ ddp      ] rank " << 1 - victim << ", after rank " << victim
+            << " was killed: " << (error == std::string::npos ? log : log.substr(error)) << "\n";
+  return {status.value_or(0), log};
+}
+
+TEST_F(DataParallelRun, ARankZeroKilledMidEpochIsNamedByTheOther) {
+  Config config;
+  const auto [status, log] = kill_one_of_two_ranks(*dir_, *dir_ / "killed0", 0, config);
+  EXPECT_NE(status, 0) << log;
+  EXPECT_NE(log.find("rank 0 is gone (it holds the rendezvous store at 127.0.0.1:"), std::string::npos) << log;
+  EXPECT_NE(log.find("same command to resume"), std::string::npos) << log;
+}
+
+TEST_F(DataParallelRun, AKilledRankStopsTheOtherNamingItAndOneProcessResumesItsCheckpoint) {
+  Config config;
+  const auto run = *dir_ / "killed";
+  const auto checkpoint = run / "mae" / "checkpoint.pt";
+  const auto [status, log] = kill_one_of_two_ranks(*dir_, run, 1, config);
+  EXPECT_NE(status, 0) << log;
   EXPECT_NE(log.find("rank 1 (last: mae epoch"), std::string::npos) << log;
   EXPECT_NE(log.find("stopped: it died or froze"), std::string::npos) << log;
   EXPECT_NE(log.find("same command to resume"), std::string::npos) << log;
