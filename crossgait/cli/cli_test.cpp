@@ -125,6 +125,7 @@ TEST(Cli, ErrorsGoToStderrAndResultsToStdout) {
       {"dataset info " + (dir / "garbage.h5").string(), "garbage.h5: not an HDF5 file"},
       {"import --manifest " + (dir / "manifest.yaml").string() + " --out x.h5 --no-such-option",
        "--no-such-option"},
+      {"eval scenarios --methods fixed --out " + (dir / "eval").string() + " --shard 2/2", "'2/2': expected K/N with 0 <= K < N"},
   };
   for (const auto& c : cases) {
     SCOPED_TRACE(c.args);

@@ -20,6 +20,9 @@ void add_config_options(CLI::App& command, ConfigChoice& choice);
 // The config a command runs with: --config FILE if given, else the preset.
 Config resolve_config(const ConfigChoice& choice);
 
+// "K/N" (shard K of N, 0 <= K < N) as {K, N}; CLI::ValidationError naming --shard otherwise.
+std::pair<int, int> parse_shard(const std::string& text);
+
 void add_info_command(CLI::App& app);
 void add_model_command(CLI::App& app);
 void add_config_command(CLI::App& app);

@@ -1,5 +1,6 @@
 // eval scenarios: Table II, the four closed-loop scenarios for every method (eval/scenario_eval.h).
 #include <iostream>
+#include <tuple>
 #include <sstream>
 
 #include "crossgait/cli/common.h"
@@ -46,6 +47,7 @@ void add_eval_scenarios_command(CLI::App& eval) {
     unsigned first_seed = 0;
     double speed = 0.5;
     bool video = false;
+    std::string shard;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--model", a->model,
@@ -62,6 +64,9 @@ void add_eval_scenarios_command(CLI::App& eval) {
   cmd->add_option("--fixed-gait", a->fixed_gait, "The fixed built-in gait STEP,SPLAY in m (default 0.12,0.09)");
   cmd->add_option("--speed", a->speed, "Forward speed command, m/s (default 0.5)")->check(CLI::Range(0.05, 1.5));
   cmd->add_flag("--video", a->video, "Also record the first CROSS-GAiT trial of each scenario (mp4)");
+  cmd->add_option("--shard", a->shard,
+                  "K/N: run only shard K of N (0-based) of the trials, for N processes or machines sharing --out; "
+                  "the last to finish writes the table");
   cmd->callback([a] {
     eval::ScenarioEvalOptions o;
     if (a->model.empty() && a->out.empty()) {
@@ -79,8 +84,14 @@ void add_eval_scenarios_command(CLI::App& eval) {
     o.fixed_gait = sim::parse_gait(a->fixed_gait);
     o.forward_speed = a->speed;
     o.video = a->video;
+    if (!a->shard.empty()) std::tie(o.shard, o.shards) = parse_shard(a->shard);
     o.on_message = [](const std::string& s) { std::cerr << s << "\n"; };
     const auto r = eval::evaluate_scenarios(o);
+    if (!r.complete) {
+      std::cout << "shard " << o.shard << "/" << o.shards << ": " << r.trials.size()
+                << " trials of the evaluation are done so far in " << o.out.string() << "/; the table comes once all are\n";
+      return;
+    }
     std::cout << "\nTable II (" << o.trials << " trials per scenario and method, seeds " << o.first_seed << "-"
               << o.first_seed + static_cast<unsigned>(o.trials) - 1 << "; metrics over successful trials)\n\n"
               << r.table_markdown << "\nUnseen terrains\n\n"

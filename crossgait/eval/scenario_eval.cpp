@@ -109,23 +109,55 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
   }
   if (methods.empty()) throw ScenarioEvalError("no method to evaluate");
 
+  if (o.shards < 1 || o.shard < 0 || o.shard >= o.shards) {
+    throw ScenarioEvalError("--shard " + std::to_string(o.shard) + "/" + std::to_string(o.shards) +
+                            ": K/N with 0 <= K < N");
+  }
   fs::create_directories(o.out);
   check_settings(o.out / "settings.txt", settings_of(o, methods));
-  const fs::path csv = o.out / "results.csv";
-  std::vector<TrialResult> done = read_results(csv);
+  const fs::path csv = o.shards == 1 ? o.out / "results.csv"
+                                     : o.out / ("results.shard" + std::to_string(o.shard) + "of" +
+                                                std::to_string(o.shards) + ".csv");
+  // Every results file in the folder: this run's and the other shards'.
   std::set<std::string> have;
-  for (const auto& r : done) {
-    if (fs::exists(trace_path(o.out, r.scenario, r.method, r.seed))) have.insert(trial_key(r.scenario, r.method, r.seed));
-  }
-  int todo = 0;
+  const auto read_all = [&] {
+    std::vector<TrialResult> all;
+    have.clear();
+    for (const auto& file : results_files(o.out)) {
+      for (auto& r : read_results(file)) {
+        const auto key = trial_key(r.scenario, r.method, r.seed);
+        if (have.count(key) || !fs::exists(trace_path(o.out, r.scenario, r.method, r.seed))) continue;
+        have.insert(key);
+        all.push_back(std::move(r));
+      }
+    }
+    return all;
+  };
+  std::vector<TrialResult> done = read_all();
+  // The trials in a fixed order; a shard takes every shards-th of them.
   const unsigned last_seed = o.first_seed + static_cast<unsigned>(o.trials);  // one past
+  std::set<std::string> mine;
+  int index = 0, todo = 0, missing = 0;
   for (const auto* s : scenarios) {
     for (const auto& m : methods) {
-      for (unsigned seed = o.first_seed; seed < last_seed; ++seed) todo += have.count(trial_key(s->id, m, seed)) ? 0 : 1;
+      for (unsigned seed = o.first_seed; seed < last_seed; ++seed, ++index) {
+        const auto key = trial_key(s->id, m, seed);
+        if (index % o.shards == o.shard) mine.insert(key);
+        if (have.count(key)) continue;
+        ++missing;
+        todo += index % o.shards == o.shard;
+      }
     }
   }
   const int total = static_cast<int>(scenarios.size() * methods.size()) * o.trials;
-  if (todo < total) say("continuing: " + std::to_string(total - todo) + " of " + std::to_string(total) + " trials already in " + csv.string());
+  if (missing < total) {
+    say("continuing: " + std::to_string(total - missing) + " of " + std::to_string(total) + " trials already in " +
+        o.out.string());
+  }
+  if (o.shards > 1) {
+    say("shard " + std::to_string(o.shard) + "/" + std::to_string(o.shards) + ": " + std::to_string(mine.size()) +
+        " of the " + std::to_string(total) + " trials, " + std::to_string(todo) + " of them to run");
+  }
 
   PredefinedGaits gaits;
   std::optional<BaselineCalibration> calibration;
@@ -151,7 +183,8 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
     };
     for (const auto* s : scenarios) {
       for (unsigned seed = o.first_seed; seed < last_seed; ++seed) {
-        if (have.count(trial_key(s->id, method, seed))) continue;
+        const auto key = trial_key(s->id, method, seed);
+        if (have.count(key) || !mine.count(key)) continue;
         if (!source) source = make_source();
         sim::Scenario course = *s;
         if (o.time_limit_s > 0) course.time_limit = std::min(course.time_limit, o.time_limit_s);
@@ -178,6 +211,25 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
       }
     }
   }
+  ScenarioEvalResult result;
+  if (o.shards > 1) {
+    done = read_all();  // the other shards may have finished meanwhile
+    int present = 0;
+    for (const auto* s : scenarios) {
+      for (const auto& m : methods) {
+        for (unsigned seed = o.first_seed; seed < last_seed; ++seed) present += have.count(trial_key(s->id, m, seed)) ? 1 : 0;
+      }
+    }
+    if (present < total) {
+      say("shard " + std::to_string(o.shard) + "/" + std::to_string(o.shards) + " is done; " + std::to_string(present) +
+          " of " + std::to_string(total) + " trials are in " + o.out.string() +
+          ": the table is written once every shard has finished (by the last, or by a run without --shard)");
+      result.complete = false;
+      result.trials = done;
+      result.files.push_back(csv);
+      return result;
+    }
+  }
   // Labels for the unseen-terrain report when every learned trial came from an earlier run.
   if (labels.empty()) {
     for (const auto& m : methods) {
@@ -188,7 +240,6 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
     }
   }
 
-  ScenarioEvalResult result;
   for (const auto& r : done) {
     const bool in_scope = std::find(o.scenarios.begin(), o.scenarios.end(), r.scenario) != o.scenarios.end() &&
                           std::find(methods.begin(), methods.end(), r.method) != methods.end() &&

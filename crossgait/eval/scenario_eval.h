@@ -48,11 +48,16 @@ struct ScenarioEvalOptions {
   double forward_speed = 0.5;         // m/s
   bool video = false;                 // a video of the first CROSS-GAiT trial per scenario
   double time_limit_s = 0;            // > 0: caps each trial's simulated time (tests)
+  // Shard `shard` of `shards` (processes or machines that share `out`): only every shards-th
+  // trial, from the shard-th, into results.shard<K>of<N>.csv; the table and plots are written by
+  // whichever run finds every trial done (the last shard, or a run without shards).
+  int shard = 0, shards = 1;
   std::function<void(const std::string&)> on_message;  // progress lines
 };
 
 struct ScenarioEvalResult {
-  std::vector<TrialResult> trials;  // every trial of the requested scenarios and methods
+  std::vector<TrialResult> trials;  // every trial of the requested scenarios and methods (done so far)
+  bool complete = true;             // false: other shards' trials are missing; no table was written
   std::string table_markdown;       // Table II
   std::string unseen_markdown;      // the unseen-terrain report
   std::vector<std::filesystem::path> files;  // everything written

@@ -208,6 +208,50 @@ TEST(EvaluateScenarios, WritesTheTableTracesAndPlotsAndContinuesWhereItStopped) 
   EXPECT_NE(r.unseen_markdown.find("| CROSS-GAiT | hard | yes |"), std::string::npos) << r.unseen_markdown;
 }
 
+// Two shards into one folder split the trials between them; the first to finish writes no table,
+// the last writes the one a single run writes.
+TEST(EvaluateScenarios, ShardsSplitTheTrialsAndTheLastOneWritesTheTableOfASingleRun) {
+  const auto run = testing::make_temp_dir("scenario_shards");
+  ScenarioEvalOptions o;
+  o.out = run / "whole";
+  o.scenarios = {2};
+  o.trials = 2;
+  o.methods = {"fixed", "oracle"};
+  o.time_limit_s = 4;
+  const auto whole = evaluate_scenarios(o);
+  ASSERT_EQ(whole.trials.size(), 4u);
+
+  auto shard = o;
+  shard.out = run / "sharded";
+  shard.shards = 2;
+  std::vector<std::string> messages;
+  shard.on_message = [&](const std::string& m) { messages.push_back(m); };
+  const auto first = evaluate_scenarios(shard);
+  EXPECT_FALSE(first.complete);
+  EXPECT_FALSE(std::filesystem::exists(shard.out / "table.md"));
+  EXPECT_EQ(count_lines(shard.out / "results.shard0of2.csv"), 3);  // header + trials 0 and 2 of 4
+  bool said = false;
+  for (const auto& m : messages) said |= m.find("2 of 4 trials are in") != std::string::npos;
+  EXPECT_TRUE(said);
+  shard.shard = 1;
+  const auto last = evaluate_scenarios(shard);
+  ASSERT_TRUE(last.complete);
+  EXPECT_EQ(count_lines(shard.out / "results.shard1of2.csv"), 3);
+  ASSERT_EQ(last.trials.size(), 4u);
+  EXPECT_EQ(last.table_markdown, whole.table_markdown);
+  EXPECT_TRUE(std::filesystem::exists(shard.out / "table.md"));
+  // A run without --shard finds every trial done and runs none.
+  messages.clear();
+  auto plain = o;
+  plain.out = shard.out;
+  plain.on_message = shard.on_message;
+  EXPECT_EQ(evaluate_scenarios(plain).table_markdown, whole.table_markdown);
+  for (const auto& m : messages) EXPECT_EQ(m.find("] scenario"), std::string::npos) << "ran a trial again: " << m;
+  auto bad = shard;
+  bad.shard = 2;
+  EXPECT_THROW(evaluate_scenarios(bad), ScenarioEvalError);
+}
+
 // A disk that fills up during an evaluation: the error names the file, what was written is whole
 // (the table, the results, the trace) and no temporary is left; the same command with room
 // continues and gives what a fresh folder gets. A results row cut short (a crash, a full disk)

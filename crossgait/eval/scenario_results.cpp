@@ -1,5 +1,6 @@
 #include "crossgait/eval/scenario_results.h"
 
+#include <algorithm>
 #include <fstream>
 #include <iomanip>
 #include <sstream>
@@ -61,6 +62,18 @@ std::vector<TrialResult> read_results(const fs::path& csv) {
     }
   }
   return rows;
+}
+
+std::vector<fs::path> results_files(const fs::path& out) {
+  std::vector<fs::path> files;
+  std::error_code ec;
+  for (const auto& entry : fs::directory_iterator(out, ec)) {
+    const std::string name = entry.path().filename().string();
+    const bool shard = name.rfind("results.shard", 0) == 0 && name.size() > 4 && name.substr(name.size() - 4) == ".csv";
+    if (name == "results.csv" || shard) files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  return files;
 }
 
 void append_result(const fs::path& csv, const TrialResult& t) {

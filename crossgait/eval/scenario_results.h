@@ -34,6 +34,8 @@ std::string trial_key(int scenario, const std::string& method, unsigned seed);
 // The rows of an earlier (possibly interrupted) evaluation; a torn last line is ignored (that
 // trial runs again), a file of another version is a ScenarioEvalError.
 std::vector<TrialResult> read_results(const std::filesystem::path& csv);
+// The folder's results files: results.csv and the shards' results.shard<K>of<N>.csv, in name order.
+std::vector<std::filesystem::path> results_files(const std::filesystem::path& out);
 // Appends one row (the header first into a new file); ScenarioEvalError if it cannot.
 void append_result(const std::filesystem::path& csv, const TrialResult& trial);
 
