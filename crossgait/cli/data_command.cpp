@@ -71,7 +71,11 @@ void run_dataset_info(const std::string& file) {
             << (info.format_version ? "crossgait dataset format " + std::to_string(info.format_version)
                                     : std::string("authors' layout (no metadata)"))
             << "\n  windows: " << info.channels << " channels x " << info.window << " samples at "
-            << info.sample_rate_hz << " Hz; images 224x224 RGB\n";
+            << info.sample_rate_hz << " Hz; "
+            << (info.images ? "images " + std::to_string(data::kDatasetImageSize) + "x" +
+                                  std::to_string(data::kDatasetImageSize) + " RGB"
+                            : std::string("no images (no recording had a camera)"))
+            << "\n";
   std::map<std::string, std::array<int64_t, 3>> per_split;
   std::map<std::string, std::pair<double, double>> stamps;
   for (const auto& r : info.recordings) per_split[r.terrain][static_cast<int>(r.split)] += r.windows;

@@ -309,6 +309,9 @@ TEST(EvalEmbeddingsWithoutCamera, CsvLogsOfAWheeledRobotGiveTheWithoutVisionRow)
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("window ends (no camera)"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("no gait labels"), std::string::npos) << r.output;
+  r = testing::run_command(cli + " dataset info " + (dir / "logs.h5").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("10 channels x 100 samples at 25 Hz; no images"), std::string::npos) << r.output;
 
   // An image variant is refused before any training, naming recordings without images.
   r = testing::run_command(cli + " train" + config + " --data " + (dir / "logs.h5").string() + " --out " +
