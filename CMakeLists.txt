@@ -115,6 +115,7 @@ add_library(crossgait
   crossgait/util/npy.cpp
   crossgait/util/atomic_file.cpp
   crossgait/util/system_info.cpp
+  crossgait/util/loopback_port.cpp
   crossgait/train/training_data.cpp
   crossgait/bundle/model_bundle.cpp
   crossgait/train/mae_figure.cpp

@@ -1,7 +1,4 @@
 // Training subcommands: train (the four stages, or one), export (PyTorch-readable weights).
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -20,6 +17,7 @@
 #include "crossgait/cli/common.h"
 #include "crossgait/config/methods.h"
 #include "crossgait/train/trainer.h"
+#include "crossgait/util/loopback_port.h"
 
 namespace crossgait::cli {
 
@@ -81,23 +79,6 @@ std::vector<std::string> own_command_line() {
   return args;
 }
 
-// A TCP port free on the loopback interface now (the kernel's pick).
-int free_loopback_port() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in address{};
-  address.sin_family = AF_INET;
-  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t size = sizeof address;
-  if (fd < 0 || ::bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof address) != 0 ||
-      ::getsockname(fd, reinterpret_cast<sockaddr*>(&address), &size) != 0) {
-    if (fd >= 0) ::close(fd);
-    throw std::runtime_error(std::string("--nproc: no free port on 127.0.0.1 (") + std::strerror(errno) +
-                             "): set MASTER_PORT to a free port");
-  }
-  ::close(fd);
-  return ntohs(address.sin_port);
-}
-
 std::vector<pid_t> g_ranks;  // for the signal handler
 void forward_signal(int signal) {
   for (pid_t pid : g_ranks) ::kill(pid, signal);
@@ -119,7 +100,14 @@ void run_local_ranks(int nproc, double grace_s) {
     }
   }
   const char* port_text = std::getenv("MASTER_PORT");
-  const std::string port = port_text && *port_text ? port_text : std::to_string(free_loopback_port());
+  std::string port = port_text && *port_text ? port_text : "";
+  if (port.empty()) {
+    try {
+      port = std::to_string(util::free_loopback_port());
+    } catch (const std::runtime_error& e) {
+      throw std::runtime_error(std::string("--nproc: ") + e.what() + ": set MASTER_PORT to a free port");
+    }
+  }
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);

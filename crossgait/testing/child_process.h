@@ -1,12 +1,10 @@
 // For tests and soaks that run other programs (roscore, `crossgait node`, rosbag): a child
 // process in its own process group, stopped by its destructor, with its output in a log file;
-// a free loopback port and a ROS environment on it; a program found on PATH.
+// a free loopback port (util/loopback_port.h) and a ROS environment on it; a program found on PATH.
 #pragma once
 
 #include <fcntl.h>
-#include <netinet/in.h>
 #include <signal.h>
-#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -23,6 +21,8 @@
 #include <thread>
 #include <vector>
 
+#include "crossgait/util/loopback_port.h"
+
 namespace crossgait::testing {
 
 // Polls `done` every 50 ms until it holds or `timeout_s` passes; its last answer.
@@ -35,22 +35,7 @@ inline bool wait_until(double timeout_s, const std::function<bool()>& done) {
   return done();
 }
 
-// A TCP port on 127.0.0.1 that nothing listens on now.
-inline int free_loopback_port() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  addr.sin_port = 0;
-  socklen_t len = sizeof(addr);
-  if (::bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0 ||
-      ::getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len) != 0) {
-    ::close(fd);
-    throw std::runtime_error("no free loopback port");
-  }
-  ::close(fd);
-  return ntohs(addr.sin_port);
-}
+using util::free_loopback_port;  // a TCP port on 127.0.0.1 that nothing listens on now
 
 // Points this process and its children at a ROS master on 127.0.0.1:port, loopback only, with
 // ROS's home and logs under `dir`; returns the master's URI.
