@@ -42,6 +42,9 @@ std::string activity_key(int rank) { return "crossgait/activity/" + std::to_stri
 
 std::string text_of(const std::vector<uint8_t>& bytes) { return {bytes.begin(), bytes.end()}; }
 
+// A c10d or Gloo message's first line (the rest is a C++ stack trace).
+std::string first_line(const std::string& message) { return message.substr(0, message.find('\n')); }
+
 bool loopback(const std::string& address) {
   return address == "localhost" || address.rfind("127.", 0) == 0 || address == "::1";
 }
@@ -158,9 +161,8 @@ struct DataParallel::Impl {
   }
 
   [[noreturn]] void fail(const std::string& operation, const std::string& cause) const {
-    std::string first_line = cause.substr(0, cause.find('\n'));
     throw TrainingError("rank " + std::to_string(env.rank) + " of " + std::to_string(env.world_size) + ": " + operation +
-                        " failed (" + first_line + "): " + who_stopped() + ". " + kFix);
+                        " failed (" + first_line(cause) + "): " + who_stopped() + ". " + kFix);
   }
 
   void wait(const c10::intrusive_ptr<c10d::Work>& work, const std::string& operation) const {
@@ -182,7 +184,7 @@ DataParallel::DataParallel(const RankEnvironment& environment, std::chrono::seco
     d.store = d.connect(d.env.rank == 0);
     d.heartbeat_store = d.connect(false);
   } catch (const std::exception& e) {
-    const std::string cause = std::string(e.what()).substr(0, std::string(e.what()).find('\n'));
+    const std::string cause = first_line(e.what());
     throw TrainingError(
         d.env.rank == 0
             ? "rank 0: cannot hold the rendezvous store at " + where + " (" + cause +
@@ -213,7 +215,7 @@ DataParallel::DataParallel(const RankEnvironment& environment, std::chrono::seco
       missing = "";
     }
     if (missing.empty()) d.fail("joining the Gloo process group", e.what());
-    const std::string cause = std::string(e.what()).substr(0, std::string(e.what()).find('\n'));
+    const std::string cause = first_line(e.what());
     throw TrainingError("rank " + std::to_string(d.env.rank) + ": not all " + std::to_string(d.env.world_size) +
                         " ranks joined at " + where + " within " + std::to_string(timeout.count()) + " s (" + cause +
                         "): rank(s) " + missing + " never came: start every rank with the same MASTER_ADDR, "
