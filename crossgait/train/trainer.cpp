@@ -210,6 +210,12 @@ class Trainer {
     return std::vector<T>(batch.begin() + static_cast<std::ptrdiff_t>(r * b),
                           batch.begin() + static_cast<std::ptrdiff_t>((r + 1) * b));
   }
+  // This rank's share of each global batch of an epoch (the prefetcher's list).
+  std::vector<std::vector<SampleRef>> shares_of(const std::vector<std::vector<SampleRef>>& batches, Stage s) const {
+    std::vector<std::vector<SampleRef>> shares;
+    for (const auto& b : batches) shares.push_back(share_of(b, s));
+    return shares;
+  }
   // Rows [rank * n, (rank + 1) * n) of a tensor holding a global batch of world * n.
   torch::Tensor rows_of_rank(const torch::Tensor& t) const {
     if (!group_) return t;
@@ -531,9 +537,7 @@ class Trainer {
     spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
                            const std::function<void(double, int64_t)>& end) {
       const auto batches = shuffled_batches(train_refs, hp.batch_size, rng, /*flips=*/true);
-      std::vector<std::vector<SampleRef>> shares;
-      for (const auto& b : batches) shares.push_back(share_of(b, Stage::kMae));
-      BatchPrefetcher loader(data_, shares, {true, false});
+      BatchPrefetcher loader(data_, shares_of(batches, Stage::kMae), {true, false});
       for (const auto& global : batches) {
         Batch b = loader.next()->to(device_);
         begin();
@@ -593,9 +597,7 @@ class Trainer {
     spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
                            const std::function<void(double, int64_t)>& end) {
       const auto batches = shuffled_batches(train_refs, hp.batch_size, rng, false);
-      std::vector<std::vector<SampleRef>> shares;
-      for (const auto& b : batches) shares.push_back(share_of(b, Stage::kTimeSeries));
-      BatchPrefetcher loader(data_, shares, {false, true});
+      BatchPrefetcher loader(data_, shares_of(batches, Stage::kTimeSeries), {false, true});
       while (auto batch = loader.next()) {
         Batch b = batch->to(device_);
         begin();
