@@ -211,15 +211,16 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
       }
     }
   }
+  // The folder's trials of this evaluation's scenarios, methods and seeds (done holds each once).
+  const auto in_scope = [&](const TrialResult& r) {
+    return std::find(o.scenarios.begin(), o.scenarios.end(), r.scenario) != o.scenarios.end() &&
+           std::find(methods.begin(), methods.end(), r.method) != methods.end() && r.seed >= o.first_seed &&
+           r.seed < last_seed;
+  };
   ScenarioEvalResult result;
   if (o.shards > 1) {
     done = read_all();  // the other shards may have finished meanwhile
-    int present = 0;
-    for (const auto* s : scenarios) {
-      for (const auto& m : methods) {
-        for (unsigned seed = o.first_seed; seed < last_seed; ++seed) present += have.count(trial_key(s->id, m, seed)) ? 1 : 0;
-      }
-    }
+    const auto present = std::count_if(done.begin(), done.end(), in_scope);
     if (present < total) {
       say("shard " + std::to_string(o.shard) + "/" + std::to_string(o.shards) + " is done; " + std::to_string(present) +
           " of " + std::to_string(total) + " trials are in " + o.out.string() +
@@ -241,10 +242,7 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
   }
 
   for (const auto& r : done) {
-    const bool in_scope = std::find(o.scenarios.begin(), o.scenarios.end(), r.scenario) != o.scenarios.end() &&
-                          std::find(methods.begin(), methods.end(), r.method) != methods.end() &&
-                          r.seed >= o.first_seed && r.seed < last_seed;
-    if (in_scope) result.trials.push_back(r);
+    if (in_scope(r)) result.trials.push_back(r);
   }
   result.files.push_back(csv);
   result.table_markdown = table_ii_markdown(result.trials, o.scenarios, methods);
