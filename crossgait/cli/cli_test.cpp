@@ -3,12 +3,17 @@
 
 #include <cmath>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
+#include <regex>
+#include <set>
+#include <sstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
 #include <vector>
 
+#include "crossgait/data/manifest.h"
 #include "crossgait/testing/test_support.h"
 #include "crossgait/util/npy.h"
 
@@ -176,6 +181,69 @@ TEST(MaeEncodePaper, LoadsAViTB16EncoderOnlyCheckpoint) {
   auto actual = testing::read_npy_tensor(out);
   EXPECT_EQ(actual.sizes(), torch::IntArrayRef({50, 768}));
   EXPECT_TENSOR_NEAR(actual, testing::read_npy_tensor(ckpt.string() + ".tokens.npy"), 1e-5);
+}
+
+// What a manifest entry says, its folder left out.
+std::string entry_text(const data::RecordingEntry& r) {
+  std::ostringstream s;
+  s << r.file.filename().string() << " " << r.terrain << " " << r.gait.step_height << "," << r.gait.hip_splay << " "
+    << (r.time_range ? std::to_string(r.time_range->first) + "-" + std::to_string(r.time_range->second) : "all") << " "
+    << (r.split ? data::split_name(*r.split) : "auto") << (r.gait_cost ? "" : " no-cost");
+  return s.str();
+}
+
+// The line of `import` that counts windows and recordings, without its timing.
+std::string windows_line(const std::string& out) {
+  std::smatch m;
+  static const std::regex line(R"(: (\d+ windows from \d+ recordings) in )");
+  return std::regex_search(out, m, line) ? m[1].str() : "";
+}
+
+// Two `sim collect --shard` processes sharing a folder write the same bags (byte for byte) and,
+// between their two manifests, the same recordings as one process; import takes both and makes
+// the same dataset's windows and labels, and warns when a shard's manifest is left out.
+TEST(CliSimCollect, TwoShardProcessesWriteWhatOneProcessWrites) {
+  const auto dir = testing::make_temp_dir("sim_shards");
+  const std::string collect = cli() + " sim collect --terrains hard,grass --speeds 0.5 --seconds 2.5 --boundary-seconds 6";
+  const auto whole = testing::run_command(collect + " --out " + (dir / "whole").string());
+  ASSERT_EQ(whole.exit_code, 0) << whole.output;
+  const std::string shard = collect + " --out " + (dir / "shards").string() + " --shard ";
+  const auto both = testing::run_command(shard + "0/2 > " + (dir / "s0.log").string() + " 2>&1 & a=$!; " + shard +
+                                         "1/2 > " + (dir / "s1.log").string() + " 2>&1 & b=$!; wait $a; ra=$?; "
+                                         "wait $b; echo \"rc $ra $?\"");
+  ASSERT_NE(both.output.find("rc 0 0"), std::string::npos)
+      << both.output << testing::read_text(dir / "s0.log") << testing::read_text(dir / "s1.log");
+  const auto s0 = dir / "shards" / "manifest.shard0of2.yaml", s1 = dir / "shards" / "manifest.shard1of2.yaml";
+  const auto merged = data::merge_manifests({data::load_manifest(s0), data::load_manifest(s1)});
+  const auto unsharded = data::load_manifest(dir / "whole" / "manifest.yaml");
+  std::multiset<std::string> sharded_entries, unsharded_entries;
+  for (const auto& r : merged.recordings) sharded_entries.insert(entry_text(r));
+  for (const auto& r : unsharded.recordings) unsharded_entries.insert(entry_text(r));
+  EXPECT_EQ(sharded_entries, unsharded_entries);
+  EXPECT_GT(unsharded.recordings.size(), 20u);
+  for (const auto& r : unsharded.recordings) {
+    const auto mine = dir / "shards" / "bags" / r.file.filename();
+    EXPECT_EQ(testing::read_text(mine), testing::read_text(r.file)) << mine << " differs from the unsharded walk";
+  }
+  EXPECT_TRUE(std::filesystem::exists(dir / "shards" / "labels"));  // shard 0's heat maps
+  EXPECT_NE(testing::read_text(dir / "s1.log").find("heat maps by shard 0"), std::string::npos);
+
+  const std::string import = cli() + " import --preset small --out ";
+  const auto a = testing::run_command_streams(import + (dir / "a.h5").string() + " --manifest " + s0.string() +
+                                              " --manifest " + s1.string());
+  const auto b = testing::run_command_streams(import + (dir / "b.h5").string() + " --manifest " +
+                                              (dir / "whole" / "manifest.yaml").string());
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  ASSERT_EQ(b.exit_code, 0) << b.err;
+  EXPECT_NE(windows_line(a.out), "");
+  EXPECT_EQ(windows_line(a.out), windows_line(b.out));
+  ASSERT_NE(a.out.find("gait labels"), std::string::npos) << a.out;
+  ASSERT_NE(b.out.find("gait labels"), std::string::npos) << b.out;
+  EXPECT_EQ(a.out.substr(a.out.find("gait labels")), b.out.substr(b.out.find("gait labels"))) << "the label table";
+  EXPECT_EQ(a.err.find("is not given"), std::string::npos) << a.err;
+  const auto half = testing::run_command_streams(import + (dir / "c.h5").string() + " --manifest " + s0.string());
+  EXPECT_NE(half.err.find("warning: " + s1.string() + " is not given"), std::string::npos) << half.err;
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -9,6 +9,10 @@
 #include <iomanip>
 #include <iostream>
 #include <map>
+#include <regex>
+#include <set>
+#include <string>
+#include <vector>
 
 #include "crossgait/cli/common.h"
 #include "crossgait/data/dataset.h"
@@ -150,20 +154,49 @@ void run_label(const LabelOptions& o) {
             << plots.back().string() << ")\n";
 }
 
+// Shard manifests of sim collect (manifest.shard<K>of<N>.yaml) name how many there are: say
+// which of a folder's are not given, as a dataset without them lacks their walks.
+void warn_about_missing_shards(const std::vector<std::string>& files) {
+  static const std::regex shard_name(R"(manifest\.shard(\d+)of(\d+)\.yaml)");
+  std::map<std::pair<std::string, int>, std::set<int>> given;  // (folder, N) -> the K given
+  for (const auto& f : files) {
+    const std::filesystem::path p(f);
+    std::smatch m;
+    const std::string name = p.filename().string();
+    if (!std::regex_match(name, m, shard_name)) continue;
+    given[{std::filesystem::absolute(p).parent_path().string(), std::stoi(m[2])}].insert(std::stoi(m[1]));
+  }
+  for (const auto& [where, ks] : given) {
+    for (int k = 0; k < where.second; ++k) {
+      if (!ks.count(k)) {
+        std::cerr << "warning: " << (std::filesystem::path(where.first) / ("manifest.shard" + std::to_string(k) + "of" +
+                                                                            std::to_string(where.second) + ".yaml")).string()
+                  << " is not given: the dataset lacks that shard's walks (add --manifest for it)\n";
+      }
+    }
+  }
+}
+
 }  // namespace
 
 void add_data_commands(CLI::App& app) {
   // import
   auto* import = app.add_subcommand("import", "Robot recordings (manifest) -> training dataset (HDF5)");
   auto import_config = std::make_shared<ConfigChoice>();
-  auto manifest = std::make_shared<std::string>();
+  auto manifests = std::make_shared<std::vector<std::string>>();
   auto out = std::make_shared<std::string>();
   add_config_options(*import, *import_config);
-  import->add_option("--manifest", *manifest, "Recording manifest (YAML)")->required()->check(CLI::ExistingFile);
+  import->add_option("--manifest", *manifests,
+                     "Recording manifest (YAML); repeat it to import several as one (e.g. the shards of sim collect)")
+      ->required()
+      ->check(CLI::ExistingFile);
   import->add_option("--out", *out, "Dataset to write (.h5)")->required();
   import->callback([=] {
     auto config = resolve_config(*import_config);
-    auto m = data::load_manifest(*manifest);
+    std::vector<data::Manifest> loaded;
+    for (const auto& file : *manifests) loaded.push_back(data::load_manifest(file));
+    warn_about_missing_shards(*manifests);
+    auto m = data::merge_manifests(loaded);
     ImportProgressBar bar;
     auto report = data::import_dataset(m, *out, {config, std::ref(bar)});
     for (const auto& r : report.recordings) {

@@ -8,6 +8,7 @@
 #include <iostream>
 #include <set>
 #include <sstream>
+#include <tuple>
 
 #include "crossgait/cli/common.h"
 #include "crossgait/eval/engine_gait_source.h"
@@ -180,7 +181,16 @@ void add_sim_commands(CLI::App& app) {
   auto format = std::make_shared<std::string>("bag");
   collect->add_option("--format", *format, "bag (ROS 1 bags) or mcap (ROS 2 bags: rosbag2's MCAP profile, zstd chunks)")
       ->check(CLI::IsMember({"bag", "mcap"}));
-  collect->callback([co, out, compressed, boundary_seconds, format] {
+  auto shard = std::make_shared<std::string>();
+  collect->add_option("--shard", *shard,
+                      "K/N: walk every N-th trial from the K-th (0-based) into manifest.shardKofN.yaml, for N "
+                      "processes or machines sharing --out; import takes all N manifests");
+  auto shard_wait = std::make_shared<double>(sim::CollectOptions{}.shard_wait_seconds);
+  collect->add_option("--shard-wait", *shard_wait,
+                      "Seconds a shard waits for the others' straight walks (their outcomes.shard*.yaml in --out) "
+                      "before its boundary walks (default 43200)")
+      ->check(CLI::PositiveNumber);
+  collect->callback([co, out, compressed, boundary_seconds, format, shard, shard_wait] {
     sim::CollectOptions o;
     o.out = *out;
     o.terrains = co->terrains;
@@ -190,6 +200,9 @@ void add_sim_commands(CLI::App& app) {
     o.compressed_images = *compressed;
     o.format = *format == "mcap" ? data::RecordingFormat::kMcap : data::RecordingFormat::kRos1Bag;
     o.boundary_seconds = *boundary_seconds;
+    if (!shard->empty()) std::tie(o.shard, o.shards) = parse_shard(*shard);
+    o.shard_wait_seconds = *shard_wait;
+    o.waiting = [](const std::string& line) { std::cerr << line << "\n"; };
     TrialProgressBar bar;
     o.progress = std::ref(bar);
     auto r = sim::collect(o);
@@ -199,9 +212,10 @@ void add_sim_commands(CLI::App& app) {
     for (const auto& s : r.truncated_trials) std::cout << "fell (kept up to 1 s before the fall) " << s << "\n";
     std::cout << "wrote " << r.written << " recordings (" << r.stalled << " of them stalled) and "
               << r.manifest.string() << " (" << r.skipped << " fell, skipped), " << r.boundary_walks
-              << " boundary walks as " << r.boundary_ranges << " terrain ranges, in " << std::fixed << std::setprecision(1) << r.seconds << " s; heat maps in "
-              << (std::filesystem::path(*out) / "labels").string() << "\n"
-              << "next: crossgait import --manifest " << r.manifest.string() << " --out dataset.h5\n";
+              << " boundary walks as " << r.boundary_ranges << " terrain ranges, in " << std::fixed << std::setprecision(1) << r.seconds << " s; heat maps "
+              << (r.heatmaps.empty() ? "by shard 0 in " : "in ") << (std::filesystem::path(*out) / "labels").string() << "\n"
+              << "next: crossgait import --manifest " << r.manifest.string()
+              << (o.shards > 1 ? " --manifest ... (every shard's)" : "") << " --out dataset.h5\n";
   });
 
   // sim grid

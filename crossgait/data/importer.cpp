@@ -143,7 +143,7 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
   for (size_t i = 0; i < manifest.recordings.size(); ++i) {
     const auto& entry = manifest.recordings[i];
     const std::string name = entry.name();
-    const std::string where = manifest.source.string() + ": recording " + std::to_string(i) + " (" + name + ")";
+    const std::string where = entry.where();
     RecordingReport rec;
     rec.file = name;
     rec.terrain = entry.terrain;

@@ -10,6 +10,8 @@
 #include <set>
 #include <sstream>
 
+#include "crossgait/util/check.h"
+
 namespace crossgait::data {
 
 const char* split_name(Split split) {
@@ -24,6 +26,10 @@ const char* split_name(Split split) {
 std::string RecordingEntry::name() const {
   if (!csv) return file.string();
   return csv->imu.file.string() + " + " + csv->proprio.file.string();
+}
+
+std::string RecordingEntry::where() const {
+  return listed_in.string() + ": recording " + std::to_string(listed_at) + " (" + name() + ")";
 }
 
 std::vector<std::string> Manifest::terrains() const {
@@ -187,6 +193,8 @@ class ManifestParser {
       only_keys(node, {"file", "imu", "proprio", "terrain", "gait", "time_range", "split", "gait_cost", "topics",
                        "window_every"});
       RecordingEntry r;
+      r.listed_in = file_;
+      r.listed_at = i;
       if (node["imu"] || node["proprio"]) {  // a CSV recording
         if (node["file"]) fail(node, "give either 'file' (a bag) or 'imu' and 'proprio' (CSV files), not both");
         if (!node["imu"] || !node["proprio"]) fail(node, "a CSV recording needs both 'imu' and 'proprio'");
@@ -271,6 +279,33 @@ Manifest load_manifest(const std::filesystem::path& file) {
     throw RecordingError(file.string() + ":" + std::to_string(e.mark.line + 1) +
                          ": unexpected YAML here (" + e.msg + "); see docs/data.md for the manifest's layout");
   }
+}
+
+Manifest merge_manifests(const std::vector<Manifest>& manifests) {
+  CROSSGAIT_DEMAND(!manifests.empty(), "merge_manifests needs at least one manifest");
+  if (manifests.size() == 1) return manifests.front();
+  Manifest merged;
+  std::string sources;
+  // (file, time range) -> the manifest that listed it first
+  std::map<std::pair<std::string, std::pair<double, double>>, std::filesystem::path> seen;
+  for (const auto& m : manifests) {
+    sources += (sources.empty() ? "" : " + ") + m.source.string();
+    merged.text += "# --- " + m.source.string() + " ---\n" + m.text + (m.text.empty() || m.text.back() == '\n' ? "" : "\n");
+    for (const auto& r : m.recordings) {
+      const auto range = r.time_range.value_or(std::pair<double, double>{-1, -1});
+      std::error_code ec;  // one file by two spellings (../one/a.bag) is one recording
+      const auto canonical = std::filesystem::weakly_canonical(r.file, ec);
+      const std::string key = r.csv || ec ? r.name() : canonical.string();
+      const auto [it, fresh] = seen.emplace(std::make_pair(key, range), m.source);
+      if (!fresh) {
+        throw RecordingError(r.where() + ": also listed in " + it->second.string() +
+                             ": give each manifest once (a recording must not be imported twice)");
+      }
+      merged.recordings.push_back(r);
+    }
+  }
+  merged.source = sources;
+  return merged;
 }
 
 std::vector<Split> assign_splits(const Manifest& manifest, unsigned seed) {

@@ -71,10 +71,14 @@ struct RecordingEntry {
   // table, so its gait can never become a label (a walk that stalled has infinite cost).
   bool gait_cost = true;
   TopicNames topics;
+  // Where it is listed, for messages: the manifest file and the index in its list.
+  std::filesystem::path listed_in;
+  size_t listed_at = 0;
+  std::string where() const;  // "<manifest>: recording <index> (<name>)"
 };
 
 struct Manifest {
-  std::filesystem::path source;  // the manifest file
+  std::filesystem::path source;  // the manifest file (merged: the files joined by " + ")
   std::string text;              // its YAML, stored in the dataset for provenance
   std::vector<RecordingEntry> recordings;
   // Terrain names in order of first appearance: the class indices.
@@ -84,6 +88,11 @@ struct Manifest {
 // Loads and checks a manifest: unknown keys, missing fields and files that do not exist are a
 // RecordingError naming the manifest, the recording (index and file) and the field.
 Manifest load_manifest(const std::filesystem::path& file);
+
+// Several manifests as one (e.g. the shards of one `sim collect`): their recordings in the
+// order given, each with its own manifest's defaults; the texts joined, each under a comment
+// naming its file. RecordingError if a recording (file and time range) is listed in two of them.
+Manifest merge_manifests(const std::vector<Manifest>& manifests);
 
 // Assigns train/val/test to recordings without an explicit split, per terrain, so that each
 // terrain with >= 3 recordings has at least one validation and one test recording

@@ -2,7 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <fstream>
+#include <string>
+#include <vector>
 
 #include "crossgait/testing/test_support.h"
 
@@ -43,6 +46,41 @@ TEST(Manifest, ParsesRecordingsRelativeToItsFolder) {
   EXPECT_FALSE(m.recordings[1].gait_cost);
   EXPECT_EQ(m.terrains(), (std::vector<std::string>{"sand", "grass"}));
   EXPECT_FALSE(m.recordings[0].gait_from_topic());
+}
+
+// The shards of one collection as one manifest: each keeps its own folder and defaults, the
+// order is the order given, errors name the shard that listed the recording, and a manifest
+// given twice is refused.
+TEST(Manifest, MergesSeveralKeepingEachOnesFolderAndDefaults) {
+  auto dir = testing::make_temp_dir("manifest_merge");
+  std::filesystem::create_directories(dir / "one");
+  std::filesystem::create_directories(dir / "two");
+  std::ofstream(dir / "one" / "a.bag") << "x";
+  std::ofstream(dir / "two" / "a.bag") << "x";
+  std::ofstream(dir / "one" / "m.yaml") << "defaults: {topics: {imu: /imu_one}}\n"
+                                           "recordings:\n  - {file: a.bag, terrain: sand, gait: {step_height: 0.12, hip_splay: 0.17}}\n";
+  std::ofstream(dir / "two" / "m.yaml") << "recordings:\n"
+                                           "  - {file: a.bag, terrain: grass, gait: {step_height: 0.03, hip_splay: 0.05}}\n"
+                                           "  - {file: ../one/a.bag, terrain: sand, gait: {step_height: 0.12, hip_splay: 0.17}, time_range: [1, 2]}\n";
+  const auto one = load_manifest(dir / "one" / "m.yaml"), two = load_manifest(dir / "two" / "m.yaml");
+  const auto m = merge_manifests({two, one});
+  ASSERT_EQ(m.recordings.size(), 3u);
+  EXPECT_EQ(m.recordings[0].file, dir / "two" / "a.bag");
+  EXPECT_EQ(m.recordings[0].topics.imu, "/imu");
+  EXPECT_EQ(m.recordings[2].file, dir / "one" / "a.bag");
+  EXPECT_EQ(m.recordings[2].topics.imu, "/imu_one");
+  EXPECT_EQ(m.terrains(), (std::vector<std::string>{"grass", "sand"}));
+  EXPECT_EQ(m.recordings[2].where(), (dir / "one" / "m.yaml").string() + ": recording 0 (" + (dir / "one" / "a.bag").string() + ")");
+  EXPECT_EQ(m.source.string(), (dir / "two" / "m.yaml").string() + " + " + (dir / "one" / "m.yaml").string());
+  EXPECT_NE(m.text.find("# --- " + (dir / "one" / "m.yaml").string() + " ---\ndefaults: {topics: {imu: /imu_one}}"),
+            std::string::npos);
+  // The same file with another time range is another recording; the same manifest twice is not.
+  try {
+    merge_manifests({one, two, one});
+    FAIL() << "a manifest given twice was merged";
+  } catch (const RecordingError& e) {
+    EXPECT_NE(std::string(e.what()).find("also listed in " + (dir / "one" / "m.yaml").string()), std::string::npos) << e.what();
+  }
 }
 
 TEST(Manifest, GaitFromATopicInTheDefaultsOrPerRecording) {

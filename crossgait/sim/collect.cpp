@@ -8,7 +8,11 @@
 #include <cmath>
 #include <fstream>
 #include <iomanip>
+#include <set>
 #include <sstream>
+#include <thread>
+
+#include <yaml-cpp/yaml.h>
 
 #include "crossgait/data/recording_writer.h"
 #include "crossgait/data/synchroniser.h"
@@ -208,8 +212,138 @@ std::vector<TerrainRange> terrain_ranges(const std::vector<GaitQuery>& path,
   return kept;
 }
 
+namespace {
+
+std::string straight_walk_name(const TrialSpec& spec, data::RecordingFormat format) {
+  return spec.terrain + "_h" + cm(spec.gait.step_height) + "_s" + cm(spec.gait.hip_splay) + "_v" + cm(spec.speed) +
+         data::recording_extension(format);
+}
+
+std::filesystem::path shard_file(const std::filesystem::path& out, const std::string& stem, int shard, int shards) {
+  return out / (stem + ".shard" + std::to_string(shard) + "of" + std::to_string(shards) + ".yaml");
+}
+
+constexpr int kOutcomesFormatVersion = 1;
+
+// A shard's straight walks, as much as the label table and the report need: exact doubles, so
+// that every shard computes the same table as one process would.
+void write_outcomes(const std::filesystem::path& file, const std::map<size_t, TrialOutcome>& outcomes,
+                    const CollectOptions& o) {
+  std::ostringstream y;
+  y << std::setprecision(17) << "# Written by crossgait sim collect --shard " << o.shard << "/" << o.shards
+    << ": this shard's straight walks, read by the other shards for the label table.\nformat_version: "
+    << kOutcomesFormatVersion << "\nshard: " << o.shard << "\nshards: " << o.shards << "\ntrials:\n";
+  for (const auto& [index, t] : outcomes) {
+    y << "  - {index: " << index << ", file: " << straight_walk_name(t.spec, o.format) << ", seed: " << t.spec.seed
+      << ", fell: " << (t.fell ? "true" : "false") << ", stalled: " << (t.stalled ? "true" : "false")
+      << ", mean_speed: " << t.mean_speed << ", angular_velocity_rms: " << t.terms.angular_velocity_rms
+      << ", vertical_acceleration_rms: " << t.terms.vertical_acceleration_rms
+      << ", joint_effort_rms: " << t.terms.joint_effort_rms << ", samples: " << t.terms.samples
+      << ", sim_seconds: " << t.sim_seconds << ", wall_seconds: " << t.wall_seconds << "}\n";
+  }
+  try {
+    util::write_file_atomically(file, y.str());
+  } catch (const util::FileWriteError& e) {
+    throw SimError(e.what());
+  }
+}
+
+// Another shard's outcomes, checked against the walks this shard's options give it.
+std::map<size_t, TrialOutcome> read_outcomes(const std::filesystem::path& file, int shard,
+                                             const std::vector<TrialSpec>& specs, const CollectOptions& o) {
+  const std::string fix = ": run every shard with the same options (--terrains, gaits, speeds, --seed, --format) and --out";
+  std::map<size_t, TrialOutcome> out;
+  try {
+    const auto root = YAML::LoadFile(file.string());
+    if (!root["format_version"] || root["format_version"].as<int>() != kOutcomesFormatVersion) {
+      throw SimError(file.string() + ": format_version is not " + std::to_string(kOutcomesFormatVersion) +
+                     ": it was written by another crossgait; collect that shard again");
+    }
+    if (root["shards"].as<int>() != o.shards || root["shard"].as<int>() != shard) {
+      throw SimError(file.string() + ": written by shard " + root["shard"].as<std::string>() + "/" +
+                     root["shards"].as<std::string>() + fix);
+    }
+    for (const auto& n : root["trials"]) {
+      const auto index = n["index"].as<size_t>();
+      if (index >= specs.size() || static_cast<int>(index % static_cast<size_t>(o.shards)) != shard ||
+          n["seed"].as<unsigned>() != specs[index].seed ||
+          n["file"].as<std::string>() != straight_walk_name(specs[index], o.format)) {
+        throw SimError(file.string() + ": walk " + n["index"].as<std::string>() + " (" + n["file"].as<std::string>() +
+                       ") is not this collection's" + fix);
+      }
+      TrialOutcome t;
+      t.spec = specs[index];
+      t.fell = n["fell"].as<bool>();
+      t.stalled = n["stalled"].as<bool>();
+      t.mean_speed = n["mean_speed"].as<double>();
+      t.terms.terrain = t.spec.terrain;
+      t.terms.gait = t.spec.gait;
+      t.terms.angular_velocity_rms = n["angular_velocity_rms"].as<double>();
+      t.terms.vertical_acceleration_rms = n["vertical_acceleration_rms"].as<double>();
+      t.terms.joint_effort_rms = n["joint_effort_rms"].as<double>();
+      t.terms.samples = n["samples"].as<uint64_t>();
+      t.sim_seconds = n["sim_seconds"].as<double>();
+      t.wall_seconds = n["wall_seconds"].as<double>();
+      out[index] = t;
+    }
+  } catch (const YAML::Exception& e) {
+    throw SimError(file.string() + ": unreadable (" + e.msg + "): collect that shard again");
+  }
+  size_t expected = 0;
+  for (size_t i = 0; i < specs.size(); ++i) expected += static_cast<int>(i % static_cast<size_t>(o.shards)) == shard;
+  if (out.size() != expected) {
+    throw SimError(file.string() + ": holds " + std::to_string(out.size()) + " walks, not " + std::to_string(expected) + fix);
+  }
+  return out;
+}
+
+// Waits until every other shard's outcomes are in `out`, and returns them with this shard's.
+std::map<size_t, TrialOutcome> gather_outcomes(std::map<size_t, TrialOutcome> all, const std::vector<TrialSpec>& specs,
+                                               const CollectOptions& o) {
+  const auto start = std::chrono::steady_clock::now();
+  std::set<int> missing;
+  for (int k = 0; k < o.shards; ++k) {
+    if (k != o.shard) missing.insert(k);
+  }
+  double next_word = 0;
+  while (!missing.empty()) {
+    for (auto it = missing.begin(); it != missing.end();) {
+      const auto file = shard_file(o.out, "outcomes", *it, o.shards);
+      if (std::filesystem::exists(file)) {
+        all.merge(read_outcomes(file, *it, specs, o));
+        it = missing.erase(it);
+      } else {
+        ++it;
+      }
+    }
+    if (missing.empty()) break;
+    const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    std::string names;
+    for (int k : missing) names += (names.empty() ? "" : ", ") + shard_file(o.out, "outcomes", k, o.shards).string();
+    if (waited > o.shard_wait_seconds) {
+      throw SimError("shard " + std::to_string(o.shard) + "/" + std::to_string(o.shards) + ": after " +
+                     std::to_string(static_cast<long>(waited)) + " s, still no " + names +
+                     ": start the missing shards with the same options and --out (a folder every shard can "
+                     "write, or copy their outcomes files in), or raise --shard-wait");
+    }
+    if (waited >= next_word) {
+      if (o.waiting) o.waiting("shard " + std::to_string(o.shard) + "/" + std::to_string(o.shards) +
+                               ": straight walks done; waiting for the other shards' (" + names + ")");
+      next_word = waited + 60;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  }
+  return all;
+}
+
+}  // namespace
+
 CollectReport collect(const CollectOptions& o) {
   const auto wall_start = std::chrono::steady_clock::now();
+  if (o.shards < 1 || o.shard < 0 || o.shard >= o.shards) {
+    throw SimError("--shard " + std::to_string(o.shard) + "/" + std::to_string(o.shards) +
+                   ": expected K/N with 0 <= K < N");
+  }
   CollectReport report;
   const auto terrains = o.terrains.empty() ? training_terrain_names() : o.terrains;
   const auto specs = grid_specs(terrains, o.config, o.seed, /*same_world=*/false);
@@ -219,10 +353,19 @@ CollectReport collect(const CollectOptions& o) {
     throw SimError(o.out.string() + ": cannot create or write the output folder (" + ec.message() +
                    "): choose a writable --out");
   }
+  const bool sharded = o.shards > 1;
+  const auto is_mine = [&](size_t index) { return static_cast<int>(index % static_cast<size_t>(o.shards)) == o.shard; };
+  if (sharded) std::filesystem::remove(shard_file(o.out, "outcomes", o.shard, o.shards), ec);  // an earlier run's
   const data::TopicNames topics;
   std::ostringstream manifest;
-  manifest << "# Written by crossgait sim collect: one recording per (terrain, gait, speed).\n"
-           << "defaults:\n  topics: {camera: " << topics.camera << ", imu: " << topics.imu
+  manifest << "# Written by crossgait sim collect: one recording per (terrain, gait, speed).\n";
+  if (sharded) {
+    manifest << "# Shard " << o.shard << " of " << o.shards << " (every " << o.shards
+             << "-th walk): import it together with the other shards' manifests, e.g.\n"
+             << "#   crossgait import --manifest manifest.shard0of" << o.shards << ".yaml ... --manifest manifest.shard"
+             << o.shards - 1 << "of" << o.shards << ".yaml --out dataset.h5\n";
+  }
+  manifest << "defaults:\n  topics: {camera: " << topics.camera << ", imu: " << topics.imu
            << ", joints: " << topics.joints << "}\nrecordings:\n";
   const double total = o.config.settle_seconds + o.config.seconds_per_trial;
   // One walk into one bag, the gait on its own topic too.
@@ -245,10 +388,15 @@ CollectReport collect(const CollectOptions& o) {
     return outcome;
   };
   const auto boundary_specs = boundary_walk_specs(terrains, o);
-  const size_t total_walks = specs.size() + boundary_specs.size() * 2 * static_cast<size_t>(o.boundary_repeats);
-  for (const auto& spec : specs) {
-    const std::string name = spec.terrain + "_h" + cm(spec.gait.step_height) + "_s" + cm(spec.gait.hip_splay) +
-                             "_v" + cm(spec.speed) + data::recording_extension(o.format);
+  const size_t boundary_count = boundary_specs.size() * 2 * static_cast<size_t>(o.boundary_repeats);
+  size_t my_walks = 0;
+  for (size_t i = 0; i < specs.size() + boundary_count; ++i) my_walks += is_mine(i < specs.size() ? i : i - specs.size());
+  size_t done = 0;
+  std::map<size_t, TrialOutcome> outcomes;  // by index in specs
+  for (size_t index = 0; index < specs.size(); ++index) {
+    if (!is_mine(index)) continue;
+    const auto& spec = specs[index];
+    const std::string name = straight_walk_name(spec, o.format);
     const auto file = o.out / "bags" / name;
     const TrialOutcome outcome = record(spec, o.config, file);
     if (!outcome.fell) {
@@ -269,9 +417,14 @@ CollectReport collect(const CollectOptions& o) {
       ++report.skipped;
       report.skipped_trials.push_back(name + " (fell)");
     }
-    report.grid.trials.push_back(outcome);
-    if (o.progress) o.progress({report.grid.trials.size(), total_walks, &report.grid.trials.back()});
+    const auto& kept = outcomes[index] = outcome;
+    if (o.progress) o.progress({++done, my_walks, &kept});
   }
+  if (sharded) {
+    write_outcomes(shard_file(o.out, "outcomes", o.shard, o.shards), outcomes, o);
+    outcomes = gather_outcomes(std::move(outcomes), specs, o);
+  }
+  for (auto& [index, t] : outcomes) report.grid.trials.push_back(std::move(t));
   for (const auto& t : terrains) {
     const bool any = std::any_of(report.grid.trials.begin(), report.grid.trials.end(),
                                  [&](const TrialOutcome& x) { return x.spec.terrain == t && x.usable(); });
@@ -283,7 +436,7 @@ CollectReport collect(const CollectOptions& o) {
   // other terrain with a gait that is not yet its own, as a learned source does until it adapts.
   auto boundary_config = o.config;
   boundary_config.seconds_per_trial = o.boundary_seconds;
-  size_t done = report.grid.trials.size();
+  size_t boundary_index = 0;  // over every shard's boundary walks, skipped ones included
   for (const auto& course_spec : boundary_specs) {
     std::vector<gait::GaitParameters> gaits;
     for (const auto& t : course_spec.second) {
@@ -296,6 +449,7 @@ CollectReport collect(const CollectOptions& o) {
     }
     for (size_t w = 0; w < 2 * static_cast<size_t>(o.boundary_repeats); ++w) {
       const size_t k = w % 2, repeat = w / 2;
+      if (!is_mine(boundary_index++)) continue;
       ++done;
       if (k >= gaits.size()) continue;  // both terrains share a label: one walk
       auto spec = course_spec.first;
@@ -311,7 +465,7 @@ CollectReport collect(const CollectOptions& o) {
                                data::recording_extension(o.format);
       const auto file = o.out / "bags" / name;
       auto outcome = record(spec, boundary_config, file);
-      if (o.progress) o.progress({done, total_walks, &outcome});
+      if (o.progress) o.progress({done, my_walks, &outcome});
       // A walk that fell is data up to a second before the fall (then the robot is going down).
       if (outcome.fell) {
         while (!outcome.path.empty() && outcome.path.back().stamp > outcome.sim_seconds - 1.0) outcome.path.pop_back();
@@ -338,14 +492,16 @@ CollectReport collect(const CollectOptions& o) {
     }
   }
 
-  report.manifest = o.out / "manifest.yaml";
+  report.manifest = sharded ? shard_file(o.out, "manifest", o.shard, o.shards) : o.out / "manifest.yaml";
   try {
     util::write_file_atomically(report.manifest, manifest.str());
   } catch (const util::FileWriteError& e) {
     throw SimError(e.what());
   }
-  std::filesystem::create_directories(o.out / "labels");
-  report.heatmaps = gait::draw_cost_heatmaps(report.grid.table, o.out / "labels");
+  if (o.shard == 0) {  // one writer: every shard has the same table
+    std::filesystem::create_directories(o.out / "labels");
+    report.heatmaps = gait::draw_cost_heatmaps(report.grid.table, o.out / "labels");
+  }
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   return report;
 }

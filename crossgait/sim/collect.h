@@ -99,20 +99,28 @@ struct CollectOptions {
   double boundary_seconds = 20;      // s of walking per boundary walk
   double strip_length = 2.0;         // m per strip
   int boundary_repeats = 2;          // walks per pair and gait, each in a world of its own
+  // Shard `shard` of `shards` (processes or machines that share `out`): every shards-th walk,
+  // from the shard-th, into manifest.shard<K>of<N>.yaml. The boundary walks need every
+  // terrain's label, so each shard writes its straight walks' outcomes to
+  // outcomes.shard<K>of<N>.yaml and waits (at most shard_wait_seconds) for the others' before
+  // its share of them. `crossgait import` takes the shards' manifests together.
+  int shard = 0, shards = 1;
+  double shard_wait_seconds = 12 * 3600;
+  std::function<void(const std::string&)> waiting;  // called about once a minute while waiting
   std::function<void(const GridProgress&)> progress;
 };
 
 struct CollectReport {
   std::filesystem::path manifest;
-  size_t written = 0;                 // recordings in the manifest, stalled ones included
+  size_t written = 0;                 // recordings in the manifest, stalled ones included (this shard's)
   size_t stalled = 0;                 // of those, walks that stalled: gait_cost: false
   size_t skipped = 0;                 // fell: no recording
   size_t boundary_walks = 0;          // boundary walks written (each listed once per terrain range)
   size_t boundary_ranges = 0;         // their entries in the manifest
   std::vector<std::string> skipped_trials, stalled_trials;
   std::vector<std::string> truncated_trials;  // boundary walks that fell, kept up to 1 s before
-  GridResult grid;
-  std::vector<std::filesystem::path> heatmaps;
+  GridResult grid;                    // every shard's straight walks (no path for the others')
+  std::vector<std::filesystem::path> heatmaps;  // written by shard 0 alone
   double seconds = 0;
 };
 
@@ -124,7 +132,8 @@ struct CollectReport {
 // that range's time_range, gait_cost: false and split: train (one walk's ranges overlap by the
 // 4 s history, so they must not be split apart). The labels that decide the ranges come from
 // this collection's straight walks; a boundary walk that fell is kept up to 1 s before its
-// fall. SimError if `out` is not writable or a terrain is unknown.
+// fall. SimError if `out` is not writable or a terrain is unknown; with shards, also if another
+// shard's outcomes come from other options or do not come within shard_wait_seconds.
 CollectReport collect(const CollectOptions& options);
 
 }  // namespace crossgait::sim

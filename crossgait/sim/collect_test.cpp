@@ -109,6 +109,46 @@ TEST(SimCollect, WritesBagsAndAManifestThatImportReads) {
   std::filesystem::remove_all(dir);
 }
 
+// A shard's errors, in one process (two shards at once are two processes: the simulator's
+// OpenGL context is one per process; cli_test runs them).
+TEST(SimCollect, AShardStopsWhenItsPeerNeverComesOrWalkedOtherTrials) {
+  const auto root = std::filesystem::temp_directory_path() / ("crossgait_sim_shards_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(root);
+  CollectOptions o;
+  o.config.step_heights = {0.03};
+  o.config.hip_splays = {0.05, 0.13};
+  o.config.speeds = {0.5};
+  o.config.settle_seconds = 1.0;
+  // A shard whose peer never comes stops with an error naming the file it waited for.
+  auto alone = o;
+  alone.out = root;
+  alone.terrains = {"hard"};
+  alone.boundary_seconds = 0;
+  alone.config.seconds_per_trial = 1.0;
+  alone.shards = 2;
+  alone.shard_wait_seconds = 1.0;
+  try {
+    collect(alone);
+    FAIL() << "a shard went on without its peer";
+  } catch (const SimError& e) {
+    EXPECT_NE(std::string(e.what()).find((root / "outcomes.shard1of2.yaml").string()), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--shard-wait"), std::string::npos) << e.what();
+  }
+  // A peer run with other options (another seed) is refused, not mixed in.
+  auto other = alone;
+  other.shard = 1;
+  other.seed = 5;
+  EXPECT_THROW(collect(other), SimError);  // it too waits in vain, but leaves its outcomes
+  try {
+    collect(alone);
+    FAIL() << "a peer of another seed was mixed in";
+  } catch (const SimError& e) {
+    EXPECT_NE(std::string(e.what()).find("outcomes.shard1of2.yaml: walk 1"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--seed"), std::string::npos) << e.what();
+  }
+  std::filesystem::remove_all(root);
+}
+
 // A low step stalls in the vegetation: its recording is kept as vegetation data, marked as no
 // gait-cost trial, so the label comes from the high step that got through; a terrain with only
 // such recordings would have no label, which import refuses.
