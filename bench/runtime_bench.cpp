@@ -10,6 +10,7 @@
 #include <cstring>
 #include <fstream>
 #include <iomanip>
+#include <iterator>
 #include <map>
 #include <optional>
 #include <sstream>
@@ -111,7 +112,7 @@ std::string quote(const std::string& s) {
 }
 
 // Runs a command and parses its "key value" lines; nullopt (and why, in `error`) on failure.
-std::optional<RuntimeFigures> run_side(const std::string& command, std::string& error) {
+std::optional<std::map<std::string, double>> run_key_values(const std::string& command, std::string& error) {
   FILE* pipe = popen(command.c_str(), "r");
   if (!pipe) {
     error = "cannot start: " + command;
@@ -130,15 +131,49 @@ std::optional<RuntimeFigures> run_side(const std::string& command, std::string& 
   std::string key;
   double value;
   while (in >> key >> value) values[key] = value;
+  return values;
+}
+
+std::optional<RuntimeFigures> run_side(const std::string& command, std::string& error) {
+  auto values = run_key_values(command, error);
+  if (!values) return std::nullopt;
   RuntimeFigures f;
   for (const auto& [name, field] : kKeys) {
-    if (!values.count(name)) {
+    if (!values->count(name)) {
       error = std::string("no ") + name + " in the output of: " + command;
       return std::nullopt;
     }
-    f.*field = values[name];
+    f.*field = values->at(name);
   }
   return f;
+}
+
+// ONNX Runtime's side of one row (bench/ort/run_ort.mjs): the encoder alone.
+struct OrtFigures {
+  double vision_p50 = 0, min_token_cosine = 0, max_abs_error = 0, peak_rss_mib = 0;
+};
+
+std::optional<OrtFigures> run_ort_side(const std::string& command, std::string& error) {
+  auto values = run_key_values(command, error);
+  if (!values) return std::nullopt;
+  for (const char* key : {"vision_p50", "min_token_cosine", "max_abs_error", "peak_rss_mib"}) {
+    if (!values->count(key)) {
+      error = std::string("no ") + key + " in the output of: " + command;
+      return std::nullopt;
+    }
+  }
+  return OrtFigures{values->at("vision_p50"), values->at("min_token_cosine"), values->at("max_abs_error"),
+                    values->at("peak_rss_mib")};
+}
+
+// The installed onnxruntime-node's version, from its package.json; "" if none.
+std::string ort_version(const fs::path& ort_dir) {
+  std::ifstream in(ort_dir / "node_modules" / "onnxruntime-node" / "package.json");
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const auto key = text.find("\"version\"");
+  if (key == std::string::npos) return "";
+  const auto open = text.find('"', text.find(':', key) + 1), close = text.find('"', open + 1);
+  return open == std::string::npos || close == std::string::npos ? "" : text.substr(open + 1, close - open - 1);
 }
 
 std::string load_average() {
@@ -260,32 +295,64 @@ fs::path find_runtime_bench_script() {
 
 bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const std::string& self_exe,
                        std::ostream& out) {
+  const auto script = o.script.empty() ? find_runtime_bench_script() : o.script;
+  if ((o.python || o.ort) && (script.empty() || !fs::exists(script))) {
+    throw std::invalid_argument("bench runtime: bench/runtime_bench.py not found: pass --script PATH, set "
+                                "CROSSGAIT_SOURCE_DIR to the source tree, or use --no-python --no-ort");
+  }
+  const auto is_ort_precision = [](const std::string& p) { return p == "fp32" || p == "int8"; };
+  const bool ort = o.ort && std::any_of(o.precisions.begin(), o.precisions.end(), is_ort_precision);
+  const fs::path ort_dir = o.ort_dir.empty() ? script.parent_path() / "ort" : o.ort_dir;
+  const std::string version = ort ? ort_version(ort_dir) : "";
+  if (ort && version.empty()) {
+    throw std::invalid_argument("bench runtime: ONNX Runtime is not installed in " + ort_dir.string() +
+                                ": run `npm ci --prefix " + ort_dir.string() +
+                                "` (onnxruntime-node from its lock file, install scripts off), or pass --no-ort");
+  }
   const auto dir = fs::temp_directory_path() / ("crossgait_bench_runtime_" + std::to_string(::getpid()));
   fs::create_directories(dir);
+  struct RemoveDir {
+    fs::path dir;
+    ~RemoveDir() {
+      std::error_code ec;
+      fs::remove_all(dir, ec);
+    }
+  } remove_dir{dir};
   const auto config_file = dir / "config.yaml";
   save_config(config, config_file);
-  const auto script = o.script.empty() ? find_runtime_bench_script() : o.script;
-  if (o.python && (script.empty() || !fs::exists(script))) {
-    fs::remove_all(dir);
-    throw std::invalid_argument("bench runtime: bench/runtime_bench.py not found: pass --script PATH, set "
-                                "CROSSGAIT_SOURCE_DIR to the source tree, or use --no-python");
-  }
   const auto common = " --ticks " + std::to_string(o.ticks) + " --fresh-ticks " + std::to_string(o.fresh_ticks) +
                       " --repeats " + std::to_string(o.repeats);
   out << "# crossgait bench runtime, preset " << o.preset_name << ": " << o.ticks << " cached-vision ticks and "
       << o.fresh_ticks << " fresh-frame ticks per repetition, median of " << o.repeats << " repetitions\n"
-      << "# each configuration in its own process (C++, then PyTorch eager); load average at start "
-      << load_average() << "\n";
+      << "# each configuration in its own process (C++, then PyTorch eager" << (ort ? ", then ONNX Runtime" : "")
+      << "); load average at start " << load_average() << "\n";
+  if (ort) {
+    // The PyTorch side's encoder, its weights included, exported once for every row.
+    out << "# ONNX Runtime " << version << " (onnxruntime-node, CPU): the encoder of the PyTorch side exported "
+           "by bench/ort/export_encoder.py, int8 as ORT's dynamic quantisation; its time is the encoder and the "
+           "K/V projection alone (no crop or normalisation)\n";
+    std::string error;
+    const auto export_dir = dir / "ort";
+    if (!run_key_values(quote(o.python_exe) + " " + quote((ort_dir / "export_encoder.py").string()) + " --config " +
+                            quote(config_file.string()) + " --out " + quote(export_dir.string()) + " 2>&1",
+                        error)) {
+      throw std::runtime_error("bench runtime: exporting the encoder to ONNX failed (it needs python3-torch and "
+                               "python3-onnx): " + error);
+    }
+  }
   out << std::fixed;
   struct Row {
     int threads;
     std::string precision;
     std::optional<RuntimeFigures> cpp, py;
+    std::optional<OrtFigures> ort;
+    // ORT's fresh-frame tick: its encoder plus what the engine's tick adds to its own encoder.
+    double ort_fresh_p50() const { return ort->vision_p50 + (cpp->fresh_p50 - cpp->vision_p50); }
   };
   std::vector<Row> rows;
   for (int threads : o.threads) {
     for (const auto& precision : o.precisions) {
-      Row row{threads, precision, {}, {}};
+      Row row{threads, precision, {}, {}, {}};
       const auto args = " --threads " + std::to_string(threads) + " --precision " + precision + common;
       std::string error;
       row.cpp = run_side(quote(self_exe) + " bench runtime --measure-one --config " + quote(config_file.string()) + args,
@@ -297,8 +364,16 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
                           error);
         if (!row.py) out << "# PyTorch " << threads << " thread(s) " << precision << ": failed: " << error << "\n";
       }
+      if (ort && is_ort_precision(precision)) {
+        row.ort = run_ort_side("cd " + quote(ort_dir.string()) + " && " + quote(o.node_exe) + " run_ort.mjs " +
+                                   quote((dir / "ort").string()) + " " + precision + " " + std::to_string(threads) +
+                                   " " + std::to_string(o.fresh_ticks) + " " + std::to_string(o.repeats),
+                               error);
+        if (!row.ort) out << "# ONNX Runtime " << threads << " thread(s) " << precision << ": failed: " << error << "\n";
+      }
       const std::string load = load_average();
-      auto line = [&](const char* what, double RuntimeFigures::*field, int digits) {
+      const bool with_ort = row.ort && row.cpp;
+      auto line = [&](const char* what, double RuntimeFigures::*field, int digits, std::optional<double> ort_value = {}) {
         out << "  " << std::left << std::setw(28) << what << std::right;
         auto cell = [&](const std::optional<RuntimeFigures>& f) {
           if (f) {
@@ -311,60 +386,85 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
         cell(row.py);
         if (row.cpp && row.py) {
           out << std::setw(12) << std::setprecision(2) << (*row.py).*field / (*row.cpp).*field;
+        } else {
+          out << std::setw(12) << "-";
+        }
+        if (with_ort) {
+          if (ort_value) {
+            out << std::setw(12) << std::setprecision(digits) << *ort_value << std::setw(12) << std::setprecision(2)
+                << *ort_value / (*row.cpp).*field;
+          } else {
+            out << std::setw(12) << "-" << std::setw(12) << "-";
+          }
         }
         out << "\n";
       };
       out << "\n" << threads << " thread" << (threads == 1 ? "" : "s") << ", vision " << precision
           << "  (load average after: " << load << ")\n"
           << "  " << std::left << std::setw(28) << "" << std::right << std::setw(12) << "C++" << std::setw(12)
-          << "PyTorch" << std::setw(12) << "PyTorch/C++" << "\n";
+          << "PyTorch" << std::setw(12) << "PyTorch/C++";
+      if (with_ort) out << std::setw(12) << "ORT" << std::setw(12) << "ORT/C++";
+      out << "\n";
       line("tick, cached vision p50 ms", &RuntimeFigures::cached_p50, 3);
       line("                    p99 ms", &RuntimeFigures::cached_p99, 3);
       line("                    max ms", &RuntimeFigures::cached_max, 3);
-      line("fresh frame each tick p50 ms", &RuntimeFigures::fresh_p50, 2);
+      line("fresh frame each tick p50 ms", &RuntimeFigures::fresh_p50, 2,
+           with_ort ? std::optional<double>(row.ort_fresh_p50()) : std::nullopt);
       line("                    p99 ms", &RuntimeFigures::fresh_p99, 2);
       line("                    max ms", &RuntimeFigures::fresh_max, 2);
-      line("vision encoder p50 ms", &RuntimeFigures::vision_p50, 2);
+      line("vision encoder p50 ms", &RuntimeFigures::vision_p50, 2,
+           with_ort ? std::optional<double>(row.ort->vision_p50) : std::nullopt);
       line("RSS MiB", &RuntimeFigures::rss_mib, 0);
-      line("peak RSS MiB", &RuntimeFigures::peak_rss_mib, 0);
+      line("peak RSS MiB", &RuntimeFigures::peak_rss_mib, 0,
+           with_ort ? std::optional<double>(row.ort->peak_rss_mib) : std::nullopt);
       if (row.cpp) {
         out << "  " << std::left << std::setw(28) << "fresh frame rate Hz (1/p50)" << std::right << std::setw(12)
             << std::setprecision(1) << 1000.0 / row.cpp->fresh_p50;
         if (row.py) out << std::setw(12) << 1000.0 / row.py->fresh_p50;
         out << "\n";
       }
+      if (row.ort) {
+        out << "  ONNX Runtime against PyTorch fp32 on the same input: lowest token cosine " << std::setprecision(6)
+            << row.ort->min_token_cosine << ", largest |error| " << std::setprecision(2) << std::scientific
+            << row.ort->max_abs_error << std::fixed << "\n";
+      }
       out.flush();
       rows.push_back(row);
     }
   }
-  fs::remove_all(dir);
 
-  // Targets (docs/benchmarks.md, for the paper preset): fresh frame >= 60 Hz, cached p99 <= 2 ms, and
-  // >= 1.5x faster than PyTorch eager.
+  // Targets (docs/benchmarks.md, for the paper preset).
   out << "\nTargets" << (o.preset_name == "paper" ? "" : " (set for the paper preset; shown for reference)") << ":\n";
   bool all = true;
   auto verdict = [&](bool met) {
     all = all && met;
     return met ? "met" : "NOT met";
   };
-  const Row* best = nullptr;
   for (const auto& r : rows) {
-    if (r.cpp && (!best || r.cpp->fresh_p50 < best->cpp->fresh_p50)) best = &r;
-  }
-  if (best) {
-    const double hz = 1000.0 / best->cpp->fresh_p50;
-    out << "  fresh frame every tick >= 60 Hz: best " << std::setprecision(1) << hz << " Hz (" << best->threads
-        << " thread(s), " << best->precision << "): " << verdict(hz >= 60) << "\n";
+    if (r.cpp && r.threads == 2 && r.precision == "int8") {
+      const double hz = 1000.0 / r.cpp->fresh_p50;
+      out << "  fresh frame every tick >= 100 Hz at int8 on 2 threads: " << std::setprecision(1) << hz << " Hz: "
+          << verdict(hz >= 100) << "\n";
+    }
+    if (r.cpp && r.precision == "int8") {
+      out << "  " << r.threads << " thread(s) int8 peak RSS <= 400 MiB: " << std::setprecision(0)
+          << r.cpp->peak_rss_mib << " MiB: " << verdict(r.cpp->peak_rss_mib <= 400) << "\n";
+    }
   }
   for (const auto& r : rows) {
     if (!r.cpp) continue;
     out << "  " << r.threads << " thread(s) " << std::left << std::setw(5) << r.precision << std::right
-        << " cached tick p99 <= 2 ms: " << std::setprecision(3) << r.cpp->cached_p99 << " ms "
-        << verdict(r.cpp->cached_p99 <= 2.0);
+        << " cached tick p99 <= 1 ms: " << std::setprecision(3) << r.cpp->cached_p99 << " ms "
+        << verdict(r.cpp->cached_p99 <= 1.0);
     if (r.py) {
       const double cached = r.py->cached_p50 / r.cpp->cached_p50, fresh = r.py->fresh_p50 / r.cpp->fresh_p50;
       out << "; >= 1.5x PyTorch eager: cached " << std::setprecision(2) << cached << "x "
           << verdict(cached >= 1.5) << ", fresh frame " << fresh << "x " << verdict(fresh >= 1.5);
+    }
+    if (r.ort) {
+      const double vision = r.ort->vision_p50 / r.cpp->vision_p50, fresh = r.ort_fresh_p50() / r.cpp->fresh_p50;
+      out << "; >= 1.5x ONNX Runtime: encoder " << std::setprecision(2) << vision << "x " << verdict(vision >= 1.5)
+          << ", fresh frame " << fresh << "x " << verdict(fresh >= 1.5);
     }
     out << "\n";
   }

@@ -1,6 +1,7 @@
 // `crossgait bench runtime`: the engine's latency per control tick, C++ against the same
-// pipeline in PyTorch eager (bench/runtime_bench.py, run by /usr/bin/python3 in the same run),
-// for each thread count and vision precision. See docs/benchmarks.md.
+// pipeline in PyTorch eager (bench/runtime_bench.py, run by /usr/bin/python3 in the same run)
+// and its vision encoder against ONNX Runtime (bench/ort), for each thread count and vision
+// precision. See docs/benchmarks.md.
 #pragma once
 
 #include <filesystem>
@@ -22,6 +23,11 @@ struct RuntimeBenchOptions {
   bool python = true;     // also run the PyTorch eager pipeline
   std::string python_exe = "/usr/bin/python3";
   std::filesystem::path script;  // bench/runtime_bench.py
+  // ONNX Runtime (bench/ort: onnxruntime-node from npm, installed by `npm ci --prefix bench/ort`)
+  // on the PyTorch side's encoder exported to ONNX, at fp32 and int8.
+  bool ort = true;
+  std::string node_exe = "node";
+  std::filesystem::path ort_dir;  // default: bench/ort beside the script
 };
 
 // One side's figures for one (threads, precision), in milliseconds and MiB; each the median

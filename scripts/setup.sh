@@ -14,6 +14,7 @@ PACKAGES=(
   libdnnl-dev                               # oneDNN headers: the vision encoder's bf16/int8 matmuls
   ocl-icd-opencl-dev                        # libdnnl-dev's CMake config requires OpenCL (Debian builds oneDNN with its GPU runtime)
   python3-torch python3-numpy python3-yaml  # the PyTorch reference of the tests and benchmarks
+  python3-onnx                              # bench runtime: the encoder exported for ONNX Runtime (bench/ort)
   libopencv-dev libyaml-cpp-dev libspdlog-dev libfmt-dev libcli11-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   clang-14 libfuzzer-14-dev                 # scripts/fuzz.sh: the parsers' libFuzzer targets

@@ -1,4 +1,5 @@
-// crossgait bench runtime: the engine's latency, C++ against PyTorch eager (bench/runtime_bench.h).
+// crossgait bench runtime: the engine's latency, C++ against PyTorch eager and ONNX Runtime
+// (bench/runtime_bench.h).
 #include <filesystem>
 #include <iostream>
 #include <memory>
@@ -14,7 +15,8 @@ void add_bench_commands(CLI::App& app) {
   auto* runtime = bench->add_subcommand(
       "runtime",
       "Latency per control tick (cached vision, fresh frame each tick), vision encoder latency and memory, "
-      "for each thread count and vision precision, beside the same pipeline in PyTorch eager");
+      "for each thread count and vision precision, beside the same pipeline in PyTorch eager and the encoder in "
+      "ONNX Runtime");
   auto choice = std::make_shared<ConfigChoice>();
   auto options = std::make_shared<runtime::RuntimeBenchOptions>();
   auto measure_one = std::make_shared<bool>(false);
@@ -39,10 +41,13 @@ void add_bench_commands(CLI::App& app) {
       ->capture_default_str();
   runtime->add_option("--python", options->python_exe, "Python with PyTorch for the eager side")->capture_default_str();
   runtime->add_option("--script", options->script, "bench/runtime_bench.py (default: found beside the sources)");
-  runtime->add_flag("--no-python", *no_python, "Measure the C++ engine only");
+  runtime->add_flag("--no-python", *no_python, "Leave out PyTorch eager");
+  auto no_ort = std::make_shared<bool>(false);
+  runtime->add_flag("--no-ort", *no_ort, "Leave out ONNX Runtime (bench/ort, installed by npm ci --prefix bench/ort)");
+  runtime->add_option("--node", options->node_exe, "Node.js for the ONNX Runtime side")->capture_default_str();
   runtime->add_flag("--measure-one", *measure_one,
                     "Internal: measure the first thread count and precision in this process and print key value lines");
-  runtime->callback([choice, options, measure_one, no_python] {
+  runtime->callback([choice, options, measure_one, no_python, no_ort] {
     const auto config = resolve_config(*choice);
     if (*measure_one) {
       print_figures(runtime::measure_engine(config, options->threads.at(0), options->precisions.at(0), options->ticks,
@@ -51,6 +56,7 @@ void add_bench_commands(CLI::App& app) {
       return;
     }
     options->python = !*no_python;
+    options->ort = !*no_ort;
     options->preset_name = choice->config_file.empty() ? choice->preset : choice->config_file;
     std::error_code ec;
     const auto self = std::filesystem::read_symlink("/proc/self/exe", ec);
