@@ -98,6 +98,10 @@ Engine::Engine(bundle::ModelBundle bundle, EngineOptions options)
     // Throws, naming runtime.vision_precision, when the precision cannot run here.
     vision_encoder_ = std::make_unique<VisionEncoder>(bundle_.vision, parse_vision_precision(runtime_.vision_precision));
   }
+  // The encoder holds its weights packed (and plain, in its precision): the module, its fp32
+  // weights and the MAE decoder the runtime never runs are released (343 + 100 MiB at the paper
+  // preset).
+  bundle_.vision = models::MaskedAutoencoderViT(nullptr);
   cross_ = dynamic_cast<models::CrossAttentionFusionImpl*>(bundle_.fusion.get());
   const auto& ts = bundle_.config.ts;
   if (bundle_.fusion->uses_time_series()) tick_cnn_ = std::make_unique<TickCausalCnn>(bundle_.ts, ts);

@@ -105,6 +105,7 @@ class Engine {
   // reads; else a message naming the model's channels and the offered ones (a bundle trained on
   // a wheeled robot's motor currents, fed a legged robot's joint efforts).
   std::string missing_channels(const std::vector<std::string>& offered) const;
+  // The bundle's config, labels and modules; its `vision` is released once the encoder is packed.
   const bundle::ModelBundle& bundle() const { return bundle_; }
 
   // The masking seed of a frame (mask_at_inference: paper): a function of its stamp, so the

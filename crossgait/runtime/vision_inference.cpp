@@ -31,11 +31,14 @@ class DnnlLinear {
         epilogue_(epilogue),
         n_(weight.size(0)),
         k_(weight.size(1)),
-        weights_(weight.detach().to(torch::kFloat).contiguous()),
         bias_(bias.detach().to(torch::kFloat).contiguous().view({1, weight.size(0)})) {
+    const auto fp32 = weight.detach().to(torch::kFloat).contiguous();
     if (int8_) {
-      const auto scales = (std::get<0>(weights_.abs().max(1)).clamp_min(1e-12) / 127.0).contiguous();
+      const auto scales = (std::get<0>(fp32.abs().max(1)).clamp_min(1e-12) / 127.0).contiguous();
       weight_scales_.assign(scales.data_ptr<float>(), scales.data_ptr<float>() + n_);
+      plain_ = (fp32 / scales.view({n_, 1})).round().clamp(-127, 127).to(torch::kChar).contiguous();
+    } else {
+      plain_ = fp32_ ? fp32 : fp32.to(torch::kBFloat16).contiguous();
     }
   }
 
@@ -120,22 +123,13 @@ class DnnlLinear {
     }
     if (!prim.weights) {
       // The plain weights are [N, K] row-major: the K x N matrix in "ba" order.
-      const auto converted = plain_weights();
-      dnnl::memory plain({{k_, n_}, wdt, tag::ba}, engine, converted.data_ptr());
+      dnnl::memory plain({{k_, n_}, wdt, tag::ba}, engine, plain_.data_ptr());
       prim.weights = std::make_shared<dnnl::memory>(pd.weights_desc(), engine);
       dnnl::stream stream(engine);
       dnnl::reorder(plain, *prim.weights).execute(stream, plain, *prim.weights);
       stream.wait();
     }
     return primitives_.emplace(m, std::move(prim)).first->second;
-  }
-
-  // [N, K] in the weight type: made for a reorder, then dropped (only the packed copy is kept).
-  torch::Tensor plain_weights() const {
-    if (fp32_) return weights_;
-    if (!int8_) return weights_.to(torch::kBFloat16).contiguous();
-    const auto scales = torch::from_blob(const_cast<float*>(weight_scales_.data()), {n_, 1});
-    return (weights_ / scales).round().clamp(-127, 127).to(torch::kChar).contiguous();
   }
 
   dnnl::memory::data_type weight_type() const {
@@ -145,7 +139,9 @@ class DnnlLinear {
   bool int8_, fp32_;
   Epilogue epilogue_;
   int64_t n_, k_;
-  torch::Tensor weights_;             // [N, K] fp32: the model's own tensor, not a copy
+  // [N, K] in the weight type, for the reorder into a new token count's layout: at fp32 the
+  // model's own tensor, else the converted copy alone (the fp32 model can then be released).
+  torch::Tensor plain_;
   torch::Tensor bias_;                // [1, N] fp32
   std::vector<float> weight_scales_;  // int8: per output channel
   mutable std::mutex mutex_;
