@@ -7,6 +7,10 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
 
 #include "crossgait/bundle/model_bundle.h"
 #include "crossgait/runtime/vision_inference.h"
@@ -95,6 +99,24 @@ std::vector<size_t> spread_subset(const std::vector<int>& classes, int num_class
   std::sort(keep.begin(), keep.end());
   return keep;
 }
+
+namespace {
+
+// Whether two MAEs hold the same encoder weights (the decoder, unused here, is not compared).
+bool same_vision_encoder(const models::MaskedAutoencoderViT& a, const models::MaskedAutoencoderViT& b) {
+  if (a.ptr() == b.ptr()) return true;
+  const auto pa = a->named_parameters(), pb = b->named_parameters();
+  if (pa.size() != pb.size()) return false;
+  torch::NoGradGuard no_grad;
+  for (const auto& item : pa) {
+    if (item.key().rfind("decoder", 0) == 0 || item.key() == "mask_token") continue;
+    const auto* other = pb.find(item.key());
+    if (!other || !item.value().sizes().equals(other->sizes()) || !torch::equal(item.value(), *other)) return false;
+  }
+  return true;
+}
+
+}  // namespace
 
 fs::path resolve_model_dir(const fs::path& model) {
   const auto m = without_trailing_slash(model);
@@ -187,6 +209,21 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
   for (const auto& r : test_refs) e.test.push_back({r.cls, r.index});
   torch::set_num_threads(o.threads > 0 ? o.threads : std::max(1, first.config.train.threads));
 
+  // Every trained variant, loaded once. Those whose vision encoder is the CROSS-GAiT bundle's
+  // (the run's variants share the MAE) share one encoder, so that each image is encoded once per
+  // masking and seed for all of them.
+  struct Variant {
+    const Method* method;
+    bundle::ModelBundle bundle;
+    bool images = false;
+    int encoder = -1;  // index into `encoders`
+  };
+  struct SharedEncoder {
+    models::MaskedAutoencoderViT vision{nullptr};
+    std::unique_ptr<runtime::VisionEncoder> prepared;  // a runtime precision, else the module itself
+  };
+  std::vector<Variant> variants;
+  std::vector<SharedEncoder> encoders;
   for (const auto& method : table_i_methods()) {
     const fs::path dir = method.key == given_method ? given : train::model_dir(run, method.key);
     if (!fs::exists(dir / "bundle.yaml")) {
@@ -194,43 +231,77 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
       message(method.key + ": not trained in this run (no " + (dir / "bundle.yaml").string() + "), left out");
       continue;
     }
-    auto bundle = method.key == given_method ? std::move(first) : load(dir);
-    check_dataset(bundle, dir, *data);
-    const bool images = bundle.fusion->uses_image();
-    std::unique_ptr<runtime::VisionEncoder> encoder;
-    train::ImageEncoder encode_images;
-    if (images && precision != runtime::VisionPrecision::kFp32) {
-      encoder = std::make_unique<runtime::VisionEncoder>(bundle.vision, precision);
-      encode_images = [&](const torch::Tensor& x, double ratio, const torch::Tensor& noise) {
-        return encoder->encode(x, ratio, noise);
-      };
+    Variant v{&method, method.key == given_method ? std::move(first) : load(dir)};
+    check_dataset(v.bundle, dir, *data);
+    v.images = v.bundle.fusion->uses_image();
+    if (v.images) {
+      for (size_t k = 0; o.share_image_passes && k < encoders.size() && v.encoder < 0; ++k) {
+        if (same_vision_encoder(encoders[k].vision, v.bundle.vision)) v.encoder = static_cast<int>(k);
+      }
+      if (v.encoder < 0) {
+        v.encoder = static_cast<int>(encoders.size());
+        encoders.push_back({v.bundle.vision, precision != runtime::VisionPrecision::kFp32
+                                                 ? std::make_unique<runtime::VisionEncoder>(v.bundle.vision, precision)
+                                                 : nullptr});
+      } else {
+        v.bundle.vision = encoders[static_cast<size_t>(v.encoder)].vision;  // one copy in memory
+      }
     }
+    variants.push_back(std::move(v));
+  }
+
+  std::vector<MethodRun> results;  // per variant and masking, in the report's order
+  for (const auto& v : variants) {
     for (bool masked : {true, false}) {
       if ((masked && !o.masked) || (!masked && !o.unmasked)) continue;
-      bundle.config.vision.mask_at_inference = masked ? "paper" : "none";
-      MethodRun run_result;
-      run_result.method = method.key;
-      run_result.masked = masked;
-      // Without masking (or without images) the embeddings do not depend on the seed.
-      const bool seeded = masked && images;
-      Matrix z_train, z_test;
-      for (int s = 1; s <= o.seeds; ++s) {
-        const auto seed = static_cast<uint64_t>(s);
+      results.push_back({v.method->key, masked, 0, {}});
+    }
+  }
+  std::vector<std::pair<Matrix, Matrix>> embedded(variants.size());  // the latest train, test
+  for (bool masked : {true, false}) {
+    if ((masked && !o.masked) || (!masked && !o.unmasked)) continue;
+    for (int s = 1; s <= o.seeds; ++s) {
+      const auto seed = static_cast<uint64_t>(s);
+      // An encoder's tokens per split, batch by batch, for the variants after the first.
+      std::vector<std::map<std::string, std::vector<torch::Tensor>>> tokens(encoders.size());
+      for (size_t i = 0; i < variants.size(); ++i) {
+        auto& v = variants[i];
+        v.bundle.config.vision.mask_at_inference = masked ? "paper" : "none";
+        // Without masking (or without images) the embeddings do not depend on the seed.
+        const bool seeded = masked && v.images;
         const auto t0 = std::chrono::steady_clock::now();
         if (seeded || s == 1) {
           auto embed = [&](const std::vector<train::SampleRef>& refs, const char* split) {
+            train::ImageEncoder encode_images;
+            if (v.images) {
+              auto* shared = &encoders[static_cast<size_t>(v.encoder)];
+              // Batches and noise follow from the refs, the seed and the ratio alone.
+              const double ratio = masked ? v.bundle.config.vision.mask_ratio : 0.0;
+              auto* cached = &tokens[static_cast<size_t>(v.encoder)][std::string(split) + " " + std::to_string(ratio)];
+              const bool reuse = !cached->empty();
+              if (!reuse) ++e.image_passes;
+              size_t next = 0;
+              encode_images = [shared, cached, reuse, next](const torch::Tensor& x, double r,
+                                                            const torch::Tensor& noise) mutable -> torch::Tensor {
+                if (reuse) return cached->at(next++);
+                auto z = shared->prepared ? shared->prepared->encode(x, r, noise)
+                                          : shared->vision->encode(x, r, noise).tokens;
+                cached->push_back(z);
+                return z;
+              };
+            }
             return to_matrix(train::fused_embeddings(
-                bundle, *data, refs, seed,
+                v.bundle, *data, refs, seed,
                 [&](int64_t done, int64_t total) {
-                  if (o.on_progress) o.on_progress({method.key, masked, seed, split, done, total});
+                  if (o.on_progress) o.on_progress({v.method->key, masked, seed, split, done, total});
                 },
                 encode_images));
           };
-          z_train = embed(train_refs, "train");
-          z_test = embed(test_refs, "test");
+          embedded[i] = {embed(train_refs, "train"), embed(test_refs, "test")};
         }
+        const auto& [z_train, z_test] = embedded[i];
         const double embed_s = seconds_since(t0);
-        if (o.on_progress) o.on_progress({method.key, masked, seed, "svc", 0, 0});
+        if (o.on_progress) o.on_progress({v.method->key, masked, seed, "svc", 0, 0});
         const auto t1 = std::chrono::steady_clock::now();
         auto svc_options = o.svc;
         svc_options.seed = seed;
@@ -242,26 +313,33 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
         r.folds = fitted.folds;
         r.grouped_folds = fitted.grouped;
         r.cv_accuracy = std::numeric_limits<double>::quiet_NaN();
-        for (size_t i = 0; i < fitted.cv_accuracy.size(); ++i) {
-          if (o.svc.c_grid[i] == fitted.c) r.cv_accuracy = fitted.cv_accuracy[i];
+        for (size_t k = 0; k < fitted.cv_accuracy.size(); ++k) {
+          if (o.svc.c_grid[k] == fitted.c) r.cv_accuracy = fitted.cv_accuracy[k];
         }
         r.support_vectors = fitted.svc->support_vectors();
         r.predicted = fitted.predict(z_test);
         r.metrics = classification_metrics(y_test, r.predicted, data->num_classes());
-        run_result.dim = z_train.cols;
+        auto& result = *std::find_if(results.begin(), results.end(), [&](const MethodRun& m) {
+          return m.method == v.method->key && m.masked == masked;
+        });
+        result.dim = z_train.cols;
         char line[320];
         std::snprintf(line, sizeof line,
                       "%-10s %-8s seed %d: SVC C=%g gamma=%.3g (%d-fold CV%s accuracy %.1f %%), test accuracy %.1f %%, "
                       "macro F1 %.1f %%  [embed %.1f s, SVC %.1f s]",
-                      method.key.c_str(), masked ? "masked" : "unmasked", s, r.c, r.gamma, fitted.folds,
+                      v.method->key.c_str(), masked ? "masked" : "unmasked", s, r.c, r.gamma, fitted.folds,
                       fitted.grouped ? " by recording" : "",
                       100 * r.cv_accuracy, 100 * r.metrics.accuracy, 100 * r.metrics.f1, embed_s, seconds_since(t1));
         message(line);
-        run_result.seeds.push_back(std::move(r));
+        result.seeds.push_back(std::move(r));
       }
-      e.runs.push_back(std::move(run_result));
     }
   }
+  e.runs = std::move(results);
+  message("vision encoder: " + std::to_string(e.image_passes) + " passes over a split's images for " +
+          std::to_string(std::count_if(variants.begin(), variants.end(), [](const Variant& v) { return v.images; })) +
+          " variants with images (" + std::to_string(encoders.size()) + " distinct encoder" +
+          (encoders.size() == 1 ? "" : "s") + ")");
   return e;
 }
 

@@ -35,6 +35,9 @@ struct EmbeddingEvalOptions {
   // The vision encoder's arithmetic (runtime/vision_inference.h): fp32 as trained, or the
   // runtime's bf16 / int8, to measure what a faster precision costs in accuracy.
   std::string vision_precision = "fp32";
+  // Variants whose vision encoder has the same weights (the run's variants share the MAE) share
+  // its passes over the images; false: each encodes them itself (the same results, slower).
+  bool share_image_passes = true;
   SvcSearchOptions svc = {};     // its seed is replaced by each run's seed
   std::function<void(const EmbeddingEvalProgress&)> on_progress = nullptr;
   std::function<void(const std::string&)> on_message = nullptr;  // one line per fit, warnings

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -14,6 +15,7 @@
 #include <regex>
 #include <sstream>
 
+#include "crossgait/bundle/model_bundle.h"
 #include "crossgait/testing/test_support.h"
 #include "crossgait/testing/test_fixture.h"
 #include "crossgait/train/trainer.h"
@@ -163,6 +165,48 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
   }
   for (const auto& entry : fs::directory_iterator(out)) {
     EXPECT_EQ(entry.path().string().find(".tmp"), std::string::npos) << entry.path();
+  }
+}
+
+// The run's variants share the MAE: each split's images are encoded once per masking and seed
+// for all of them, and the embeddings, fits and predictions are exactly those of each variant
+// encoding its own.
+TEST_F(EvalEmbeddings, VariantsSharingTheMaeEncodeEachImageOncePerMaskingAndSeed) {
+  EmbeddingEvalOptions o;
+  o.model = *dir_ / "run" / "model";
+  o.data = *dir_ / "data.h5";
+  o.seeds = 2;
+  std::vector<std::string> messages;
+  o.on_message = [&](const std::string& m) { messages.push_back(m); };
+  const auto shared = evaluate_embeddings(o);
+  o.share_image_passes = false;
+  const auto separate = evaluate_embeddings(o);
+  int with_images = 0;
+  for (const auto& m : learned_methods()) {
+    auto b = bundle::load_model_bundle(m.key == "cross_gait" ? *dir_ / "run" / "model" : train::model_dir(*dir_ / "run", m.key));
+    with_images += b.fusion->uses_image();
+  }
+  ASSERT_GE(with_images, 2) << "the test needs two variants with images";
+  // Masked: 2 seeds x 2 splits; unmasked: 1 x 2 (the embeddings do not depend on the seed).
+  EXPECT_EQ(shared.image_passes, 6);
+  EXPECT_EQ(separate.image_passes, 6 * with_images);
+  EXPECT_NE(std::find(messages.begin(), messages.end(),
+                      "vision encoder: 6 passes over a split's images for " + std::to_string(with_images) +
+                          " variants with images (1 distinct encoder)"),
+            messages.end());
+  ASSERT_EQ(shared.runs.size(), separate.runs.size());
+  for (size_t i = 0; i < shared.runs.size(); ++i) {
+    const auto& a = shared.runs[i];
+    const auto& b = separate.runs[i];
+    EXPECT_EQ(a.method, b.method);
+    EXPECT_EQ(a.masked, b.masked);
+    ASSERT_EQ(a.seeds.size(), b.seeds.size());
+    for (size_t s = 0; s < a.seeds.size(); ++s) {
+      EXPECT_EQ(a.seeds[s].predicted, b.seeds[s].predicted) << a.method << " seed " << s;
+      EXPECT_EQ(a.seeds[s].c, b.seeds[s].c);
+      EXPECT_EQ(a.seeds[s].gamma, b.seeds[s].gamma);
+      EXPECT_EQ(a.seeds[s].support_vectors, b.seeds[s].support_vectors);
+    }
   }
 }
 

@@ -46,6 +46,9 @@ struct EmbeddingEvaluation {
   std::vector<WindowRef> test;            // the scored windows, in order
   std::vector<MethodRun> runs;            // every method found, masked then unmasked
   std::vector<std::string> missing;       // methods not trained in this run (with their path)
+  // Passes of a vision encoder over a split's images: the variants that share the MAE share
+  // them, so at most (masked: seeds, unmasked: 1) x 2 splits per distinct encoder.
+  int64_t image_passes = 0;
 };
 
 // mean and sample standard deviation (n - 1; 0 for one value).
