@@ -21,6 +21,7 @@
 #include "crossgait/data/synchroniser.h"
 #include "crossgait/runtime/caching_allocator.h"
 #include "crossgait/runtime/engine.h"
+#include "crossgait/runtime/vision_inference.h"
 #include "crossgait/source_dir.h"
 
 namespace crossgait::runtime {
@@ -145,6 +146,8 @@ std::optional<RuntimeFigures> run_side(const std::string& command, std::string& 
     }
     f.*field = values->at(name);
   }
+  if (values->count("floor_ms")) f.floor_ms = values->at("floor_ms");
+  if (values->count("gemm_peak_gops")) f.gemm_peak_gops = values->at("gemm_peak_gops");
   return f;
 }
 
@@ -273,11 +276,42 @@ RuntimeFigures measure_engine(const Config& base, int threads, const std::string
   auto figures = median_of(runs);
   figures.rss_mib = status_mib("VmRSS:");
   figures.peak_rss_mib = status_mib("VmHWM:");
+  figures.gemm_peak_gops = gemm_peak_gops(precision, threads);
+  figures.floor_ms = encoder_matmul_gop(c.vision) / figures.gemm_peak_gops * 1e3;
   return figures;
 }
 
 void print_figures(const RuntimeFigures& figures, std::ostream& out) {
   for (const auto& [name, field] : kKeys) out << name << " " << figures.*field << "\n";
+  if (figures.gemm_peak_gops > 0) {
+    out << "floor_ms " << figures.floor_ms << "\ngemm_peak_gops " << figures.gemm_peak_gops << "\n";
+  }
+}
+
+double encoder_matmul_gop(const VisionConfig& v) {
+  const double d = v.embed_dim, patches = v.num_patches();
+  const double kept = v.mask_at_inference == "none" ? patches : std::floor(patches * (1 - v.mask_ratio));
+  const double tokens = kept + 1;
+  const double patch_embed = 2 * kept * (3.0 * v.patch_size * v.patch_size) * d;
+  const double linears = 2 * tokens * d * d * (3 + 1 + 2 * v.mlp_ratio);  // qkv, proj, fc1, fc2
+  const double attention = 2 * 2 * tokens * tokens * d;                    // q k^T and a v
+  return (patch_embed + v.depth * (linears + attention)) / 1e9;
+}
+
+double gemm_peak_gops(const std::string& precision, int threads) {
+  at::set_num_threads(threads);
+  const int64_t m = 1024, k = 768, n = 3072;
+  torch::manual_seed(0);
+  const PreparedLinear linear(torch::randn({n, k}) * 0.02, torch::zeros({n}), parse_vision_precision(precision));
+  const auto x = torch::randn({m, k});
+  for (int i = 0; i < 3; ++i) linear(x);
+  std::vector<double> ms;
+  for (int i = 0; i < 15; ++i) {
+    const auto start = Clock::now();
+    linear(x);
+    ms.push_back(ms_since(start));
+  }
+  return 2.0 * m * k * n / (median(ms) * 1e6);
 }
 
 fs::path find_runtime_bench_script() {
@@ -421,6 +455,17 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
         out << "  " << std::left << std::setw(28) << "fresh frame rate Hz (1/p50)" << std::right << std::setw(12)
             << std::setprecision(1) << 1000.0 / row.cpp->fresh_p50;
         if (row.py) out << std::setw(12) << 1000.0 / row.py->fresh_p50;
+        out << "\n";
+      }
+      if (row.cpp && row.cpp->gemm_peak_gops > 0) {
+        out << "  compute floor: " << std::setprecision(2) << encoder_matmul_gop(config.vision)
+            << " GOP of matmuls at the " << std::setprecision(0) << row.cpp->gemm_peak_gops
+            << " GOP/s a large matmul reaches here = " << std::setprecision(2) << row.cpp->floor_ms
+            << " ms; the encoder takes " << row.cpp->vision_p50 / row.cpp->floor_ms << "x it";
+        if (row.ort) {
+          out << "; the most any engine can be faster than ONNX Runtime here: "
+              << row.ort->vision_p50 / row.cpp->floor_ms << "x";
+        }
         out << "\n";
       }
       if (row.ort) {

@@ -37,7 +37,17 @@ struct RuntimeFigures {
   double fresh_p50 = 0, fresh_p99 = 0, fresh_max = 0;     // frame in, encode, tick
   double vision_p50 = 0;                                  // frame in and encode only
   double rss_mib = 0, peak_rss_mib = 0;                   // the measuring process's
+  // C++ only: the encoder's compute floor, its matmul operations at the rate a large matmul of
+  // the same precision reaches on the same threads (gemm_peak_gops).
+  double floor_ms = 0, gemm_peak_gops = 0;
 };
+
+// The vision encoder's matmul operations per frame (multiply and add counted apart): the patch
+// embedding, every block's four Linears and its two attention products, on 1 + kept tokens.
+double encoder_matmul_gop(const VisionConfig& vision);
+// The rate (GOP/s) a large matmul (1024 x 768 x 3072, the MLP's shape at 1024 tokens) reaches
+// through the encoder's own oneDNN path at a precision and thread count: the practical peak.
+double gemm_peak_gops(const std::string& precision, int threads);
 
 // Measures the engine in this process (fresh random weights; the vision encoder run on the
 // calling thread right before the tick, so that a fresh frame's whole cost is in the tick).

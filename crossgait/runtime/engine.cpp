@@ -98,9 +98,17 @@ Engine::Engine(bundle::ModelBundle bundle, EngineOptions options)
     // Throws, naming runtime.vision_precision, when the precision cannot run here.
     vision_encoder_ = std::make_unique<VisionEncoder>(bundle_.vision, parse_vision_precision(runtime_.vision_precision));
   }
-  // The encoder holds its weights packed (and plain, in its precision): the module, its fp32
-  // weights and the MAE decoder the runtime never runs are released (343 + 100 MiB at the paper
-  // preset).
+  if (vision_encoder_) {
+    // Packed for a frame's token count now (the first frame is then no slower than the others),
+    // on the vision thread's team size; the encoder then keeps its packed weights alone.
+    const auto& v = bundle_.config.vision;
+    const int caller_threads = omp_get_max_threads();
+    use_threads_on_this_thread(runtime_.threads);
+    vision_encoder_->pack_for_frames(v.mask_at_inference == "none" ? 0.0 : v.mask_ratio);
+    omp_set_num_threads(caller_threads);
+  }
+  // The module, its fp32 weights and the MAE decoder the runtime never runs are released
+  // (343 + 100 MiB at the paper preset).
   bundle_.vision = models::MaskedAutoencoderViT(nullptr);
   cross_ = dynamic_cast<models::CrossAttentionFusionImpl*>(bundle_.fusion.get());
   const auto& ts = bundle_.config.ts;

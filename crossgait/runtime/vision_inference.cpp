@@ -12,6 +12,7 @@
 #include "crossgait/data/image_preprocess.h"
 #include "crossgait/runtime/dnnl_support.h"
 #include "crossgait/runtime/vision_kernels.h"
+#include "crossgait/util/check.h"
 
 namespace crossgait::runtime {
 
@@ -40,6 +41,12 @@ class DnnlLinear {
     } else {
       plain_ = fp32_ ? fp32 : fp32.to(torch::kBFloat16).contiguous();
     }
+  }
+
+  // After this, only the token counts packed so far can run (the packed weights alone are kept).
+  void release_plain() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    plain_ = torch::Tensor();
   }
 
   // x [M, K] fp32. kNone / kGelu: returns [M, N] fp32; kAccumulate: out += x W^T + b (out
@@ -122,6 +129,8 @@ class DnnlLinear {
       if (other.weights->get_desc() == pd.weights_desc()) prim.weights = other.weights;  // the usual case
     }
     if (!prim.weights) {
+      CROSSGAIT_DEMAND(plain_.defined(), "a Linear met a token count it was not packed for after its plain weights "
+                                         "were released (VisionEncoder::pack_for_frames)");
       // The plain weights are [N, K] row-major: the K x N matrix in "ba" order.
       dnnl::memory plain({{k_, n_}, wdt, tag::ba}, engine, plain_.data_ptr());
       prim.weights = std::make_shared<dnnl::memory>(pd.weights_desc(), engine);
@@ -336,6 +345,16 @@ torch::Tensor VisionEncoder::encode(const torch::Tensor& images, double mask_rat
     pos = pos.gather(1, ids.unsqueeze(-1).expand({-1, -1, pos.size(2)}));
   }
   return encode_patches(patches, pos);
+}
+
+void VisionEncoder::pack_for_frames(double mask_ratio) {
+  const int64_t side = config_.image_size;
+  const std::vector<uint8_t> black(static_cast<size_t>(side * side * 3), 0);
+  encode_rgb(black.data(), 3 * side, mask_ratio, models::masking_noise(1, config_.num_patches(), 0));
+  patch_->release_plain();
+  for (auto& b : blocks_) {
+    for (auto* linear : {&b.qkv, &b.proj, &b.fc1, &b.fc2}) (*linear)->release_plain();
+  }
 }
 
 torch::Tensor VisionEncoder::encode_rgb(const uint8_t* rgb, int64_t row_stride, double mask_ratio,

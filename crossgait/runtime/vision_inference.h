@@ -68,6 +68,13 @@ class VisionEncoder {
   // path: a frame's preprocessing in one pass over a quarter of its pixels).
   torch::Tensor encode_rgb(const uint8_t* rgb, int64_t row_stride, double mask_ratio, const torch::Tensor& noise) const;
 
+  // Packs every layer for one camera frame's token count (one encode_rgb of a black frame, on
+  // the calling thread's threads), then drops the plain weights, keeping the packed ones alone
+  // (the runtime engine's memory: about 86 MiB less at int8, 343 MiB at fp32, for the paper
+  // preset). Another token count then runs only where oneDNN packs its weights the same way
+  // (it does for every count tried: vision_inference_test); else it is a broken invariant.
+  void pack_for_frames(double mask_ratio);
+
   VisionPrecision precision() const { return precision_; }
 
  private:

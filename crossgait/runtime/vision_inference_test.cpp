@@ -8,6 +8,7 @@
 #include <cmath>
 #include <iostream>
 #include <limits>
+#include <memory>
 
 #include "crossgait/config/config.h"
 #include "crossgait/data/image_preprocess.h"
@@ -69,6 +70,30 @@ TEST(VisionInference, EncodingTheRgbCropEqualsEncodingThePreprocessedImage) {
     const auto actual = encoder.encode_rgb(crop.data, static_cast<int64_t>(crop.step), ratio, noise);
     ASSERT_EQ(actual.sizes(), expected.sizes()) << ratio;
     EXPECT_LT((actual - expected).abs().max().item<double>(), 1e-5) << ratio;
+  }
+}
+
+// The engine's encoder, packed for a frame and its plain weights dropped, gives the same tokens
+// as before at every precision, and the model it was built from can go. Another token count
+// (unmasked: 50 tokens, not 13) runs on the same packed weights: oneDNN's layout for them does
+// not depend on the count here.
+TEST(VisionInference, PackedForFramesTheEncoderKeepsItsTokensWithoutThePlainWeights) {
+  for (auto precision : {VisionPrecision::kFp32, VisionPrecision::kBf16, VisionPrecision::kInt8}) {
+    if (!vision_precision_unavailable(precision).empty()) continue;
+    SCOPED_TRACE(vision_precision_name(precision));
+    auto model = small_encoder();
+    const auto& v = model->config();
+    cv::Mat crop(v.image_size, v.image_size, CV_8UC3);
+    cv::randu(crop, cv::Scalar::all(0), cv::Scalar::all(256));
+    const auto noise = models::masking_noise(1, v.num_patches(), 23);
+    auto encoder = std::make_unique<VisionEncoder>(model, precision);
+    const auto before = encoder->encode_rgb(crop.data, static_cast<int64_t>(crop.step), v.mask_ratio, noise);
+    const auto unmasked = VisionEncoder(model, precision).encode_rgb(crop.data, static_cast<int64_t>(crop.step), 0.0, noise);
+    encoder->pack_for_frames(v.mask_ratio);
+    model = models::MaskedAutoencoderViT(nullptr);  // the module and its weights are gone
+    const auto after = encoder->encode_rgb(crop.data, static_cast<int64_t>(crop.step), v.mask_ratio, noise);
+    EXPECT_TRUE(torch::equal(before, after));
+    EXPECT_TRUE(torch::equal(unmasked, encoder->encode_rgb(crop.data, static_cast<int64_t>(crop.step), 0.0, noise)));
   }
 }
 
