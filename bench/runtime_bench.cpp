@@ -148,6 +148,8 @@ std::optional<RuntimeFigures> run_side(const std::string& command, std::string& 
   }
   if (values->count("floor_ms")) f.floor_ms = values->at("floor_ms");
   if (values->count("gemm_peak_gops")) f.gemm_peak_gops = values->at("gemm_peak_gops");
+  if (values->count("weight_floor_ms")) f.weight_floor_ms = values->at("weight_floor_ms");
+  if (values->count("read_gbs")) f.read_gbs = values->at("read_gbs");
   return f;
 }
 
@@ -278,14 +280,36 @@ RuntimeFigures measure_engine(const Config& base, int threads, const std::string
   figures.peak_rss_mib = status_mib("VmHWM:");
   figures.gemm_peak_gops = gemm_peak_gops(precision, threads);
   figures.floor_ms = encoder_matmul_gop(c.vision) / figures.gemm_peak_gops * 1e3;
+  figures.read_gbs = memory_read_gbs(threads);
+  figures.weight_floor_ms = encoder_weight_bytes(c.vision, precision) / (figures.read_gbs * 1e6);
   return figures;
 }
 
 void print_figures(const RuntimeFigures& figures, std::ostream& out) {
   for (const auto& [name, field] : kKeys) out << name << " " << figures.*field << "\n";
   if (figures.gemm_peak_gops > 0) {
-    out << "floor_ms " << figures.floor_ms << "\ngemm_peak_gops " << figures.gemm_peak_gops << "\n";
+    out << "floor_ms " << figures.floor_ms << "\ngemm_peak_gops " << figures.gemm_peak_gops << "\nweight_floor_ms "
+        << figures.weight_floor_ms << "\nread_gbs " << figures.read_gbs << "\n";
   }
+}
+
+double encoder_weight_bytes(const VisionConfig& v, const std::string& precision) {
+  const double d = v.embed_dim;
+  const double weights = v.depth * d * d * (3 + 1 + 2 * v.mlp_ratio) + 3.0 * v.patch_size * v.patch_size * d;
+  return weights * (precision == "int8" ? 1 : precision == "bf16" ? 2 : 4);
+}
+
+double memory_read_gbs(int threads) {
+  at::set_num_threads(threads);
+  const auto buffer = torch::ones({int64_t{128} << 20});  // 512 MiB of floats, every page touched
+  buffer.sum().item<float>();
+  std::vector<double> ms;
+  for (int i = 0; i < 7; ++i) {
+    const auto start = Clock::now();
+    buffer.sum().item<float>();
+    ms.push_back(ms_since(start));
+  }
+  return static_cast<double>(buffer.numel()) * 4 / (median(ms) * 1e6);
 }
 
 double encoder_matmul_gop(const VisionConfig& v) {
@@ -458,14 +482,16 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
         out << "\n";
       }
       if (row.cpp && row.cpp->gemm_peak_gops > 0) {
+        // Neither bound can be beaten by any engine on this machine: the larger is the floor.
+        const double floor = std::max(row.cpp->floor_ms, row.cpp->weight_floor_ms);
         out << "  compute floor: " << std::setprecision(2) << encoder_matmul_gop(config.vision)
             << " GOP of matmuls at the " << std::setprecision(0) << row.cpp->gemm_peak_gops
-            << " GOP/s a large matmul reaches here = " << std::setprecision(2) << row.cpp->floor_ms
-            << " ms; the encoder takes " << row.cpp->vision_p50 / row.cpp->floor_ms << "x it";
-        if (row.ort) {
-          out << "; the most any engine can be faster than ONNX Runtime here: "
-              << row.ort->vision_p50 / row.cpp->floor_ms << "x";
-        }
+            << " GOP/s a large matmul reaches here = " << std::setprecision(2) << row.cpp->floor_ms << " ms\n"
+            << "  weight floor: " << std::setprecision(0) << encoder_weight_bytes(config.vision, precision) / (1 << 20)
+            << " MiB of weights read per frame at the " << std::setprecision(1) << row.cpp->read_gbs
+            << " GB/s a 512 MiB read reaches here = " << std::setprecision(2) << row.cpp->weight_floor_ms << " ms\n"
+            << "  the encoder takes " << row.cpp->vision_p50 / floor << "x the larger floor";
+        if (row.ort) out << "; the most any engine can be faster than ONNX Runtime here: " << row.ort->vision_p50 / floor << "x";
         out << "\n";
       }
       if (row.ort) {

@@ -40,6 +40,9 @@ struct RuntimeFigures {
   // C++ only: the encoder's compute floor, its matmul operations at the rate a large matmul of
   // the same precision reaches on the same threads (gemm_peak_gops).
   double floor_ms = 0, gemm_peak_gops = 0;
+  // C++ only: the weights' floor, the encoder's weights (which do not fit in the cache) read
+  // once per frame at the rate a 512 MiB read reaches on the same threads (read_gbs).
+  double weight_floor_ms = 0, read_gbs = 0;
 };
 
 // The vision encoder's matmul operations per frame (multiply and add counted apart): the patch
@@ -48,6 +51,10 @@ double encoder_matmul_gop(const VisionConfig& vision);
 // The rate (GOP/s) a large matmul (1024 x 768 x 3072, the MLP's shape at 1024 tokens) reaches
 // through the encoder's own oneDNN path at a precision and thread count: the practical peak.
 double gemm_peak_gops(const std::string& precision, int threads);
+// The encoder's matmul weights in bytes at a precision (fp32 4, bf16 2, int8 1 per weight).
+double encoder_weight_bytes(const VisionConfig& vision, const std::string& precision);
+// GB/s of a sum over a 512 MiB buffer on `threads`: the memory's read bandwidth here.
+double memory_read_gbs(int threads);
 
 // Measures the engine in this process (fresh random weights; the vision encoder run on the
 // calling thread right before the tick, so that a fresh frame's whole cost is in the tick).

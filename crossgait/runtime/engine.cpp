@@ -95,16 +95,14 @@ Engine::Engine(bundle::ModelBundle bundle, EngineOptions options)
   if (options.caching_allocator) install_caching_cpu_allocator();
   at::set_num_threads(runtime_.threads);  // process-wide (see engine.h)
   if (bundle_.fusion->uses_image()) {
-    // Throws, naming runtime.vision_precision, when the precision cannot run here.
-    vision_encoder_ = std::make_unique<VisionEncoder>(bundle_.vision, parse_vision_precision(runtime_.vision_precision));
-  }
-  if (vision_encoder_) {
-    // Packed for a frame's token count now (the first frame is then no slower than the others),
-    // on the vision thread's team size; the encoder then keeps its packed weights alone.
+    // Packed for a frame now (the first frame is then no slower than the others), on the vision
+    // thread's team size; the encoder then keeps its packed weights alone. Throws, naming
+    // runtime.vision_precision, when the precision cannot run here.
     const auto& v = bundle_.config.vision;
     const int caller_threads = omp_get_max_threads();
     use_threads_on_this_thread(runtime_.threads);
-    vision_encoder_->pack_for_frames(v.mask_at_inference == "none" ? 0.0 : v.mask_ratio);
+    vision_encoder_ = std::make_unique<VisionEncoder>(bundle_.vision, parse_vision_precision(runtime_.vision_precision),
+                                                      v.mask_at_inference == "none" ? 0.0 : v.mask_ratio);
     omp_set_num_threads(caller_threads);
   }
   // The module, its fp32 weights and the MAE decoder the runtime never runs are released

@@ -26,7 +26,9 @@ class DnnlLinear {
  public:
   enum class Epilogue { kNone, kGelu, kAccumulate };
 
-  DnnlLinear(const torch::Tensor& weight, const torch::Tensor& bias, VisionPrecision precision, Epilogue epilogue)
+  // pack_rows > 0: packed at once for x of that many rows, keeping the packed weights alone.
+  DnnlLinear(const torch::Tensor& weight, const torch::Tensor& bias, VisionPrecision precision, Epilogue epilogue,
+             int64_t pack_rows = 0)
       : int8_(precision == VisionPrecision::kInt8),
         fp32_(precision == VisionPrecision::kFp32),
         epilogue_(epilogue),
@@ -41,12 +43,10 @@ class DnnlLinear {
     } else {
       plain_ = fp32_ ? fp32 : fp32.to(torch::kBFloat16).contiguous();
     }
-  }
-
-  // After this, only the token counts packed so far can run (the packed weights alone are kept).
-  void release_plain() {
-    std::lock_guard<std::mutex> lock(mutex_);
-    plain_ = torch::Tensor();
+    if (pack_rows > 0) {
+      primitive(pack_rows);
+      plain_ = torch::Tensor();
+    }
   }
 
   // x [M, K] fp32. kNone / kGelu: returns [M, N] fp32; kAccumulate: out += x W^T + b (out
@@ -129,8 +129,8 @@ class DnnlLinear {
       if (other.weights->get_desc() == pd.weights_desc()) prim.weights = other.weights;  // the usual case
     }
     if (!prim.weights) {
-      CROSSGAIT_DEMAND(plain_.defined(), "a Linear met a token count it was not packed for after its plain weights "
-                                         "were released (VisionEncoder::pack_for_frames)");
+      CROSSGAIT_DEMAND(plain_.defined(), "a Linear packed for frames met a token count whose weight layout differs, "
+                                         "and its plain weights are gone (VisionEncoder's frame_mask_ratio)");
       // The plain weights are [N, K] row-major: the K x N matrix in "ba" order.
       dnnl::memory plain({{k_, n_}, wdt, tag::ba}, engine, plain_.data_ptr());
       prim.weights = std::make_shared<dnnl::memory>(pd.weights_desc(), engine);
@@ -281,7 +281,8 @@ std::string vision_precision_unavailable(VisionPrecision precision) {
   return "unknown precision";
 }
 
-VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPrecision precision)
+VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPrecision precision,
+                             std::optional<double> frame_mask_ratio)
     : config_(model->config()), precision_(precision) {
   if (const auto why = vision_precision_unavailable(precision); !why.empty()) {
     throw std::invalid_argument(std::string("runtime.vision_precision: ") + vision_precision_name(precision) +
@@ -296,15 +297,24 @@ VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPr
     return t->detach();
   };
   using Epilogue = DnnlLinear::Epilogue;
+  // Rows of a camera frame's matmuls: its kept patches, and those plus the cls token.
+  int64_t kept = 0;
+  if (frame_mask_ratio) {
+    const int64_t length = config_.num_patches();
+    kept = *frame_mask_ratio > 0 ? models::kept_patch_ids(torch::zeros({1, length}), length, *frame_mask_ratio).size(1)
+                                 : length;
+  }
+  const int64_t block_rows = kept > 0 ? kept + 1 : 0;
   auto linear_of = [&](const std::string& prefix, Epilogue epilogue) {
-    return std::make_shared<DnnlLinear>(get(prefix + ".weight"), get(prefix + ".bias"), precision, epilogue);
+    return std::make_shared<DnnlLinear>(get(prefix + ".weight"), get(prefix + ".bias"), precision, epilogue,
+                                        block_rows);
   };
   auto norm_of = [&](const std::string& prefix) {
     return std::make_shared<VectorLayerNorm>(get(prefix + ".weight"), get(prefix + ".bias"), config_.layer_norm_eps);
   };
   // Conv2d with stride = kernel over a patch flattened as (channel, row, column).
   patch_ = std::make_shared<DnnlLinear>(get("patch_embed.proj.weight").flatten(1), get("patch_embed.proj.bias"),
-                                        precision, Epilogue::kNone);
+                                        precision, Epilogue::kNone, kept);
   cls_token_ = get("cls_token");
   pos_embed_ = get("pos_embed");
   for (int i = 0; i < config_.depth; ++i) {
@@ -345,16 +355,6 @@ torch::Tensor VisionEncoder::encode(const torch::Tensor& images, double mask_rat
     pos = pos.gather(1, ids.unsqueeze(-1).expand({-1, -1, pos.size(2)}));
   }
   return encode_patches(patches, pos);
-}
-
-void VisionEncoder::pack_for_frames(double mask_ratio) {
-  const int64_t side = config_.image_size;
-  const std::vector<uint8_t> black(static_cast<size_t>(side * side * 3), 0);
-  encode_rgb(black.data(), 3 * side, mask_ratio, models::masking_noise(1, config_.num_patches(), 0));
-  patch_->release_plain();
-  for (auto& b : blocks_) {
-    for (auto* linear : {&b.qkv, &b.proj, &b.fc1, &b.fc2}) (*linear)->release_plain();
-  }
 }
 
 torch::Tensor VisionEncoder::encode_rgb(const uint8_t* rgb, int64_t row_stride, double mask_ratio,

@@ -19,6 +19,7 @@
 #include <torch/torch.h>
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -53,8 +54,14 @@ class VisionEncoder {
  public:
   // Packs the encoder's weights once for oneDNN (converted to bf16 or quantised to int8 first).
   // Throws std::invalid_argument naming runtime.vision_precision when the precision cannot run
-  // here.
-  VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPrecision precision);
+  // here. frame_mask_ratio set (the runtime engine): every layer is packed at once for one
+  // camera frame at that masking (on the calling thread's team size) and keeps the packed
+  // weights alone, so the model can be released: about 86 MiB less at int8, 343 MiB at fp32 for
+  // the paper preset. Another token count then runs only where oneDNN packs its weights the
+  // same way (it does for every count tried: vision_inference_test); else it is a broken
+  // invariant. Unset: a plain copy in the precision is kept for any batch (the evaluation).
+  VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPrecision precision,
+                std::optional<double> frame_mask_ratio = std::nullopt);
   ~VisionEncoder();
   VisionEncoder(const VisionEncoder&) = delete;
   VisionEncoder& operator=(const VisionEncoder&) = delete;
@@ -67,13 +74,6 @@ class VisionEncoder {
   // data::to_encoder_input does, but only the patches that the masking keeps (the runtime's
   // path: a frame's preprocessing in one pass over a quarter of its pixels).
   torch::Tensor encode_rgb(const uint8_t* rgb, int64_t row_stride, double mask_ratio, const torch::Tensor& noise) const;
-
-  // Packs every layer for one camera frame's token count (one encode_rgb of a black frame, on
-  // the calling thread's threads), then drops the plain weights, keeping the packed ones alone
-  // (the runtime engine's memory: about 86 MiB less at int8, 343 MiB at fp32, for the paper
-  // preset). Another token count then runs only where oneDNN packs its weights the same way
-  // (it does for every count tried: vision_inference_test); else it is a broken invariant.
-  void pack_for_frames(double mask_ratio);
 
   VisionPrecision precision() const { return precision_; }
 

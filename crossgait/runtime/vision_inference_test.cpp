@@ -86,10 +86,10 @@ TEST(VisionInference, PackedForFramesTheEncoderKeepsItsTokensWithoutThePlainWeig
     cv::Mat crop(v.image_size, v.image_size, CV_8UC3);
     cv::randu(crop, cv::Scalar::all(0), cv::Scalar::all(256));
     const auto noise = models::masking_noise(1, v.num_patches(), 23);
-    auto encoder = std::make_unique<VisionEncoder>(model, precision);
-    const auto before = encoder->encode_rgb(crop.data, static_cast<int64_t>(crop.step), v.mask_ratio, noise);
-    const auto unmasked = VisionEncoder(model, precision).encode_rgb(crop.data, static_cast<int64_t>(crop.step), 0.0, noise);
-    encoder->pack_for_frames(v.mask_ratio);
+    const VisionEncoder plain(model, precision);
+    const auto before = plain.encode_rgb(crop.data, static_cast<int64_t>(crop.step), v.mask_ratio, noise);
+    const auto unmasked = plain.encode_rgb(crop.data, static_cast<int64_t>(crop.step), 0.0, noise);
+    auto encoder = std::make_unique<VisionEncoder>(model, precision, v.mask_ratio);
     model = models::MaskedAutoencoderViT(nullptr);  // the module and its weights are gone
     const auto after = encoder->encode_rgb(crop.data, static_cast<int64_t>(crop.step), v.mask_ratio, noise);
     EXPECT_TRUE(torch::equal(before, after));
