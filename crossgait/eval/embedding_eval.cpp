@@ -273,29 +273,30 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
         if (seeded || s == 1) {
           auto embed = [&](const std::vector<train::SampleRef>& refs, const char* split) {
             train::ImageEncoder encode_images;
+            train::CachedTokens cached_tokens;
             if (v.images) {
               auto* shared = &encoders[static_cast<size_t>(v.encoder)];
               // Batches and noise follow from the refs, the seed and the ratio alone.
               const double ratio = masked ? v.bundle.config.vision.mask_ratio : 0.0;
               auto* cached = &tokens[static_cast<size_t>(v.encoder)][std::string(split) + " " + std::to_string(ratio)];
-              const bool reuse = !cached->empty();
-              if (!reuse) ++e.image_passes;
-              size_t next = 0;
-              encode_images = [shared, cached, reuse, next](const torch::Tensor& x, double r,
-                                                            const torch::Tensor& noise) mutable -> torch::Tensor {
-                if (reuse) return cached->at(next++);
-                auto z = shared->prepared ? shared->prepared->encode(x, r, noise)
-                                          : shared->vision->encode(x, r, noise).tokens;
-                cached->push_back(z);
-                return z;
-              };
+              if (!cached->empty()) {  // another variant's pass: the images are not read again
+                cached_tokens = [cached](size_t batch) { return cached->at(batch); };
+              } else {
+                ++e.image_passes;
+                encode_images = [shared, cached](const torch::Tensor& x, double r, const torch::Tensor& noise) {
+                  auto z = shared->prepared ? shared->prepared->encode(x, r, noise)
+                                            : shared->vision->encode(x, r, noise).tokens;
+                  cached->push_back(z);
+                  return z;
+                };
+              }
             }
             return to_matrix(train::fused_embeddings(
                 v.bundle, *data, refs, seed,
                 [&](int64_t done, int64_t total) {
                   if (o.on_progress) o.on_progress({v.method->key, masked, seed, split, done, total});
                 },
-                encode_images));
+                encode_images, cached_tokens));
           };
           embedded[i] = {embed(train_refs, "train"), embed(test_refs, "test")};
         }

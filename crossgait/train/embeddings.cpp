@@ -35,18 +35,20 @@ EncodedInputs encode_inputs(models::MaskedAutoencoderViT& vision, models::Causal
                             const TrainingData& data, const std::vector<SampleRef>& refs,
                             uint64_t seed, const torch::Device& device,
                             const std::function<void(int64_t, int64_t)>& on_progress,
-                            const ImageEncoder& encode_images) {
+                            const ImageEncoder& encode_images, const CachedTokens& cached_tokens) {
   torch::NoGradGuard no_grad;
   vision->eval();
   ts->eval();
   const double ratio = config.vision.mask_at_inference == "none" ? 0.0 : config.vision.mask_ratio;
   std::vector<torch::Tensor> z_ts, z_img, labels;
   auto batches = in_order_batches(refs, kEncodeBatch);
-  BatchPrefetcher loader(data, batches, {images, series});
+  BatchPrefetcher loader(data, batches, {images && !cached_tokens, series});
   int64_t done = 0;
   for (size_t i = 0; i < batches.size(); ++i) {
     Batch b = loader.next()->to(device);
-    if (images) {
+    if (images && cached_tokens) {
+      z_img.push_back(cached_tokens(i));
+    } else if (images) {
       const auto noise = sample_noise(batches[i], config.vision.num_patches(), seed).to(device);
       z_img.push_back((encode_images ? encode_images(b.images, ratio, noise)
                                      : vision->encode(b.images, ratio, noise).tokens)
@@ -72,12 +74,12 @@ torch::Tensor rows_of(const torch::Tensor& t, const torch::Tensor& index) {
 torch::Tensor fused_embeddings(bundle::ModelBundle& bundle, const TrainingData& data,
                                const std::vector<SampleRef>& refs, uint64_t seed,
                                const std::function<void(int64_t, int64_t)>& on_progress,
-                               const ImageEncoder& encode_images) {
+                               const ImageEncoder& encode_images, const CachedTokens& cached_tokens) {
   const torch::Device device = torch::kCPU;
   bundle.to(device);
   const bool images = bundle.fusion->uses_image(), series = bundle.fusion->uses_time_series();
   const auto in = encode_inputs(bundle.vision, bundle.ts, images, series, bundle.config, data, refs, seed,
-                                device, on_progress, encode_images);
+                                device, on_progress, encode_images, cached_tokens);
   torch::NoGradGuard no_grad;
   std::vector<torch::Tensor> out;
   const int64_t m = static_cast<int64_t>(refs.size());

@@ -32,6 +32,10 @@ std::vector<std::vector<SampleRef>> in_order_batches(const std::vector<SampleRef
 using ImageEncoder =
     std::function<torch::Tensor(const torch::Tensor& images, double mask_ratio, const torch::Tensor& noise)>;
 
+// The tokens of batch i of in_order_batches(refs, kEncodeBatch), already computed (by a vision
+// encoder that another model shares): given, the images are not even read.
+using CachedTokens = std::function<torch::Tensor(size_t batch)>;
+
 struct EncodedInputs {
   torch::Tensor z_ts;    // [N, d_m] (undefined if the fusion ignores it)
   torch::Tensor z_img;   // [N, tokens, d_e] (undefined if the fusion ignores it)
@@ -45,7 +49,7 @@ EncodedInputs encode_inputs(models::MaskedAutoencoderViT& vision, models::Causal
                             bool series, const Config& config, const TrainingData& data,
                             const std::vector<SampleRef>& refs, uint64_t seed, const torch::Device& device,
                             const std::function<void(int64_t, int64_t)>& on_progress,
-                            const ImageEncoder& encode_images = nullptr);
+                            const ImageEncoder& encode_images = nullptr, const CachedTokens& cached_tokens = nullptr);
 
 // The rows `index` of t; an undefined tensor (a modality the fusion ignores) stays undefined.
 torch::Tensor rows_of(const torch::Tensor& t, const torch::Tensor& index);
@@ -53,10 +57,11 @@ torch::Tensor rows_of(const torch::Tensor& t, const torch::Tensor& index);
 // The embeddings Z_comb of a bundle for windows of a dataset (eval mode; masking as
 // config.vision.mask_at_inference, seeded), [N, fusion output dim]; used by evaluation and by
 // the regressor stage. encode_images replaces the bundle's vision encoder (the evaluation of a
-// runtime precision); empty: the encoder itself.
+// runtime precision); empty: the encoder itself. cached_tokens replaces both (encode_inputs).
 torch::Tensor fused_embeddings(bundle::ModelBundle& bundle, const TrainingData& data,
                                const std::vector<SampleRef>& refs, uint64_t seed,
                                const std::function<void(int64_t, int64_t)>& on_progress = nullptr,
-                               const ImageEncoder& encode_images = nullptr);
+                               const ImageEncoder& encode_images = nullptr,
+                               const CachedTokens& cached_tokens = nullptr);
 
 }  // namespace crossgait::train
