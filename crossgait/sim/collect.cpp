@@ -223,6 +223,24 @@ std::filesystem::path shard_file(const std::filesystem::path& out, const std::st
   return out / (stem + ".shard" + std::to_string(shard) + "of" + std::to_string(shards) + ".yaml");
 }
 
+// Shard `shard` of `shards` walks every shards-th walk of a list, from the shard-th.
+bool in_shard(size_t index, int shard, int shards) {
+  return static_cast<int>(index % static_cast<size_t>(shards)) == shard;
+}
+size_t walks_in_shard(size_t walks, int shard, int shards) {
+  size_t n = 0;
+  for (size_t i = 0; i < walks; ++i) n += in_shard(i, shard, shards);
+  return n;
+}
+
+void write_or_throw(const std::filesystem::path& file, const std::string& text) {
+  try {
+    util::write_file_atomically(file, text);
+  } catch (const util::FileWriteError& e) {
+    throw SimError(e.what());
+  }
+}
+
 constexpr int kOutcomesFormatVersion = 1;
 
 // A shard's straight walks, as much as the label table and the report need: exact doubles, so
@@ -241,11 +259,7 @@ void write_outcomes(const std::filesystem::path& file, const std::map<size_t, Tr
       << ", joint_effort_rms: " << t.terms.joint_effort_rms << ", samples: " << t.terms.samples
       << ", sim_seconds: " << t.sim_seconds << ", wall_seconds: " << t.wall_seconds << "}\n";
   }
-  try {
-    util::write_file_atomically(file, y.str());
-  } catch (const util::FileWriteError& e) {
-    throw SimError(e.what());
-  }
+  write_or_throw(file, y.str());
 }
 
 // Another shard's outcomes, checked against the walks this shard's options give it.
@@ -265,7 +279,7 @@ std::map<size_t, TrialOutcome> read_outcomes(const std::filesystem::path& file, 
     }
     for (const auto& n : root["trials"]) {
       const auto index = n["index"].as<size_t>();
-      if (index >= specs.size() || static_cast<int>(index % static_cast<size_t>(o.shards)) != shard ||
+      if (index >= specs.size() || !in_shard(index, shard, o.shards) ||
           n["seed"].as<unsigned>() != specs[index].seed ||
           n["file"].as<std::string>() != straight_walk_name(specs[index], o.format)) {
         throw SimError(file.string() + ": walk " + n["index"].as<std::string>() + " (" + n["file"].as<std::string>() +
@@ -289,8 +303,7 @@ std::map<size_t, TrialOutcome> read_outcomes(const std::filesystem::path& file, 
   } catch (const YAML::Exception& e) {
     throw SimError(file.string() + ": unreadable (" + e.msg + "): collect that shard again");
   }
-  size_t expected = 0;
-  for (size_t i = 0; i < specs.size(); ++i) expected += static_cast<int>(i % static_cast<size_t>(o.shards)) == shard;
+  const size_t expected = walks_in_shard(specs.size(), shard, o.shards);
   if (out.size() != expected) {
     throw SimError(file.string() + ": holds " + std::to_string(out.size()) + " walks, not " + std::to_string(expected) + fix);
   }
@@ -354,7 +367,7 @@ CollectReport collect(const CollectOptions& o) {
                    "): choose a writable --out");
   }
   const bool sharded = o.shards > 1;
-  const auto is_mine = [&](size_t index) { return static_cast<int>(index % static_cast<size_t>(o.shards)) == o.shard; };
+  const auto is_mine = [&](size_t index) { return in_shard(index, o.shard, o.shards); };
   if (sharded) std::filesystem::remove(shard_file(o.out, "outcomes", o.shard, o.shards), ec);  // an earlier run's
   const data::TopicNames topics;
   std::ostringstream manifest;
@@ -389,8 +402,9 @@ CollectReport collect(const CollectOptions& o) {
   };
   const auto boundary_specs = boundary_walk_specs(terrains, o);
   const size_t boundary_count = boundary_specs.size() * 2 * static_cast<size_t>(o.boundary_repeats);
-  size_t my_walks = 0;
-  for (size_t i = 0; i < specs.size() + boundary_count; ++i) my_walks += is_mine(i < specs.size() ? i : i - specs.size());
+  // The straight walks and the boundary walks are each dealt out from the shard-th.
+  const size_t my_walks =
+      walks_in_shard(specs.size(), o.shard, o.shards) + walks_in_shard(boundary_count, o.shard, o.shards);
   size_t done = 0;
   std::map<size_t, TrialOutcome> outcomes;  // by index in specs
   for (size_t index = 0; index < specs.size(); ++index) {
@@ -493,11 +507,7 @@ CollectReport collect(const CollectOptions& o) {
   }
 
   report.manifest = sharded ? shard_file(o.out, "manifest", o.shard, o.shards) : o.out / "manifest.yaml";
-  try {
-    util::write_file_atomically(report.manifest, manifest.str());
-  } catch (const util::FileWriteError& e) {
-    throw SimError(e.what());
-  }
+  write_or_throw(report.manifest, manifest.str());
   if (o.shard == 0) {  // one writer: every shard has the same table
     std::filesystem::create_directories(o.out / "labels");
     report.heatmaps = gait::draw_cost_heatmaps(report.grid.table, o.out / "labels");
