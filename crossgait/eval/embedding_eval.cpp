@@ -221,6 +221,7 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
   struct SharedEncoder {
     models::MaskedAutoencoderViT vision{nullptr};
     std::unique_ptr<runtime::VisionEncoder> prepared;  // a runtime precision, else the module itself
+    int users = 0;  // variants that read its tokens (1: nothing to keep for another)
   };
   std::vector<Variant> variants;
   std::vector<SharedEncoder> encoders;
@@ -246,20 +247,21 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
       } else {
         v.bundle.vision = encoders[static_cast<size_t>(v.encoder)].vision;  // one copy in memory
       }
+      ++encoders[static_cast<size_t>(v.encoder)].users;
     }
     variants.push_back(std::move(v));
   }
 
+  const auto wanted = [&](bool masked) { return masked ? o.masked : o.unmasked; };
   std::vector<MethodRun> results;  // per variant and masking, in the report's order
   for (const auto& v : variants) {
     for (bool masked : {true, false}) {
-      if ((masked && !o.masked) || (!masked && !o.unmasked)) continue;
-      results.push_back({v.method->key, masked, 0, {}});
+      if (wanted(masked)) results.push_back({v.method->key, masked, 0, {}});
     }
   }
   std::vector<std::pair<Matrix, Matrix>> embedded(variants.size());  // the latest train, test
   for (bool masked : {true, false}) {
-    if ((masked && !o.masked) || (!masked && !o.unmasked)) continue;
+    if (!wanted(masked)) continue;
     for (int s = 1; s <= o.seeds; ++s) {
       const auto seed = static_cast<uint64_t>(s);
       // An encoder's tokens per split, batch by batch, for the variants after the first.
@@ -283,10 +285,11 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
                 cached_tokens = [cached](size_t batch) { return cached->at(batch); };
               } else {
                 ++e.image_passes;
-                encode_images = [shared, cached](const torch::Tensor& x, double r, const torch::Tensor& noise) {
+                const bool keep = shared->users > 1;
+                encode_images = [shared, cached, keep](const torch::Tensor& x, double r, const torch::Tensor& noise) {
                   auto z = shared->prepared ? shared->prepared->encode(x, r, noise)
                                             : shared->vision->encode(x, r, noise).tokens;
-                  cached->push_back(z);
+                  if (keep) cached->push_back(z);
                   return z;
                 };
               }
