@@ -15,6 +15,7 @@
 #include <optional>
 #include <sstream>
 #include <stdexcept>
+#include <vector>
 
 #include <unistd.h>
 
@@ -105,6 +106,13 @@ const std::pair<const char*, double RuntimeFigures::*> kKeys[] = {
     {"vision_p50", &RuntimeFigures::vision_p50}, {"rss_mib", &RuntimeFigures::rss_mib},
     {"peak_rss_mib", &RuntimeFigures::peak_rss_mib},
 };
+// The C++ side's alone (the PyTorch side prints none of them).
+const std::pair<const char*, double RuntimeFigures::*> kFloorKeys[] = {
+    {"floor_ms", &RuntimeFigures::floor_ms},
+    {"gemm_peak_gops", &RuntimeFigures::gemm_peak_gops},
+    {"weight_floor_ms", &RuntimeFigures::weight_floor_ms},
+    {"read_gbs", &RuntimeFigures::read_gbs},
+};
 
 std::string quote(const std::string& s) {
   std::string q = "'";
@@ -135,21 +143,28 @@ std::optional<std::map<std::string, double>> run_key_values(const std::string& c
   return values;
 }
 
+// False (and which, in `error`) if a key is missing from a command's values.
+bool has_keys(const std::map<std::string, double>& values, const std::vector<std::string>& keys,
+              const std::string& command, std::string& error) {
+  for (const auto& key : keys) {
+    if (!values.count(key)) {
+      error = "no " + key + " in the output of: " + command;
+      return false;
+    }
+  }
+  return true;
+}
+
 std::optional<RuntimeFigures> run_side(const std::string& command, std::string& error) {
   auto values = run_key_values(command, error);
-  if (!values) return std::nullopt;
+  std::vector<std::string> required;
+  for (const auto& key : kKeys) required.push_back(key.first);
+  if (!values || !has_keys(*values, required, command, error)) return std::nullopt;
   RuntimeFigures f;
-  for (const auto& [name, field] : kKeys) {
-    if (!values->count(name)) {
-      error = std::string("no ") + name + " in the output of: " + command;
-      return std::nullopt;
-    }
-    f.*field = values->at(name);
+  for (const auto& [name, field] : kKeys) f.*field = values->at(name);
+  for (const auto& [name, field] : kFloorKeys) {
+    if (values->count(name)) f.*field = values->at(name);
   }
-  if (values->count("floor_ms")) f.floor_ms = values->at("floor_ms");
-  if (values->count("gemm_peak_gops")) f.gemm_peak_gops = values->at("gemm_peak_gops");
-  if (values->count("weight_floor_ms")) f.weight_floor_ms = values->at("weight_floor_ms");
-  if (values->count("read_gbs")) f.read_gbs = values->at("read_gbs");
   return f;
 }
 
@@ -160,12 +175,8 @@ struct OrtFigures {
 
 std::optional<OrtFigures> run_ort_side(const std::string& command, std::string& error) {
   auto values = run_key_values(command, error);
-  if (!values) return std::nullopt;
-  for (const char* key : {"vision_p50", "min_token_cosine", "max_abs_error", "peak_rss_mib"}) {
-    if (!values->count(key)) {
-      error = std::string("no ") + key + " in the output of: " + command;
-      return std::nullopt;
-    }
+  if (!values || !has_keys(*values, {"vision_p50", "min_token_cosine", "max_abs_error", "peak_rss_mib"}, command, error)) {
+    return std::nullopt;
   }
   return OrtFigures{values->at("vision_p50"), values->at("min_token_cosine"), values->at("max_abs_error"),
                     values->at("peak_rss_mib")};
@@ -288,15 +299,26 @@ RuntimeFigures measure_engine(const Config& base, int threads, const std::string
 void print_figures(const RuntimeFigures& figures, std::ostream& out) {
   for (const auto& [name, field] : kKeys) out << name << " " << figures.*field << "\n";
   if (figures.gemm_peak_gops > 0) {
-    out << "floor_ms " << figures.floor_ms << "\ngemm_peak_gops " << figures.gemm_peak_gops << "\nweight_floor_ms "
-        << figures.weight_floor_ms << "\nread_gbs " << figures.read_gbs << "\n";
+    for (const auto& [name, field] : kFloorKeys) out << name << " " << figures.*field << "\n";
   }
 }
 
-double encoder_weight_bytes(const VisionConfig& v, const std::string& precision) {
+namespace {
+
+// The encoder's matmul weights: the patch embedding's, and one block's (qkv, proj, fc1, fc2).
+struct EncoderWeights {
+  double patch_embed = 0, per_block = 0;
+};
+EncoderWeights encoder_weights(const VisionConfig& v) {
   const double d = v.embed_dim;
-  const double weights = v.depth * d * d * (3 + 1 + 2 * v.mlp_ratio) + 3.0 * v.patch_size * v.patch_size * d;
-  return weights * (precision == "int8" ? 1 : precision == "bf16" ? 2 : 4);
+  return {3.0 * v.patch_size * v.patch_size * d, d * d * (3 + 1 + 2 * v.mlp_ratio)};
+}
+
+}  // namespace
+
+double encoder_weight_bytes(const VisionConfig& v, const std::string& precision) {
+  const auto w = encoder_weights(v);
+  return (w.patch_embed + v.depth * w.per_block) * (precision == "int8" ? 1 : precision == "bf16" ? 2 : 4);
 }
 
 double memory_read_gbs(int threads) {
@@ -313,13 +335,12 @@ double memory_read_gbs(int threads) {
 }
 
 double encoder_matmul_gop(const VisionConfig& v) {
-  const double d = v.embed_dim, patches = v.num_patches();
-  const double kept = v.mask_at_inference == "none" ? patches : std::floor(patches * (1 - v.mask_ratio));
+  const auto w = encoder_weights(v);
+  const double kept = static_cast<double>(
+      models::kept_count(v.num_patches(), v.mask_at_inference == "none" ? 0.0 : v.mask_ratio));
   const double tokens = kept + 1;
-  const double patch_embed = 2 * kept * (3.0 * v.patch_size * v.patch_size) * d;
-  const double linears = 2 * tokens * d * d * (3 + 1 + 2 * v.mlp_ratio);  // qkv, proj, fc1, fc2
-  const double attention = 2 * 2 * tokens * tokens * d;                    // q k^T and a v
-  return (patch_embed + v.depth * (linears + attention)) / 1e9;
+  const double attention = 2 * 2 * tokens * tokens * v.embed_dim;  // q k^T and a v
+  return (2 * kept * w.patch_embed + v.depth * (2 * tokens * w.per_block + attention)) / 1e9;
 }
 
 double gemm_peak_gops(const std::string& precision, int threads) {

@@ -86,11 +86,9 @@ torch::Tensor unpatchify(const torch::Tensor& patches, int p) {
   return x.reshape({n, c, h * p, h * p});
 }
 
-namespace {
 int64_t kept_count(int64_t length, double mask_ratio) {
   return static_cast<int64_t>(length * (1.0 - mask_ratio));
 }
-}  // namespace
 
 torch::Tensor kept_patch_ids(const torch::Tensor& noise, int64_t length, double mask_ratio) {
   TORCH_CHECK(noise.dim() == 2 && noise.size(1) == length, "masking noise must be [N, L = ", length, "], got ",

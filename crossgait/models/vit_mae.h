@@ -72,6 +72,8 @@ struct MaskedTokens {
 };
 MaskedTokens random_masking(const torch::Tensor& tokens, double mask_ratio,
                             const torch::Tensor& noise);
+// How many of `length` patches random_masking keeps at mask_ratio (L_keep).
+int64_t kept_count(int64_t length, double mask_ratio);
 // random_masking's ids_keep alone [N, L_keep], for a caller that gathers its own tensors
 // (the runtime embeds only the kept patches); noise [N, length].
 torch::Tensor kept_patch_ids(const torch::Tensor& noise, int64_t length, double mask_ratio);

@@ -298,12 +298,7 @@ VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPr
   };
   using Epilogue = DnnlLinear::Epilogue;
   // Rows of a camera frame's matmuls: its kept patches, and those plus the cls token.
-  int64_t kept = 0;
-  if (frame_mask_ratio) {
-    const int64_t length = config_.num_patches();
-    kept = *frame_mask_ratio > 0 ? models::kept_patch_ids(torch::zeros({1, length}), length, *frame_mask_ratio).size(1)
-                                 : length;
-  }
+  const int64_t kept = frame_mask_ratio ? models::kept_count(config_.num_patches(), *frame_mask_ratio) : 0;
   const int64_t block_rows = kept > 0 ? kept + 1 : 0;
   auto linear_of = [&](const std::string& prefix, Epilogue epilogue) {
     return std::make_shared<DnnlLinear>(get(prefix + ".weight"), get(prefix + ".bias"), precision, epilogue,
