@@ -203,20 +203,26 @@ std::string load_average() {
 
 }  // namespace
 
-RuntimeFigures measure_engine(const Config& base, int threads, const std::string& precision, int ticks,
-                              int fresh_ticks, int repeats) {
-  Config c = base;
-  c.runtime.vision_precision = precision;
-  c.runtime.threads = threads;
-  c.runtime.camera_timeout_s = 1e6;  // the cached frame stays valid however long the run takes
+void write_bench_bundle(const Config& config, const fs::path& dir) {
   torch::manual_seed(0);
-  auto bundle = bundle::ModelBundle::with_fresh_modules(c);
+  auto bundle = bundle::ModelBundle::with_fresh_modules(config);
   bundle.classes = {"a", "b"};
   bundle.channel_names = data::channel_names(joint_names());
-  bundle.mean.assign(static_cast<size_t>(c.ts.input_channels), 0.0f);
+  bundle.mean.assign(static_cast<size_t>(config.ts.input_channels), 0.0f);
   bundle.mean[2] = 9.81f;
-  bundle.std.assign(static_cast<size_t>(c.ts.input_channels), 2.0f);
+  bundle.std.assign(static_cast<size_t>(config.ts.input_channels), 2.0f);
   bundle.labels = {{"a", {0.03, 0.05}}, {"b", {0.21, 0.17}}};
+  bundle::save_model_bundle(bundle, dir);
+}
+
+RuntimeFigures measure_engine(const fs::path& model_dir, int threads, const std::string& precision, int ticks,
+                              int fresh_ticks, int repeats) {
+  // As the node loads it: the vision encoder's weights read and packed one tensor at a time.
+  auto bundle = bundle::load_model_bundle(model_dir, bundle::BundleParts::kRuntime);
+  bundle.config.runtime.vision_precision = precision;
+  bundle.config.runtime.threads = threads;
+  bundle.config.runtime.camera_timeout_s = 1e6;  // the cached frame stays valid however long the run takes
+  const Config c = bundle.config;
   Engine engine(std::move(bundle), {.vision_thread = false, .caching_allocator = true});
   if (!engine.bundle().fusion->uses_image()) throw std::invalid_argument("bench runtime: the fusion uses no image");
 
@@ -399,6 +405,9 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
   } remove_dir{dir};
   const auto config_file = dir / "config.yaml";
   save_config(config, config_file);
+  // The C++ side loads a bundle of fresh weights as the node would (its peak memory included).
+  const auto model_dir = dir / "model";
+  write_bench_bundle(config, model_dir);
   const auto common = " --ticks " + std::to_string(o.ticks) + " --fresh-ticks " + std::to_string(o.fresh_ticks) +
                       " --repeats " + std::to_string(o.repeats);
   out << "# crossgait bench runtime, preset " << o.preset_name << ": " << o.ticks << " cached-vision ticks and "
@@ -434,7 +443,7 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
       Row row{threads, precision, {}, {}, {}};
       const auto args = " --threads " + std::to_string(threads) + " --precision " + precision + common;
       std::string error;
-      row.cpp = run_side(quote(self_exe) + " bench runtime --measure-one --config " + quote(config_file.string()) + args,
+      row.cpp = run_side(quote(self_exe) + " bench runtime --measure-one --model " + quote(model_dir.string()) + args,
                          error);
       if (!row.cpp) out << "# C++ " << threads << " thread(s) " << precision << ": failed: " << error << "\n";
       if (o.python) {

@@ -56,10 +56,13 @@ double encoder_weight_bytes(const VisionConfig& vision, const std::string& preci
 // GB/s of a sum over a 512 MiB buffer on `threads`: the memory's read bandwidth here.
 double memory_read_gbs(int threads);
 
-// Measures the engine in this process (fresh random weights; the vision encoder run on the
-// calling thread right before the tick, so that a fresh frame's whole cost is in the tick).
-RuntimeFigures measure_engine(const Config& config, int threads, const std::string& precision, int ticks,
-                              int fresh_ticks, int repeats);
+// A model bundle of fresh weights (seed 0) for `config`, as the benchmark's engine loads it.
+void write_bench_bundle(const Config& config, const std::filesystem::path& dir);
+// Measures the engine in this process on the bundle in `model_dir`, loaded as the node loads it
+// (the vision encoder run on the calling thread right before the tick, so that a fresh frame's
+// whole cost is in the tick).
+RuntimeFigures measure_engine(const std::filesystem::path& model_dir, int threads, const std::string& precision,
+                              int ticks, int fresh_ticks, int repeats);
 // "key value" lines, as bench/runtime_bench.py prints them.
 void print_figures(const RuntimeFigures& figures, std::ostream& out);
 

@@ -13,22 +13,34 @@ namespace crossgait::bundle {
 
 namespace fs = std::filesystem;
 
-ModelBundle ModelBundle::with_fresh_modules(const Config& config) {
+namespace {
+
+// Null for a bundle loaded without its vision module (ModuleHolder::ptr() throws when empty).
+torch::nn::Module* vision_module(const models::MaskedAutoencoderViT& vision) {
+  return vision.is_empty() ? nullptr : vision.ptr().get();
+}
+
+ModelBundle fresh_modules(const Config& config, bool with_vision) {
   ModelBundle b;
   b.config = config;
-  b.vision = models::MaskedAutoencoderViT(config.vision);
+  if (with_vision) b.vision = models::MaskedAutoencoderViT(config.vision);
   b.ts = models::CausalCnnEncoder(config.ts);
   b.fusion = models::make_fusion(config);
   b.regressor = models::GaitRegressor(b.fusion->output_dim(), config.regressor);
   return b;
 }
 
+}  // namespace
+
+ModelBundle ModelBundle::with_fresh_modules(const Config& config) { return fresh_modules(config, true); }
+
 checkpoint::StateDict ModelBundle::state_dict() const {
   checkpoint::StateDict all;
   const std::pair<const char*, const torch::nn::Module*> parts[] = {
-      {"vision.", vision.ptr().get()}, {"ts.", ts.ptr().get()}, {"fusion.", fusion.get()},
+      {"vision.", vision_module(vision)}, {"ts.", ts.ptr().get()}, {"fusion.", fusion.get()},
       {"regressor.", regressor.ptr().get()}};
   for (const auto& [prefix, module] : parts) {
+    if (!module) continue;
     for (auto& [name, tensor] : checkpoint::module_state_dict(*module)) {
       all.emplace_back(prefix + name, tensor.detach().to(torch::kCPU));
     }
@@ -37,10 +49,11 @@ checkpoint::StateDict ModelBundle::state_dict() const {
 }
 
 void ModelBundle::to(const torch::Device& device) {
-  for (torch::nn::Module* m : {static_cast<torch::nn::Module*>(vision.ptr().get()),
+  for (torch::nn::Module* m : {vision_module(vision),
                                static_cast<torch::nn::Module*>(ts.ptr().get()),
                                static_cast<torch::nn::Module*>(fusion.get()),
                                static_cast<torch::nn::Module*>(regressor.ptr().get())}) {
+    if (!m) continue;
     m->to(device);
     m->eval();
   }
@@ -109,7 +122,7 @@ void save_model_bundle(const ModelBundle& bundle, const fs::path& dir) {
   fs::remove_all(old);
 }
 
-ModelBundle load_model_bundle(const fs::path& dir) {
+ModelBundle load_model_bundle(const fs::path& dir, BundleParts what) {
   if (!fs::is_directory(dir)) {
     bad_bundle(dir, "no model bundle here (train one with `crossgait train`, it is written to RUN/model)");
   }
@@ -135,7 +148,7 @@ ModelBundle load_model_bundle(const fs::path& dir) {
   }
   ModelBundle b;
   try {
-    b = ModelBundle::with_fresh_modules(load_config(dir / "config.yaml"));
+    b = fresh_modules(load_config(dir / "config.yaml"), what == BundleParts::kAll);
     b.classes = m["classes"].as<std::vector<std::string>>();
     b.channel_names = m["channel_names"].as<std::vector<std::string>>();
     b.mean = m["normalisation"]["mean"].as<std::vector<float>>();
@@ -152,12 +165,26 @@ ModelBundle load_model_bundle(const fs::path& dir) {
     bad_bundle(dir, "bundle.yaml: normalisation has " + std::to_string(b.mean.size()) +
                         " channels, the config " + std::to_string(b.config.ts.input_channels));
   }
-  const auto weights = checkpoint::read_state_dict(dir / "weights.pth");
   const std::string source = (dir / "weights.pth").string();
+  auto file = std::make_shared<const checkpoint::LazyStateDict>(dir / "weights.pth");
+  // The modules' tensors read whole; in kRuntime the vision ones are only checked.
+  checkpoint::StateDict weights;
+  for (const auto& [name, meta] : file->entries()) {
+    if (what == BundleParts::kAll || name.rfind("vision.", 0) != 0) weights.emplace_back(name, file->load(name));
+  }
+  if (what == BundleParts::kRuntime) {
+    for (const auto& [name, shape] : models::encoder_tensor_shapes(b.config.vision)) {
+      const torch::Tensor* meta = file->find("vision." + name);
+      checkpoint::check_loadable(meta ? *meta : torch::Tensor(), "vision." + name, torch::IntArrayRef(shape),
+                                 torch::kFloat, source);
+    }
+    b.vision_weights = std::move(file);
+  }
   const std::pair<const char*, torch::nn::Module*> parts[] = {
-      {"vision.", b.vision.ptr().get()}, {"ts.", b.ts.ptr().get()}, {"fusion.", b.fusion.get()},
+      {"vision.", vision_module(b.vision)}, {"ts.", b.ts.ptr().get()}, {"fusion.", b.fusion.get()},
       {"regressor.", b.regressor.ptr().get()}};
   for (const auto& [prefix, module] : parts) {
+    if (!module) continue;
     checkpoint::LoadOptions options;
     options.prefix = prefix;
     checkpoint::load_state_dict(*module, weights, source, options);

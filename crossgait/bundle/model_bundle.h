@@ -44,7 +44,11 @@ struct ModelBundle {
   std::vector<std::string> channel_names;  // time-series channels: acc xyz, gyro xyz, joint efforts
   std::vector<float> mean, std;            // per-channel normalisation of the windows
   std::map<std::string, gait::GaitParameters> labels;  // each terrain's gait (the cost argmin)
-  models::MaskedAutoencoderViT vision{nullptr};
+  models::MaskedAutoencoderViT vision{nullptr};  // null in a BundleParts::kRuntime load
+  // BundleParts::kRuntime: weights.pth kept open for the vision encoder's tensors (named
+  // "vision." + models::encoder_tensor_shapes's names, checked against those shapes at load),
+  // which the engine reads and packs one at a time. Null otherwise.
+  std::shared_ptr<const checkpoint::LazyStateDict> vision_weights;
   models::CausalCnnEncoder ts{nullptr};
   std::shared_ptr<models::FusionModule> fusion;
   models::GaitRegressor regressor{nullptr};
@@ -53,15 +57,20 @@ struct ModelBundle {
   static ModelBundle with_fresh_modules(const Config& config);
   // All weights, with the bundle's prefixes.
   checkpoint::StateDict state_dict() const;
-  // Puts every module in eval mode on `device`.
+  // Puts every module (those present) in eval mode on `device`.
   void to(const torch::Device& device);
 };
 
 // BundleError naming the file it cannot write.
 void save_model_bundle(const ModelBundle& bundle, const std::filesystem::path& dir);
+// What load_model_bundle builds. kAll: every module with its weights. kRuntime (the engine's):
+// no vision module, and the vision encoder's weights are left in the file (vision_weights), so
+// that the fp32 encoder is never in memory whole (the MAE decoder is not read at all).
+enum class BundleParts { kAll, kRuntime };
+
 // BundleError naming the folder for a missing file, another format version or a bad
 // bundle.yaml; checkpoint::CheckpointError for weights that do not fit the config.
-ModelBundle load_model_bundle(const std::filesystem::path& dir);
+ModelBundle load_model_bundle(const std::filesystem::path& dir, BundleParts parts = BundleParts::kAll);
 
 // Writes the bundle's weights and normalisation (as tensors normalisation.mean/std) into one
 // PyTorch-readable file, plus `<file>.yaml` with the config and labels.

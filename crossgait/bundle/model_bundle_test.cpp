@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <fstream>
 
 #include "crossgait/testing/test_support.h"
@@ -57,6 +58,61 @@ TEST(ModelBundle, LoadsBackWhatWasSaved) {
   for (size_t i = 0; i < a.size(); ++i) {
     EXPECT_EQ(a[i].first, b[i].first);
     EXPECT_TRUE(torch::equal(a[i].second, b[i].second)) << a[i].first;
+  }
+}
+
+// The runtime's load: no vision module, the other modules as a full load gives them, and the
+// vision encoder's tensors read from the file one at a time, equal to the saved ones.
+TEST(ModelBundle, TheRuntimeLoadLeavesTheVisionWeightsInTheFileUntilAsked) {
+  const auto dir = testing::make_temp_dir("model_bundle_runtime") / "model";
+  const auto saved = small_bundle();
+  save_model_bundle(saved, dir);
+  const auto runtime = load_model_bundle(dir, BundleParts::kRuntime);
+  EXPECT_FALSE(runtime.vision);
+  ASSERT_TRUE(runtime.vision_weights);
+  EXPECT_EQ(runtime.classes, saved.classes);
+  const auto saved_weights = saved.state_dict(), runtime_weights = runtime.state_dict();
+  size_t compared = 0;
+  for (const auto& [name, tensor] : saved_weights) {
+    if (name.rfind("vision.", 0) == 0) {
+      ASSERT_TRUE(runtime.vision_weights->find(name)) << name;
+      EXPECT_TRUE(torch::equal(runtime.vision_weights->load(name), tensor)) << name;
+    } else {
+      const auto it = std::find_if(runtime_weights.begin(), runtime_weights.end(),
+                                   [&](const auto& entry) { return entry.first == name; });
+      ASSERT_NE(it, runtime_weights.end()) << name;
+      EXPECT_TRUE(torch::equal(it->second, tensor)) << name;
+    }
+    ++compared;
+  }
+  EXPECT_EQ(compared, saved_weights.size());
+  // The file holds every module's weights; the runtime's modules hold all but the vision ones.
+  EXPECT_EQ(runtime.vision_weights->entries().size(), saved_weights.size());
+  const auto vision_count = std::count_if(saved_weights.begin(), saved_weights.end(),
+                                          [](const auto& entry) { return entry.first.rfind("vision.", 0) == 0; });
+  EXPECT_EQ(runtime_weights.size() + static_cast<size_t>(vision_count), saved_weights.size());
+}
+
+// A runtime load of weights made for another vision encoder fails at load, as a full load does,
+// naming the file, the tensor and both shapes.
+TEST(ModelBundle, TheRuntimeLoadRefusesVisionWeightsOfAnotherShape) {
+  const auto dir = testing::make_temp_dir("model_bundle_runtime_shape") / "model";
+  save_model_bundle(small_bundle(), dir);
+  auto text = testing::read_text(dir / "config.yaml");
+  const std::string width = "embed_dim: 16";
+  ASSERT_NE(text.find(width), std::string::npos) << text;
+  text.replace(text.find(width), width.size(), "embed_dim: 24");
+  std::ofstream(dir / "config.yaml") << text;
+  for (const auto parts : {BundleParts::kAll, BundleParts::kRuntime}) {
+    std::string message = "no error";
+    try {
+      load_model_bundle(dir, parts);
+    } catch (const checkpoint::CheckpointError& e) {
+      message = e.what();
+    }
+    EXPECT_NE(message.find((dir / "weights.pth").string()), std::string::npos) << message;
+    EXPECT_NE(message.find("'vision."), std::string::npos) << message;
+    EXPECT_NE(message.find("in the file but"), std::string::npos) << message;
   }
 }
 

@@ -972,9 +972,9 @@ std::optional<std::string> dtype_storage_class(c10::ScalarType dtype) {
   return std::nullopt;
 }
 
-PersistentLoader torch_storage_loader(caffe2::serialize::PyTorchStreamReader& reader) {
+PersistentLoader torch_storage_loader(caffe2::serialize::PyTorchStreamReader& reader, StorageRecords* unread) {
   auto cache = std::make_shared<std::unordered_map<std::string, PickleValuePtr>>();
-  return [&reader, cache](const PickleValuePtr& pid) -> PickleValuePtr {
+  return [&reader, cache, unread](const PickleValuePtr& pid) -> PickleValuePtr {
     if (!pid->is<PickleTuple>() || pid->as<PickleTuple>().items.size() < 5) {
       fail("persistent id " + pickle_repr(*pid, 80) +
            " is not ('storage', type, key, location, numel)");
@@ -1003,6 +1003,14 @@ PersistentLoader torch_storage_loader(caffe2::serialize::PyTorchStreamReader& re
       fail("the archive has no record '" + record + "' for storage " + key +
            ": the file is incomplete");
     }
+    if (unread) {
+      // Its size is checked when it is read (LazyStateDict::load).
+      auto tensor = torch::empty({numel}, torch::TensorOptions().dtype(*dtype).device(torch::kMeta));
+      unread->emplace(tensor.storage().unsafeGetStorageImpl(), record);
+      auto value = make_pickle_value(PickleStorage{std::move(tensor), location});
+      cache->emplace(key, value);
+      return value;
+    }
     auto [data, nbytes] = reader.getRecord(record);
     const auto element_size = static_cast<int64_t>(c10::elementSize(*dtype));
     int64_t needed = 0;
@@ -1022,7 +1030,7 @@ PersistentLoader torch_storage_loader(caffe2::serialize::PyTorchStreamReader& re
   };
 }
 
-PickleValuePtr load_torch_archive(caffe2::serialize::PyTorchStreamReader& reader) {
+PickleValuePtr load_torch_archive(caffe2::serialize::PyTorchStreamReader& reader, StorageRecords* unread) {
   if (!reader.hasRecord("data.pkl")) {
     std::string records;
     auto all = reader.getAllRecords();
@@ -1039,7 +1047,7 @@ PickleValuePtr load_torch_archive(caffe2::serialize::PyTorchStreamReader& reader
   }
   auto [data, n] = reader.getRecord("data.pkl");
   return unpickle(std::string_view(static_cast<const char*>(data.get()), n),
-                  torch_storage_loader(reader));
+                  torch_storage_loader(reader, unread));
 }
 
 }  // namespace crossgait::checkpoint

@@ -175,12 +175,20 @@ PickleValuePtr unpickle(std::string_view data, const PersistentLoader& persisten
 std::optional<c10::ScalarType> storage_class_dtype(std::string_view class_name);
 std::optional<std::string> dtype_storage_class(c10::ScalarType dtype);
 
+// The archive record (data/<key>) of each storage that was left unread, by storage.
+using StorageRecords = std::unordered_map<const c10::StorageImpl*, std::string>;
+
 // The persistent loader of torch.save archives: ids ('storage', torch.<T>Storage, key, location,
 // numel) become storages read from the record data/<key> (each record read once, then shared).
-// The loader refers to `reader`, which must outlive it.
-PersistentLoader torch_storage_loader(caffe2::serialize::PyTorchStreamReader& reader);
+// With `unread` set, no record is read: each storage is a meta tensor of its dtype and size (no
+// memory) and its record is noted in *unread, so that tensors keep their shapes and views and
+// can be read one at a time later (LazyStateDict). The loader refers to `reader` and `unread`,
+// which must outlive it.
+PersistentLoader torch_storage_loader(caffe2::serialize::PyTorchStreamReader& reader,
+                                      StorageRecords* unread = nullptr);
 
 // Unpickles data.pkl of a torch.save zip archive with torch_storage_loader.
-PickleValuePtr load_torch_archive(caffe2::serialize::PyTorchStreamReader& reader);
+PickleValuePtr load_torch_archive(caffe2::serialize::PyTorchStreamReader& reader,
+                                  StorageRecords* unread = nullptr);
 
 }  // namespace crossgait::checkpoint

@@ -303,38 +303,8 @@ void collect(const torch::nn::Module& module, const std::string& prefix, StateDi
 
 bool is_float_like(c10::ScalarType t) { return c10::isFloatingType(t) || c10::isComplexType(t); }
 
-}  // namespace
-
-PickleValuePtr read_checkpoint(const std::filesystem::path& file) {
-  check_is_zip(file);
-  check_record_sizes(file);
-  try {
-    caffe2::serialize::PyTorchStreamReader reader(file.string());
-    return load_torch_archive(reader);
-  } catch (const PickleError& e) {
-    throw CheckpointError(file.string() + ": " + e.what());
-  } catch (const c10::Error& e) {
-    throw CheckpointError(file.string() +
-                          ": cannot read the zip archive (is the file truncated or corrupt?): " +
-                          e.what_without_backtrace());
-  } catch (const std::bad_alloc&) {
-    throw CheckpointError(file.string() + ": out of memory while reading");
-  }
-}
-
-std::vector<std::string> read_checkpoint_keys(const std::filesystem::path& file) {
-  auto root = read_checkpoint(file);
-  if (!root->is<PickleDict>()) {
-    throw CheckpointError(file.string() + ": the top level is " + root->described() +
-                          ", not a dict");
-  }
-  std::vector<std::string> keys;
-  for (const auto& [key, value] : root->as<PickleDict>().items()) keys.push_back(key_text(key));
-  return keys;
-}
-
-StateDict read_state_dict(const std::filesystem::path& file, std::string_view entry) {
-  auto root = read_checkpoint(file);
+// The tensors under `entry` of an unpickled checkpoint, flattened.
+StateDict state_dict_of(const PickleValuePtr& root, const std::filesystem::path& file, std::string_view entry) {
   if (!root->is<PickleDict>()) {
     throw CheckpointError(file.string() + ": the top level is " + root->described() +
                           ", not a dict of tensors");
@@ -372,6 +342,101 @@ StateDict read_state_dict(const std::filesystem::path& file, std::string_view en
   std::unordered_set<std::string> seen;
   flatten(*dict, "", file, where, 0, out, seen);
   return out;
+}
+
+// Runs `read` with LibTorch's and the pickle reader's errors turned into CheckpointError.
+template <class Read>
+auto reading(const std::filesystem::path& file, Read read) {
+  try {
+    return read();
+  } catch (const PickleError& e) {
+    throw CheckpointError(file.string() + ": " + e.what());
+  } catch (const c10::Error& e) {
+    throw CheckpointError(file.string() +
+                          ": cannot read the zip archive (is the file truncated or corrupt?): " +
+                          e.what_without_backtrace());
+  } catch (const std::bad_alloc&) {
+    throw CheckpointError(file.string() + ": out of memory while reading");
+  }
+}
+
+}  // namespace
+
+PickleValuePtr read_checkpoint(const std::filesystem::path& file) {
+  check_is_zip(file);
+  check_record_sizes(file);
+  return reading(file, [&] {
+    caffe2::serialize::PyTorchStreamReader reader(file.string());
+    return load_torch_archive(reader);
+  });
+}
+
+std::vector<std::string> read_checkpoint_keys(const std::filesystem::path& file) {
+  auto root = read_checkpoint(file);
+  if (!root->is<PickleDict>()) {
+    throw CheckpointError(file.string() + ": the top level is " + root->described() +
+                          ", not a dict");
+  }
+  std::vector<std::string> keys;
+  for (const auto& [key, value] : root->as<PickleDict>().items()) keys.push_back(key_text(key));
+  return keys;
+}
+
+StateDict read_state_dict(const std::filesystem::path& file, std::string_view entry) {
+  return state_dict_of(read_checkpoint(file), file, entry);
+}
+
+struct LazyStateDict::Impl {
+  std::filesystem::path file;
+  std::unique_ptr<caffe2::serialize::PyTorchStreamReader> reader;
+  StorageRecords records;
+  PickleValuePtr root;  // holds the meta storages that `records` is keyed by
+  StateDict entries;
+  std::unordered_map<std::string, size_t> index;
+};
+
+LazyStateDict::LazyStateDict(const std::filesystem::path& file, std::string_view entry)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->file = file;
+  check_is_zip(file);
+  check_record_sizes(file);
+  reading(file, [&] {
+    impl_->reader = std::make_unique<caffe2::serialize::PyTorchStreamReader>(file.string());
+    impl_->root = load_torch_archive(*impl_->reader, &impl_->records);
+    return 0;
+  });
+  impl_->entries = state_dict_of(impl_->root, file, entry);
+  for (size_t i = 0; i < impl_->entries.size(); ++i) impl_->index.emplace(impl_->entries[i].first, i);
+}
+
+LazyStateDict::~LazyStateDict() = default;
+
+const StateDict& LazyStateDict::entries() const { return impl_->entries; }
+
+const std::filesystem::path& LazyStateDict::file() const { return impl_->file; }
+
+const torch::Tensor* LazyStateDict::find(const std::string& name) const {
+  const auto it = impl_->index.find(name);
+  return it == impl_->index.end() ? nullptr : &impl_->entries[it->second].second;
+}
+
+torch::Tensor LazyStateDict::load(const std::string& name) const {
+  const torch::Tensor* meta = find(name);
+  if (!meta) throw CheckpointError(impl_->file.string() + ": has no tensor '" + name + "'");
+  const auto record = impl_->records.find(meta->storage().unsafeGetStorageImpl());
+  TORCH_CHECK(record != impl_->records.end(), "lazy state dict: no record for the storage of ", name);
+  return reading(impl_->file, [&] {
+    auto [data, nbytes] = impl_->reader->getRecord(record->second);
+    const size_t needed = meta->storage().nbytes();
+    if (nbytes < needed) {
+      throw CheckpointError(impl_->file.string() + ": record '" + record->second + "' holds " +
+                            std::to_string(nbytes) + " bytes but '" + name + "' needs " + std::to_string(needed) +
+                            ": the file is truncated or corrupt");
+    }
+    c10::Storage storage(c10::Storage::use_byte_size_t(), nbytes, std::move(data), nullptr, false);
+    return torch::empty({0}, torch::TensorOptions().dtype(meta->scalar_type()))
+        .set_(storage, meta->storage_offset(), meta->sizes(), meta->strides());
+  });
 }
 
 void write_state_dict(const std::filesystem::path& file, const StateDict& state_dict,
@@ -466,6 +531,24 @@ StateDict module_state_dict(const torch::nn::Module& module) {
   return out;
 }
 
+void check_loadable(const torch::Tensor& tensor, const std::string& name, torch::IntArrayRef shape,
+                    c10::ScalarType dtype, const std::string& source) {
+  const std::string key = "'" + name + "'";
+  if (!tensor.defined()) {
+    throw CheckpointError(source + ": " + key + " is not in the file: the checkpoint was made for another model");
+  }
+  if (tensor.sizes() != shape) {
+    throw CheckpointError(source + ": " + key + " has shape " + shape_string(tensor.sizes()) + " in the file but " +
+                          shape_string(shape) +
+                          " in the model: the checkpoint was made for another architecture "
+                          "(try --preset paper for the public MAE checkpoints)");
+  }
+  if (is_float_like(tensor.scalar_type()) && !is_float_like(dtype)) {
+    throw CheckpointError(source + ": " + key + " is " + c10::toString(tensor.scalar_type()) + " in the file but " +
+                          c10::toString(dtype) + " in the model; converting would lose its fractions");
+  }
+}
+
 LoadReport load_state_dict(torch::nn::Module& module, const StateDict& state_dict,
                            const std::string& source, const LoadOptions& options) {
   const std::string& prefix = options.prefix;
@@ -493,21 +576,8 @@ LoadReport load_state_dict(torch::nn::Module& module, const StateDict& state_dic
       continue;
     }
     const torch::Tensor& source_tensor = *it->second;
-    const std::string key = "'" + prefix + name + "'";
-    if (!source_tensor.defined()) throw CheckpointError(source + ": " + key + " is undefined");
-    if (source_tensor.sizes() != target.sizes()) {
-      throw CheckpointError(source + ": " + key + " has shape " +
-                            shape_string(source_tensor.sizes()) + " in the file but " +
-                            shape_string(target.sizes()) +
-                            " in the model: the checkpoint was made for another architecture "
-                            "(try --preset paper for the public MAE checkpoints)");
-    }
-    if (is_float_like(source_tensor.scalar_type()) && !is_float_like(target.scalar_type())) {
-      throw CheckpointError(source + ": " + key + " is " +
-                            c10::toString(source_tensor.scalar_type()) + " in the file but " +
-                            c10::toString(target.scalar_type()) +
-                            " in the model; converting would lose its fractions");
-    }
+    if (!source_tensor.defined()) throw CheckpointError(source + ": '" + prefix + name + "' is undefined");
+    check_loadable(source_tensor, prefix + name, target.sizes(), target.scalar_type(), source);
     copies.emplace_back(target, source_tensor);
     report.loaded.push_back(name);
   }

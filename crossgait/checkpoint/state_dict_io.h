@@ -9,6 +9,7 @@
 #include <torch/torch.h>
 
 #include <filesystem>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <string_view>
@@ -33,6 +34,31 @@ class CheckpointError : public std::runtime_error {
 // Nested dicts are flattened with '.' as in state_dict(). Non-tensor values (epoch numbers,
 // argparse.Namespace, optimiser state) elsewhere in the file are skipped, not errors.
 StateDict read_state_dict(const std::filesystem::path& file, std::string_view entry = "model");
+
+// The tensors of a torch.save zip archive read one at a time: opening it reads data.pkl alone
+// (every tensor's name, dtype and shape), and load() reads one tensor's storage when asked. A
+// caller that converts each tensor and drops it (the runtime packing its vision encoder) never
+// holds the whole file. Errors as read_state_dict's, naming the file. Thread-safe.
+class LazyStateDict {
+ public:
+  explicit LazyStateDict(const std::filesystem::path& file, std::string_view entry = "model");
+  ~LazyStateDict();
+  LazyStateDict(const LazyStateDict&) = delete;
+  LazyStateDict& operator=(const LazyStateDict&) = delete;
+
+  // Every tensor in the file's order, as meta tensors: name, dtype, shape, no data.
+  const StateDict& entries() const;
+  // The meta tensor of `name`, or nullptr if the file has none.
+  const torch::Tensor* find(const std::string& name) const;
+  // `name` read from the file now, into a CPU tensor of its own; CheckpointError naming the file
+  // for a name it lacks or a record it cannot read.
+  torch::Tensor load(const std::string& name) const;
+  const std::filesystem::path& file() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 // The whole unpickled content of a torch.save zip archive (for tools that want the epoch, the
 // training arguments, ...). Throws CheckpointError naming the file.
@@ -60,6 +86,11 @@ struct LoadReport {
   std::vector<std::string> missing;     // in the module, not in the file
   std::vector<std::string> unexpected;  // in the file, not in the module
 };
+
+// CheckpointError unless `tensor` (undefined: absent from the file) can be copied into a
+// tensor of `shape` and `dtype`: the message names `source` and the key `name`.
+void check_loadable(const torch::Tensor& tensor, const std::string& name, torch::IntArrayRef shape,
+                    c10::ScalarType dtype, const std::string& source);
 
 // Copies tensors into the module's parameters and buffers by name. A shape mismatch is always
 // an error naming the key and both shapes; missing/unexpected keys follow `options`.

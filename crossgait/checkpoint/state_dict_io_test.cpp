@@ -193,6 +193,55 @@ TEST_F(StateDictIoTest, ReadsPythonCheckpointBitExactly) {
   }
 }
 
+// The lazy reader against the same truth: names, dtypes and shapes before any tensor is read,
+// then each tensor read alone, bit-exact, with its strides and offset.
+TEST_F(StateDictIoTest, LazyStateDictReadsEachTensorAloneBitExactly) {
+  const StateDict truth = read_truth(file("truth.tsv"));
+  for (const char* name : {"model.pt", "model_p4.pt", "model_p5.pt"}) {
+    SCOPED_TRACE(name);
+    const LazyStateDict lazy(file(name));
+    ASSERT_EQ(lazy.entries().size(), truth.size());
+    for (size_t i = 0; i < truth.size(); ++i) {
+      const auto& [key, meta] = lazy.entries()[i];
+      EXPECT_EQ(key, truth[i].first);
+      EXPECT_TRUE(meta.is_meta()) << key;
+      EXPECT_EQ(meta.sizes(), truth[i].second.sizes()) << key;
+      EXPECT_EQ(meta.scalar_type(), truth[i].second.scalar_type()) << key;
+    }
+    // In reverse order, so that no read can lean on an earlier one.
+    for (size_t i = truth.size(); i-- > 0;) {
+      const auto t = lazy.load(truth[i].first);
+      EXPECT_TRUE(t.device().is_cpu());
+      EXPECT_TRUE(bit_equal(t, truth[i].second)) << truth[i].first;
+    }
+    const auto t = lazy.load("shared.t");
+    EXPECT_EQ(t.strides(), torch::IntArrayRef({1, 4}));
+    EXPECT_EQ(lazy.load("shared.row").storage_offset(), 4);
+    EXPECT_EQ(lazy.load("expanded").stride(1), 0);
+    EXPECT_EQ(lazy.find("no.such"), nullptr);
+    const auto message = checkpoint_error([&] { lazy.load("no.such"); });
+    EXPECT_NE(message.find(name), std::string::npos) << message;
+    EXPECT_NE(message.find("no.such"), std::string::npos) << message;
+  }
+}
+
+// A record shorter than its storage is found when that tensor is read, naming the file and record.
+TEST_F(StateDictIoTest, LazyStateDictRefusesAShortRecordWhenItIsRead) {
+  const LazyStateDict lazy(file("short_record.pt"));
+  std::string message;
+  for (const auto& [key, meta] : lazy.entries()) {
+    try {
+      lazy.load(key);
+    } catch (const CheckpointError& e) {
+      message = e.what();
+    }
+  }
+  EXPECT_NE(message.find("short_record.pt"), std::string::npos) << message;
+  EXPECT_NE(message.find("data/0"), std::string::npos) << message;
+  EXPECT_NE(checkpoint_error([&] { LazyStateDict missing(file("missing_record.pt")); }).find("data/0"),
+            std::string::npos);
+}
+
 TEST_F(StateDictIoTest, KeepsTheExtrasNextToTheModel) {
   EXPECT_EQ(read_checkpoint_keys(file("model.pt")),
             (std::vector<std::string>{"model", "epoch", "args", "np_scalar", "optimizer"}));

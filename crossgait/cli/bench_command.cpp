@@ -46,15 +46,19 @@ void add_bench_commands(CLI::App& app) {
   runtime->add_flag("--no-ort", *no_ort, "Leave out ONNX Runtime (bench/ort, installed by npm ci --prefix bench/ort)");
   runtime->add_option("--node", options->node_exe, "Node.js for the ONNX Runtime side")->capture_default_str();
   runtime->add_flag("--measure-one", *measure_one,
-                    "Internal: measure the first thread count and precision in this process and print key value lines");
-  runtime->callback([choice, options, measure_one, no_python, no_ort] {
-    const auto config = resolve_config(*choice);
+                    "Internal: measure the first thread count and precision in this process on --model and print key "
+                    "value lines");
+  auto model = std::make_shared<std::string>();
+  runtime->add_option("--model", *model, "Internal, with --measure-one: the model bundle to load");
+  runtime->callback([choice, options, measure_one, no_python, no_ort, model] {
     if (*measure_one) {
-      print_figures(runtime::measure_engine(config, options->threads.at(0), options->precisions.at(0), options->ticks,
+      if (model->empty()) throw std::invalid_argument("bench runtime --measure-one needs --model DIR");
+      print_figures(runtime::measure_engine(*model, options->threads.at(0), options->precisions.at(0), options->ticks,
                                             options->fresh_ticks, options->repeats),
                     std::cout);
       return;
     }
+    const auto config = resolve_config(*choice);
     options->python = !*no_python;
     options->ort = !*no_ort;
     options->preset_name = choice->config_file.empty() ? choice->preset : choice->config_file;

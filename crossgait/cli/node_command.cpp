@@ -58,7 +58,7 @@ void add_node_command(CLI::App& app) {
   node->allow_extras();  // ROS remappings (/imu:=/robot/imu, __ns:=robot) go to ros::init
   node->footer("Stop with Ctrl-C. ROS 1 needs a ROS master (roscore; ROS_MASTER_URI); ROS 2 needs none.");
   node->callback([a, node] {
-    auto bundle = bundle::load_model_bundle(a->model);
+    auto bundle = bundle::load_model_bundle(a->model, bundle::BundleParts::kRuntime);
     if (!a->config.empty()) {
       const auto merged = rosnode::with_runtime_overrides(bundle.config, a->config);
       bundle.config.runtime = merged.runtime;

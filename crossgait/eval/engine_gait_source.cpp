@@ -16,7 +16,7 @@ EngineGaitSource::EngineGaitSource(const std::filesystem::path& model_dir)
 EngineGaitSource::~EngineGaitSource() = default;
 
 void EngineGaitSource::reset() {
-  engine_ = std::make_unique<Engine>(bundle::load_model_bundle(model_dir_), EngineOptions{.vision_thread = false});
+  engine_ = std::make_unique<Engine>(bundle::load_model_bundle(model_dir_, bundle::BundleParts::kRuntime), EngineOptions{.vision_thread = false});
   const auto& config = engine_->bundle().config;
   name_ = "cross-gait (" + config.fusion.variant + ")";
   needs_camera_ = engine_->bundle().fusion->uses_image();

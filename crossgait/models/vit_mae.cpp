@@ -116,6 +116,37 @@ torch::Tensor masking_noise(int64_t batch, int64_t num_patches, uint64_t seed) {
   return torch::rand({batch, num_patches}, generator);
 }
 
+std::vector<std::pair<std::string, std::vector<int64_t>>> encoder_tensor_shapes(const VisionConfig& config) {
+  const int64_t d = config.embed_dim, p = config.patch_size;
+  const int64_t hidden = static_cast<int>(config.embed_dim * config.mlp_ratio);  // as TransformerBlock
+  std::vector<std::pair<std::string, std::vector<int64_t>>> shapes = {
+      {"cls_token", {1, 1, d}},
+      {"pos_embed", {1, config.num_patches() + 1, d}},
+      {"patch_embed.proj.weight", {d, 3, p, p}},
+      {"patch_embed.proj.bias", {d}}};
+  for (int i = 0; i < config.depth; ++i) {
+    const auto b = "blocks." + std::to_string(i) + ".";
+    for (const auto& [name, shape] : std::vector<std::pair<std::string, std::vector<int64_t>>>{
+             {"norm1.weight", {d}},
+             {"norm1.bias", {d}},
+             {"attn.qkv.weight", {3 * d, d}},
+             {"attn.qkv.bias", {3 * d}},
+             {"attn.proj.weight", {d, d}},
+             {"attn.proj.bias", {d}},
+             {"norm2.weight", {d}},
+             {"norm2.bias", {d}},
+             {"mlp.fc1.weight", {hidden, d}},
+             {"mlp.fc1.bias", {hidden}},
+             {"mlp.fc2.weight", {d, hidden}},
+             {"mlp.fc2.bias", {d}}}) {
+      shapes.emplace_back(b + name, shape);
+    }
+  }
+  shapes.push_back({"norm.weight", {d}});
+  shapes.push_back({"norm.bias", {d}});
+  return shapes;
+}
+
 MaskedAutoencoderViTImpl::MaskedAutoencoderViTImpl(const VisionConfig& config) : config_(config) {
   const int d = config.embed_dim, dd = config.decoder_embed_dim;
   const int length = config.num_patches();

@@ -82,6 +82,10 @@ torch::Tensor kept_patch_ids(const torch::Tensor& noise, int64_t length, double 
 // torch.manual_seed(seed); torch.rand(N, L) in Python).
 torch::Tensor masking_noise(int64_t batch, int64_t num_patches, uint64_t seed);
 
+// The encoder's tensors (not the decoder's or the mask token) with their shapes, named as in
+// the MAE's state_dict: what the runtime reads of a bundle's weights.
+std::vector<std::pair<std::string, std::vector<int64_t>>> encoder_tensor_shapes(const VisionConfig& config);
+
 struct EncoderOutput {
   torch::Tensor tokens;       // [N, 1 + L_keep, d_e]: cls + visible tokens after the final norm
   torch::Tensor mask;         // [N, L]

@@ -151,6 +151,23 @@ TEST(MaskedAutoencoder, PaperPresetGivesFiftyTokensOf768) {
   EXPECT_EQ(mae->decode(out.tokens, out.ids_restore).sizes(), torch::IntArrayRef({1, 196, 768}));
 }
 
+// The runtime reads a bundle's encoder by this table: it must list the module's own encoder
+// tensors (every one that the decoder and mask token are not), in their shapes.
+TEST(MaskedAutoencoder, EncoderTensorShapesAreTheModulesEncoderTensors) {
+  auto v = tiny_vision();
+  v.mlp_ratio = 3.0;
+  MaskedAutoencoderViT mae(v);
+  std::vector<std::pair<std::string, std::vector<int64_t>>> module_encoder;
+  for (const auto& [name, tensor] : checkpoint::module_state_dict(*mae)) {
+    if (name.rfind("decoder", 0) == 0 || name == "mask_token") continue;
+    module_encoder.emplace_back(name, tensor.sizes().vec());
+  }
+  auto table = encoder_tensor_shapes(v);
+  std::sort(module_encoder.begin(), module_encoder.end());
+  std::sort(table.begin(), table.end());
+  EXPECT_EQ(table, module_encoder);
+}
+
 TEST(MaskedAutoencoder, RejectsImagesOfTheWrongSize) {
   MaskedAutoencoderViT mae(tiny_vision());
   EXPECT_THROW(mae->encode(torch::randn({1, 3, 48, 48}), 0.75, masking_noise(1, 16, 0)),

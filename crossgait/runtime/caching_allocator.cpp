@@ -4,6 +4,8 @@
 #include <c10/core/CPUAllocator.h>
 #include <c10/core/impl/alloc_cpu.h>
 
+#include <malloc.h>
+
 #include <atomic>
 #include <mutex>
 #include <unordered_map>
@@ -51,6 +53,17 @@ class CachingCpuAllocator final : public c10::Allocator {
     return {allocations_.load(), system_allocations_.load(), cached_bytes_};
   }
   void set_enabled(bool enabled) { enabled_.store(enabled); }
+  void release_cached() {
+    std::unordered_map<size_t, std::vector<void*>> blocks;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      blocks.swap(free_);
+      cached_bytes_ = 0;
+    }
+    for (auto& [size, list] : blocks) {
+      for (void* base : list) c10::free_cpu(base);
+    }
+  }
 
  private:
   static void free_block(void* data);
@@ -104,5 +117,10 @@ CpuAllocatorStats caching_cpu_allocator_stats() {
 }
 
 void set_caching_cpu_allocator_enabled(bool enabled) { instance().set_enabled(enabled); }
+
+void release_cached_cpu_memory() {
+  if (g_installed.load()) instance().release_cached();
+  malloc_trim(0);
+}
 
 }  // namespace crossgait::runtime

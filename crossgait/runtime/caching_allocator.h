@@ -27,6 +27,10 @@ void install_caching_cpu_allocator();
 bool caching_cpu_allocator_installed();
 // Counters since the process started (all zero before installation).
 CpuAllocatorStats caching_cpu_allocator_stats();
+// Frees the cached blocks and hands the C library's free pages back to the system
+// (malloc_trim): after a setup whose temporaries passed through the cache (the engine's
+// packing), so that they do not stay resident.
+void release_cached_cpu_memory();
 // false: every allocation goes to the system and every free back to it (the cache is bypassed;
 // for tests that check the counters can see allocations). Default true.
 void set_caching_cpu_allocator_enabled(bool enabled);

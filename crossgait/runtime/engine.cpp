@@ -101,13 +101,23 @@ Engine::Engine(bundle::ModelBundle bundle, EngineOptions options)
     const auto& v = bundle_.config.vision;
     const int caller_threads = omp_get_max_threads();
     use_threads_on_this_thread(runtime_.threads);
-    vision_encoder_ = std::make_unique<VisionEncoder>(bundle_.vision, parse_vision_precision(runtime_.vision_precision),
-                                                      v.mask_at_inference == "none" ? 0.0 : v.mask_ratio);
+    const auto precision = parse_vision_precision(runtime_.vision_precision);
+    const double mask_ratio = v.mask_at_inference == "none" ? 0.0 : v.mask_ratio;
+    if (bundle_.vision) {
+      vision_encoder_ = std::make_unique<VisionEncoder>(bundle_.vision, precision, mask_ratio);
+    } else {
+      // A BundleParts::kRuntime bundle: each tensor read from the file, packed and dropped.
+      TORCH_CHECK(bundle_.vision_weights, "engine: the bundle has neither a vision module nor its weights");
+      const auto& file = *bundle_.vision_weights;
+      vision_encoder_ = std::make_unique<VisionEncoder>(
+          v, [&file](const std::string& name) { return file.load("vision." + name); }, precision, mask_ratio);
+    }
     omp_set_num_threads(caller_threads);
   }
   // The module, its fp32 weights and the MAE decoder the runtime never runs are released
-  // (343 + 100 MiB at the paper preset).
+  // (343 + 100 MiB at the paper preset), and the file closed.
   bundle_.vision = models::MaskedAutoencoderViT(nullptr);
+  bundle_.vision_weights.reset();
   cross_ = dynamic_cast<models::CrossAttentionFusionImpl*>(bundle_.fusion.get());
   const auto& ts = bundle_.config.ts;
   if (bundle_.fusion->uses_time_series()) tick_cnn_ = std::make_unique<TickCausalCnn>(bundle_.ts, ts);
@@ -124,6 +134,8 @@ Engine::Engine(bundle::ModelBundle bundle, EngineOptions options)
   series_ = torch::zeros({1, ts.input_channels, ts.window});
   mean_ = bundle_.mean;
   for (float s : bundle_.std) inv_std_.push_back(1.0f / s);
+  // The packing's temporaries (each fp32 weight as read) passed through the allocator's cache.
+  release_cached_cpu_memory();
   if (options.vision_thread && bundle_.fusion->uses_image()) {
     vision_thread_ = std::thread([this] { vision_loop(); });
   }

@@ -94,8 +94,10 @@ Health health_at(const Drive& d, double t) {
   return Health::kStarting;
 }
 
+// The engine loads its bundle as the node does (BundleParts::kRuntime: the vision encoder packed
+// from the file tensor by tensor); the offline model is a full load.
 TEST(Engine, OutputEqualsTheOfflineModelOnTheSameInputs) {
-  Engine engine(bundle::load_model_bundle(make_bundle()), {.vision_thread = false});
+  Engine engine(bundle::load_model_bundle(make_bundle(), bundle::BundleParts::kRuntime), {.vision_thread = false});
   auto offline = bundle::load_model_bundle(make_bundle());
   data::SyncOptions sync;
   sync.joint_order = joint_names();

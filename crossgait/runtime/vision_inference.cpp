@@ -8,6 +8,7 @@
 #include <map>
 #include <mutex>
 #include <stdexcept>
+#include <unordered_map>
 
 #include "crossgait/data/image_preprocess.h"
 #include "crossgait/runtime/dnnl_support.h"
@@ -37,9 +38,22 @@ class DnnlLinear {
         bias_(bias.detach().to(torch::kFloat).contiguous().view({1, weight.size(0)})) {
     const auto fp32 = weight.detach().to(torch::kFloat).contiguous();
     if (int8_) {
-      const auto scales = (std::get<0>(fp32.abs().max(1)).clamp_min(1e-12) / 127.0).contiguous();
-      weight_scales_.assign(scales.data_ptr<float>(), scales.data_ptr<float>() + n_);
-      plain_ = (fp32 / scales.view({n_, 1})).round().clamp(-127, 127).to(torch::kChar).contiguous();
+      // Row by row, with no fp32 temporaries (the runtime packs the paper's 48 matrices while the
+      // rest of the process waits): s = max(max |w|, 1e-12) / 127, q = clamp(round(w / s)),
+      // rounding half to even as torch.round.
+      weight_scales_.resize(static_cast<size_t>(n_));
+      plain_ = torch::empty({n_, k_}, torch::TensorOptions().dtype(torch::kChar));
+      const float* w = fp32.data_ptr<float>();
+      auto* q = plain_.data_ptr<int8_t>();
+      for (int64_t row = 0; row < n_; ++row, w += k_, q += k_) {
+        float largest = 0;
+        for (int64_t c = 0; c < k_; ++c) largest = std::max(largest, std::abs(w[c]));
+        const float scale = std::max(largest, 1e-12f) / 127.0f;
+        weight_scales_[static_cast<size_t>(row)] = scale;
+        for (int64_t c = 0; c < k_; ++c) {
+          q[c] = static_cast<int8_t>(std::clamp(std::nearbyint(w[c] / scale), -127.0f, 127.0f));
+        }
+      }
     } else {
       plain_ = fp32_ ? fp32 : fp32.to(torch::kBFloat16).contiguous();
     }
@@ -281,20 +295,40 @@ std::string vision_precision_unavailable(VisionPrecision precision) {
   return "unknown precision";
 }
 
+namespace {
+
+VisionEncoder::WeightSource parameters_of(const models::MaskedAutoencoderViT& model) {
+  return [params = model->named_parameters()](const std::string& name) {
+    const auto* t = params.find(name);
+    TORCH_CHECK(t, "vision encoder has no parameter ", name);
+    return t->detach();
+  };
+}
+
+}  // namespace
+
 VisionEncoder::VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPrecision precision,
                              std::optional<double> frame_mask_ratio)
-    : config_(model->config()), precision_(precision) {
+    : VisionEncoder(model->config(), parameters_of(model), precision, frame_mask_ratio) {}
+
+VisionEncoder::VisionEncoder(const VisionConfig& config, const WeightSource& weights, VisionPrecision precision,
+                             std::optional<double> frame_mask_ratio)
+    : config_(config), precision_(precision) {
   if (const auto why = vision_precision_unavailable(precision); !why.empty()) {
     throw std::invalid_argument(std::string("runtime.vision_precision: ") + vision_precision_name(precision) +
                                 " cannot run here: " + why + ". Set runtime.vision_precision to fp32" +
                                 (precision == VisionPrecision::kBf16 ? " or int8." : "."));
   }
   torch::NoGradGuard no_grad;
-  const auto params = model->named_parameters();
+  std::unordered_map<std::string, std::vector<int64_t>> shapes;
+  for (auto& [name, shape] : models::encoder_tensor_shapes(config_)) shapes.emplace(name, std::move(shape));
   auto get = [&](const std::string& name) {
-    const auto* t = params.find(name);
-    TORCH_CHECK(t, "vision encoder has no parameter ", name);
-    return t->detach();
+    const auto shape = shapes.find(name);
+    TORCH_CHECK(shape != shapes.end(), "vision encoder: no tensor ", name, " in encoder_tensor_shapes");
+    auto t = weights(name);
+    TORCH_CHECK(t.sizes() == torch::IntArrayRef(shape->second), "vision encoder: ", name, " is ", t.sizes(),
+                ", the config's is ", torch::IntArrayRef(shape->second));
+    return t.to(torch::kFloat);
   };
   using Epilogue = DnnlLinear::Epilogue;
   // Rows of a camera frame's matmuls: its kept patches, and those plus the cls token.

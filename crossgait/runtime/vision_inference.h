@@ -18,6 +18,7 @@
 
 #include <torch/torch.h>
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -61,6 +62,12 @@ class VisionEncoder {
   // same way (it does for every count tried: vision_inference_test); else it is a broken
   // invariant. Unset: a plain copy in the precision is kept for any batch (the evaluation).
   VisionEncoder(const models::MaskedAutoencoderViT& model, VisionPrecision precision,
+                std::optional<double> frame_mask_ratio = std::nullopt);
+  // The same from the weights by name (models::encoder_tensor_shapes's names, in its shapes:
+  // another shape is a broken invariant), each asked for once and dropped once packed: the
+  // engine reads a bundle's file one tensor at a time, never holding the fp32 encoder whole.
+  using WeightSource = std::function<torch::Tensor(const std::string& name)>;
+  VisionEncoder(const VisionConfig& config, const WeightSource& weights, VisionPrecision precision,
                 std::optional<double> frame_mask_ratio = std::nullopt);
   ~VisionEncoder();
   VisionEncoder(const VisionEncoder&) = delete;

@@ -131,6 +131,31 @@ TEST(VisionInference, Bf16TokensAreCloseToFp32) { expect_close_to_fp32(VisionPre
 
 TEST(VisionInference, Int8TokensAreCloseToFp32) { expect_close_to_fp32(VisionPrecision::kInt8, 0.995, 0.98); }
 
+// The int8 Linear's weights quantised as torch quantises them: s = max |w| / 127 per row and
+// round(w / s) half to even. Rows whose largest weight is 127 have s = 1 exactly, so halves stay
+// halves (2.5 -> 2, 3.5 -> 4, -0.5 -> -0), and an input whose largest value is 127 is its own
+// quantisation: the output is then an exact sum of integer products.
+TEST(VisionInference, Int8LinearQuantisesItsWeightsAsTorchDoes) {
+  if (const auto why = vision_precision_unavailable(VisionPrecision::kInt8); !why.empty()) GTEST_SKIP() << why;
+  const int64_t n = 6, k = 16;
+  torch::manual_seed(3);
+  auto weight = torch::randint(-40, 40, {n, k}).to(torch::kFloat) / 2;  // halves and integers
+  weight.select(1, 0).fill_(127);
+  weight[5] = torch::randn({k});  // a row of another scale: s = max |w| / 127 not 1
+  const auto bias = torch::arange(n).to(torch::kFloat);
+  auto x = torch::randint(-20, 20, {3, k}).to(torch::kFloat);
+  x[0][1] = 127;
+  const PreparedLinear linear(weight, bias, VisionPrecision::kInt8);
+  const auto scales = std::get<0>(weight.abs().max(1)).clamp_min(1e-12) / 127.0;
+  const auto q = (weight / scales.view({n, 1})).round().clamp(-127, 127);
+  const auto expected = torch::mm(x.to(torch::kDouble), q.to(torch::kDouble).t()) * scales.to(torch::kDouble) +
+                        bias.to(torch::kDouble);
+  const auto actual = linear(x).to(torch::kDouble);
+  EXPECT_TRUE(torch::equal(actual.narrow(1, 0, 5), expected.narrow(1, 0, 5)))
+      << actual.narrow(1, 0, 5) << expected.narrow(1, 0, 5);
+  EXPECT_TRUE(torch::allclose(actual, expected, 1e-5, 1e-5)) << actual << expected;
+}
+
 // Sizes that split over both threads with a tail past the vector width, and one that does not split.
 TEST(VisionKernels, EqualsTorchsRoundHalfEvenAndSaturates) {
   at::set_num_threads(2);
