@@ -332,8 +332,11 @@ if(CROSSGAIT_BUILD_TESTS)
     PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
   # eProsima Fast DDS (Debian libfastrtps-dev): the ROS 2 node test's independent participant.
   find_package(fastrtps REQUIRED)
+  # MuJoCo itself: the world builder's test checks its meshes against MuJoCo's own box placement
+  # (linked only: its header is in /usr/include, and its qhull include folder would change every
+  # test file's flags).
   target_link_libraries(crossgait_tests PRIVATE crossgait::crossgait crossgait::sim crossgait::eval crossgait::ros
-                        crossgait::ros2 fastrtps fastcdr GTest::gtest GTest::gtest_main)
+                        crossgait::ros2 fastrtps fastcdr $<LINK_ONLY:mujoco::mujoco> GTest::gtest GTest::gtest_main)
   target_compile_options(crossgait_tests PRIVATE ${CROSSGAIT_WARNINGS})
   target_compile_definitions(crossgait_tests PRIVATE
     CROSSGAIT_SOURCE_DIR="${CMAKE_SOURCE_DIR}"

@@ -304,31 +304,35 @@ void add_sim_commands(CLI::App& app) {
   });
 
   // sim bench
-  auto* bench = sim_cmd->add_subcommand("bench", "Physics steps per second per terrain, camera frames per second");
+  auto* bench = sim_cmd->add_subcommand(
+      "bench", "Per terrain: physics steps per second, then a walk with the camera at its rate, and camera frames/s");
   bench->callback([] {
     sim::SimConfig c;
-    data::RecordingVisitor none;
-    for (const auto& t : sim::terrain_names()) {
+    const int steps = 2500;
+    // A walk of `steps` with the robot trotting: seconds of wall time per simulated second.
+    auto walk = [&](const std::string& terrain, bool camera, int& frames) {
       sim::SimulatorOptions so;
-      so.camera = false;
-      sim::Simulator s(sim::single_terrain_course(t, -2, 8), so);
+      so.camera = camera;
+      sim::Simulator s(sim::single_terrain_course(terrain, -2, 8), so);
       s.set_command({0.12, 0.09, 0.5, 0});
+      data::RecordingVisitor sink;
+      frames = 0;
+      if (camera) sink.on_camera = [&](data::CameraFrame&&) { ++frames; };
       const auto start = std::chrono::steady_clock::now();
-      const int steps = 2500;
-      for (int i = 0; i < steps; ++i) s.step(none);
-      const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-      std::cout << std::left << std::setw(12) << t << std::right << std::setw(9) << std::fixed << std::setprecision(0)
-                << steps / sec << " steps/s  (" << std::setprecision(0) << steps * c.dt / sec << "x real time)\n";
-    }
-    for (const auto& t : {"hard", "vegetation"}) {
-      sim::SimulatorOptions so;
-      sim::Simulator s(sim::single_terrain_course(t, -2, 8), so);
-      const auto start = std::chrono::steady_clock::now();
-      const int frames = 60;
-      for (int i = 0; i < frames; ++i) s.render_front();
-      const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-      std::cout << "camera " << c.camera_width << "x" << c.camera_height << " on " << t << ": " << std::setprecision(0)
-                << frames / sec << " frames/s\n";
+      for (int i = 0; i < steps; ++i) s.step(sink);
+      return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() / (steps * c.dt);
+    };
+    std::cout << "terrain      physics steps/s  x real time   with the camera at " << c.camera_rate_hz << " Hz ("
+              << c.camera_width << "x" << c.camera_height << "): x real time, camera frames/s\n";
+    for (const auto& t : sim::terrain_names()) {
+      int frames = 0;
+      const double physics = walk(t, false, frames);
+      const double with_camera = walk(t, true, frames);
+      // The camera's share of the walk: its frames over the time they added.
+      const double camera_fps = frames / std::max(1e-9, (with_camera - physics) * steps * c.dt);
+      std::cout << std::left << std::setw(12) << t << std::right << std::fixed << std::setprecision(0) << std::setw(16)
+                << 1.0 / (physics * c.dt) << std::setw(13) << std::setprecision(1) << 1.0 / physics << std::setw(14)
+                << 1.0 / with_camera << std::setw(18) << std::setprecision(0) << camera_fps << "\n";
     }
   });
 }

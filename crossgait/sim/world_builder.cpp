@@ -1,6 +1,7 @@
 #include "crossgait/sim/world_builder.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
 #include <sstream>
@@ -64,7 +65,133 @@ std::string rgb(const std::array<double, 3>& c, double alpha = -1) {
   return s.str();
 }
 
+// The plants of every patch as a few meshes (one per patch and shade), so that the renderer draws
+// a handful of geoms instead of two boxes a plant: llvmpipe's cost is per draw call.
+struct PlantMeshes {
+  std::string assets, geoms;
+};
+
+constexpr int kPlantShades = 4;
+
+PlantMeshes plant_meshes(const std::vector<WorldPatch>& patches, double half_width, std::mt19937_64& rng) {
+  PlantMeshes out;
+  for (size_t i = 0; i < patches.size(); ++i) {
+    const auto& p = patches[i];
+    const auto& t = p.terrain->physics;
+    if (t.stems_per_m2 <= 0) continue;
+    // Only in the strip the robot and its camera see (drawing every plant costs camera time).
+    const double strip = std::min(1.0, half_width);
+    const auto n = static_cast<long>(t.stems_per_m2 * (p.patch.x_end - p.patch.x_begin) * 2 * strip);
+    std::uniform_real_distribution<double> ux(p.patch.x_begin, p.patch.x_end), uy(-strip, strip),
+        uh(t.stem_height_min, t.stem_height_max), tilt(-0.25, 0.25), shade(0.75, 1.15), yaw(0, 2 * M_PI);
+    std::array<std::ostringstream, kPlantShades> vertex, normal, face;
+    std::array<int, kPlantShades> vertices{};
+    auto add_box = [&](int s, const std::array<double, 3>& centre, const std::array<double, 3>& half,
+                       const std::array<double, 3>& euler) {
+      const auto corners = box_corners(centre, half, euler);
+      // Each face its own four vertices with the face's normal: flat shading, as a box geom.
+      for (int axis = 0; axis < 3; ++axis) {
+        for (int side = 0; side < 2; ++side) {
+          const int bit = 1 << axis;
+          std::array<int, 4> ids{};
+          int k = 0;
+          for (int c = 0; c < 8; ++c) {
+            if (((c & bit) != 0) == (side == 1)) ids[static_cast<size_t>(k++)] = c;
+          }
+          std::swap(ids[2], ids[3]);  // corners 0 1 3 2 of the face go round it
+          const auto& a = corners[static_cast<size_t>(ids[0])];
+          const auto& b = corners[static_cast<size_t>(ids[1])];
+          const auto& c = corners[static_cast<size_t>(ids[2])];
+          std::array<double, 3> u{b[0] - a[0], b[1] - a[1], b[2] - a[2]}, v{c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+          std::array<double, 3> nrm{u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]};
+          const double len = std::sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]);
+          // Outward: from the box's centre towards the face.
+          const double out_dot =
+              nrm[0] * (a[0] - centre[0]) + nrm[1] * (a[1] - centre[1]) + nrm[2] * (a[2] - centre[2]);
+          const bool flip = out_dot < 0;
+          const size_t si = static_cast<size_t>(s);
+          for (int q = 0; q < 4; ++q) {
+            const auto& corner = corners[static_cast<size_t>(ids[static_cast<size_t>(q)])];
+            vertex[si] << corner[0] << " " << corner[1] << " " << corner[2] << " ";
+            const double sign = flip ? -1 : 1;
+            normal[si] << sign * nrm[0] / len << " " << sign * nrm[1] / len << " " << sign * nrm[2] / len << " ";
+          }
+          const int base = vertices[si];
+          if (flip) {
+            face[si] << base << " " << base + 2 << " " << base + 1 << " " << base << " " << base + 3 << " "
+                     << base + 2 << " ";
+          } else {
+            face[si] << base << " " << base + 1 << " " << base + 2 << " " << base << " " << base + 2 << " "
+                     << base + 3 << " ";
+          }
+          vertices[si] += 4;
+        }
+      }
+    };
+    for (long s = 0; s < n; ++s) {
+      const double sx = ux(rng), sy = uy(rng), h = uh(rng), k = shade(rng);
+      const double ax = tilt(rng), ay = tilt(rng), az = yaw(rng);
+      // The shade's bucket: kPlantShades levels over [0.75, 1.15).
+      const int bucket = std::clamp(static_cast<int>((k - 0.75) / 0.4 * kPlantShades), 0, kPlantShades - 1);
+      // A stem and a flat leaf at three quarters of its height. Small tilts: the stem's centre and
+      // leaf follow the rotated axis to first order.
+      add_box(bucket, {sx + ay * h / 2, sy - ax * h / 2, h / 2}, {0.006, 0.006, h / 2}, {ax, ay, az});
+      add_box(bucket,
+              {sx + ay * 0.75 * h + 0.03 * std::cos(az), sy - ax * 0.75 * h + 0.03 * std::sin(az), 0.75 * h},
+              {0.07, 0.03, 0.003}, {ax, ay, az});
+    }
+    for (int s = 0; s < kPlantShades; ++s) {
+      const size_t si = static_cast<size_t>(s);
+      if (vertices[si] == 0) continue;
+      const double k = 0.75 + (s + 0.5) * 0.4 / kPlantShades;
+      const std::array<double, 3> col{std::min(1.0, p.look->stem_rgb[0] * k), std::min(1.0, p.look->stem_rgb[1] * k),
+                                      std::min(1.0, p.look->stem_rgb[2] * k)};
+      const std::string name = "plants" + std::to_string(i) + "_" + std::to_string(s);
+      out.assets += "  <mesh name=\"" + name + "\" vertex=\"" + vertex[si].str() + "\" normal=\"" +
+                    normal[si].str() + "\" face=\"" + face[si].str() + "\"/>\n";
+      // A world geom, not bodies: hundreds of static bodies would slow MuJoCo's broad phase.
+      out.geoms += "  <geom type=\"mesh\" mesh=\"" + name +
+                   "\" contype=\"0\" conaffinity=\"0\" group=\"1\" rgba=\"" + rgb(col, 1) + "\"/>\n";
+    }
+  }
+  return out;
+}
+
 }  // namespace
+
+std::array<std::array<double, 3>, 8> box_corners(const std::array<double, 3>& centre,
+                                                 const std::array<double, 3>& half,
+                                                 const std::array<double, 3>& euler) {
+  // MJCF's default eulerseq "xyz": intrinsic rotations about x, then the new y, then the new z,
+  // R = Rx Ry Rz.
+  const double cx = std::cos(euler[0]), sx = std::sin(euler[0]), cy = std::cos(euler[1]), sy = std::sin(euler[1]),
+               cz = std::cos(euler[2]), sz = std::sin(euler[2]);
+  const double rx[3][3] = {{1, 0, 0}, {0, cx, -sx}, {0, sx, cx}};
+  const double ry[3][3] = {{cy, 0, sy}, {0, 1, 0}, {-sy, 0, cy}};
+  const double rz[3][3] = {{cz, -sz, 0}, {sz, cz, 0}, {0, 0, 1}};
+  double rxy[3][3], r[3][3];
+  for (int a = 0; a < 3; ++a) {
+    for (int b = 0; b < 3; ++b) {
+      rxy[a][b] = 0;
+      for (int k = 0; k < 3; ++k) rxy[a][b] += rx[a][k] * ry[k][b];
+    }
+  }
+  for (int a = 0; a < 3; ++a) {
+    for (int b = 0; b < 3; ++b) {
+      r[a][b] = 0;
+      for (int k = 0; k < 3; ++k) r[a][b] += rxy[a][k] * rz[k][b];
+    }
+  }
+  std::array<std::array<double, 3>, 8> corners{};
+  for (int c = 0; c < 8; ++c) {
+    const double local[3] = {(c & 1 ? 1 : -1) * half[0], (c & 2 ? 1 : -1) * half[1], (c & 4 ? 1 : -1) * half[2]};
+    for (int a = 0; a < 3; ++a) {
+      corners[static_cast<size_t>(c)][static_cast<size_t>(a)] =
+          centre[static_cast<size_t>(a)] + r[a][0] * local[0] + r[a][1] * local[1] + r[a][2] * local[2];
+    }
+  }
+  return corners;
+}
 
 World build_world(const Course& course, const SimulatorOptions& options, const RobotGeometry& geometry) {
   World world;
@@ -134,9 +261,11 @@ World build_world(const Course& course, const SimulatorOptions& options, const R
       x << "  <hfield name=\"" << p.hfield_name << "\" nrow=\"" << p.grid.rows << "\" ncol=\"" << p.grid.cols
         << "\" size=\"" << (p.grid.cols - 1) * p.grid.spacing / 2 << " " << (p.grid.rows - 1) * p.grid.spacing / 2
         << " " << p.grid.max_height << " 0.05\"/>\n";
+
     }
   }
-  x << "  <material name=\"runout\" rgba=\"0.5 0.5 0.5 1\"/>\n</asset>\n<worldbody>\n";
+  const PlantMeshes plants = plant_meshes(patches, course.width / 2, rng);
+  x << plants.assets << "  <material name=\"runout\" rgba=\"0.5 0.5 0.5 1\"/>\n</asset>\n<worldbody>\n";
   const char* sun = light == Lighting::kSun ? "0.85 0.82 0.75" : light == Lighting::kOvercast ? "0.35 0.35 0.36" : "0.12 0.13 0.16";
   x << "  <light directional=\"true\" pos=\"0 0 10\" dir=\"-0.3 0.2 -1\" diffuse=\"" << sun
     << "\" specular=\"0.1 0.1 0.1\" castshadow=\"false\"/>\n";
@@ -155,6 +284,7 @@ World build_world(const Course& course, const SimulatorOptions& options, const R
       x << "  <geom name=\"ground" << i << "\" type=\"hfield\" hfield=\"" << p.hfield_name << "\" pos=\""
         << p.grid.x0 + (p.grid.cols - 1) * p.grid.spacing / 2 << " " << p.grid.y0 + (p.grid.rows - 1) * p.grid.spacing / 2
         << " 0\" material=\"mat" << i << "\"" << contact(p.terrain->physics) << "/>\n";
+
       // A flat floor under the height field where it has no stones.
     }
     x << "  <geom name=\"floor" << i << "\" type=\"box\" pos=\"" << cx << " 0 -0.25\" size=\"" << hx << " "
@@ -173,31 +303,8 @@ World build_world(const Course& course, const SimulatorOptions& options, const R
   box("runout_front", x1 + side / 2, 0, side / 2, half_width + side);
   box("runout_left", mid, half_width + side / 2, half, side / 2);
   box("runout_right", mid, -half_width - side / 2, half, side / 2);
-  // Plants: thin stems with a flat leaf (boxes: cheap to draw), visual only (the canopy forces act on the legs).
-  for (const auto& p : patches) {
-    const auto& t = p.terrain->physics;
-    if (t.stems_per_m2 <= 0) continue;
-    // Only in the strip the robot and its camera see (drawing every plant costs camera time).
-    const double strip = std::min(1.0, half_width);
-    const auto n = static_cast<long>(t.stems_per_m2 * (p.patch.x_end - p.patch.x_begin) * 2 * strip);
-    std::uniform_real_distribution<double> ux(p.patch.x_begin, p.patch.x_end), uy(-strip, strip),
-        uh(t.stem_height_min, t.stem_height_max), tilt(-0.25, 0.25), shade(0.75, 1.15), yaw(0, 2 * M_PI);
-    for (long s = 0; s < n; ++s) {
-      const double sx = ux(rng), sy = uy(rng), h = uh(rng), k = shade(rng);
-      const std::array<double, 3> col{std::min(1.0, p.look->stem_rgb[0] * k), std::min(1.0, p.look->stem_rgb[1] * k),
-                                      std::min(1.0, p.look->stem_rgb[2] * k)};
-      const double ax = tilt(rng), ay = tilt(rng), az = yaw(rng);
-      // World geoms, not bodies: hundreds of static bodies would slow MuJoCo's broad phase.
-      // Small tilts: the stem's centre and leaf follow the rotated axis to first order.
-      const std::string euler = std::to_string(ax) + " " + std::to_string(ay) + " " + std::to_string(az);
-      x << "  <geom type=\"box\" size=\"0.006 0.006 " << h / 2 << "\" pos=\"" << sx + ay * h / 2 << " "
-        << sy - ax * h / 2 << " " << h / 2 << "\" euler=\"" << euler
-        << "\" contype=\"0\" conaffinity=\"0\" group=\"1\" rgba=\"" << rgb(col, 1) << "\"/>"
-        << "<geom type=\"box\" size=\"0.07 0.03 0.003\" pos=\"" << sx + ay * 0.75 * h + 0.03 * std::cos(az) << " "
-        << sy - ax * 0.75 * h + 0.03 * std::sin(az) << " " << 0.75 * h << "\" euler=\"" << euler
-        << "\" contype=\"0\" conaffinity=\"0\" group=\"1\" rgba=\"" << rgb(col, 1) << "\"/>\n";
-    }
-  }
+  // Plants: thin stems with a flat leaf, visual only (the canopy forces act on the legs).
+  x << plants.geoms;
   x << robot_body_mjcf(geometry, geometry.thigh_length + geometry.shank_length) << "</worldbody>\n"
     << robot_actuator_mjcf() << robot_sensor_mjcf() << "</mujoco>\n";
   world.xml = x.str();

@@ -3,6 +3,7 @@
 // around the course, lights, and the robot. The simulator compiles what this builds.
 #pragma once
 
+#include <array>
 #include <random>
 #include <string>
 #include <vector>
@@ -35,6 +36,12 @@ struct WorldPatch {
 // Stones, ridges or tufts: domes h (1 - (r/R)^2) of the terrain's heights and radii, overlapping by
 // max, faded out over the last 0.3 m at the patch ends so patches join without a step.
 HeightGrid make_relief(const Patch& patch, const TerrainPhysics& terrain, double width, std::mt19937_64& rng);
+
+// The eight corners of a box (corner c has +half[a] on axis a where bit a of c is set), placed
+// as MJCF places a geom with `pos` = centre, `size` = half and `euler` (radians, eulerseq xyz).
+std::array<std::array<double, 3>, 8> box_corners(const std::array<double, 3>& centre,
+                                                 const std::array<double, 3>& half,
+                                                 const std::array<double, 3>& euler);
 
 struct World {
   std::vector<WorldPatch> patches;  // the course's, in order

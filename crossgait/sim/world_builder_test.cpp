@@ -3,6 +3,10 @@
 #include "crossgait/sim/world_builder.h"
 
 #include <gtest/gtest.h>
+#include <mujoco/mujoco.h>
+
+#include <cmath>
+#include <cstring>
 
 #include <random>
 #include <sstream>
@@ -68,6 +72,92 @@ TEST(WorldBuilder, EachPatchHasItsGroundAndTheTerrainsFriction) {
     EXPECT_NE(w.xml.find(friction.str()), std::string::npos) << terrain_name << ": " << friction.str();
   }
   EXPECT_NE(w.xml.find("<body name=\"torso\""), std::string::npos);
+}
+
+// MuJoCo compiles an MJCF string (from an in-memory file); the test owns the model.
+mjModel* compile(const std::string& xml) {
+  mjVFS vfs;
+  mj_defaultVFS(&vfs);
+  EXPECT_EQ(mj_makeEmptyFileVFS(&vfs, "world.xml", static_cast<int>(xml.size())), 0);
+  const int file = mj_findFileVFS(&vfs, "world.xml");
+  std::memcpy(vfs.filedata[file], xml.data(), xml.size());
+  char error[1000] = "";
+  mjModel* m = mj_loadXML("world.xml", &vfs, error, sizeof(error));
+  mj_deleteVFS(&vfs);
+  EXPECT_TRUE(m) << error;
+  return m;
+}
+
+// The plants' meshes are built from box corners: those must be where MuJoCo itself puts the
+// corners of a box geom with the same pos, size and euler.
+TEST(WorldBuilder, BoxCornersAreWhereMujocoPlacesABoxGeom) {
+  const std::array<double, 3> centre{0.3, -0.2, 0.25}, half{0.07, 0.03, 0.003}, euler{0.21, -0.17, 2.5};
+  std::ostringstream xml;
+  xml << "<mujoco><compiler angle=\"radian\"/><worldbody><geom type=\"box\" pos=\"0.3 -0.2 0.25\" "
+         "size=\"0.07 0.03 0.003\" euler=\"0.21 -0.17 2.5\"/></worldbody></mujoco>";
+  mjModel* m = compile(xml.str());
+  ASSERT_TRUE(m);
+  mjData* d = mj_makeData(m);
+  mj_forward(m, d);
+  const auto corners = box_corners(centre, half, euler);
+  for (int c = 0; c < 8; ++c) {
+    const double local[3] = {(c & 1 ? 1 : -1) * m->geom_size[0], (c & 2 ? 1 : -1) * m->geom_size[1],
+                             (c & 4 ? 1 : -1) * m->geom_size[2]};
+    for (int a = 0; a < 3; ++a) {
+      const double world = d->geom_xpos[a] + d->geom_xmat[3 * a] * local[0] + d->geom_xmat[3 * a + 1] * local[1] +
+                           d->geom_xmat[3 * a + 2] * local[2];
+      EXPECT_NEAR(corners[static_cast<size_t>(c)][static_cast<size_t>(a)], world, 1e-9) << "corner " << c;
+    }
+  }
+  mj_deleteData(d);
+  mj_deleteModel(m);
+}
+
+// Vegetation's plants: a few meshes (one per shade), two boxes of 24 vertices a plant, every
+// vertex in the strip the camera sees and below the tallest stem, each mesh enclosing a positive
+// volume (MuJoCo recentres a mesh at its centroid, which it computes from outward faces).
+TEST(WorldBuilder, PlantsAreAFewMeshesOfTwoBoxesAPlant) {
+  Course c;
+  c.patches = {{"hard", -2, 1, 0}, {"vegetation", 1, 4, 0}};
+  SimulatorOptions o;
+  o.camera = false;
+  const World w = build_world(c, o, RobotGeometry{});
+  mjModel* m = compile(w.xml);
+  ASSERT_TRUE(m);
+  const auto& t = terrain("vegetation").physics;
+  const double strip = std::min(1.0, c.width / 2);
+  const auto plants = static_cast<long>(t.stems_per_m2 * 3.0 * 2 * strip);
+  ASSERT_GT(plants, 50);
+  EXPECT_GE(m->nmesh, 1);
+  EXPECT_LE(m->nmesh, 4);
+  EXPECT_EQ(m->nmeshvert, plants * 2 * 24);
+  EXPECT_EQ(m->nmeshface, plants * 2 * 12);
+  mjData* d = mj_makeData(m);
+  mj_forward(m, d);
+  int meshes = 0;
+  for (int g = 0; g < m->ngeom; ++g) {
+    if (m->geom_type[g] != mjGEOM_MESH) continue;
+    ++meshes;
+    EXPECT_EQ(m->geom_contype[g], 0);
+    EXPECT_EQ(m->geom_conaffinity[g], 0);
+    const int mesh = m->geom_dataid[g];
+    for (int v = 0; v < m->mesh_vertnum[mesh]; ++v) {
+      const float* local = m->mesh_vert + 3 * (m->mesh_vertadr[mesh] + v);
+      double world[3];
+      for (int a = 0; a < 3; ++a) {
+        world[a] = d->geom_xpos[3 * g + a] + d->geom_xmat[9 * g + 3 * a] * local[0] +
+                   d->geom_xmat[9 * g + 3 * a + 1] * local[1] + d->geom_xmat[9 * g + 3 * a + 2] * local[2];
+      }
+      ASSERT_GT(world[0], 1.0 - 0.3);
+      ASSERT_LT(world[0], 4.0 + 0.3);
+      ASSERT_LT(std::abs(world[1]), strip + 0.3);
+      ASSERT_GT(world[2], -0.05);
+      ASSERT_LT(world[2], t.stem_height_max + 0.05);
+    }
+  }
+  EXPECT_EQ(meshes, m->nmesh);
+  mj_deleteData(d);
+  mj_deleteModel(m);
 }
 
 TEST(WorldBuilder, RefusesAnEmptyCourseAndPatchesThatDoNotJoin) {
