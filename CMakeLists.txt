@@ -116,6 +116,7 @@ add_library(crossgait
   crossgait/util/atomic_file.cpp
   crossgait/util/system_info.cpp
   crossgait/util/loopback_port.cpp
+  crossgait/util/heap_reuse.cpp
   crossgait/train/training_data.cpp
   crossgait/bundle/model_bundle.cpp
   crossgait/train/mae_figure.cpp
@@ -288,6 +289,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/util/npy_test.cpp
     crossgait/util/atomic_file_test.cpp
     crossgait/util/check_test.cpp
+    crossgait/util/heap_reuse_test.cpp
     crossgait/cli/cli_test.cpp
     crossgait/util/line_plot_test.cpp
     crossgait/train/metrics_log_test.cpp

@@ -39,6 +39,8 @@
 #include "crossgait/models/supcon_loss.h"
 #include "crossgait/models/triplet_loss.h"
 #include "crossgait/models/vit_mae.h"
+#include "crossgait/runtime/caching_allocator.h"
+#include "crossgait/util/heap_reuse.h"
 
 namespace {
 
@@ -229,6 +231,9 @@ int main(int argc, char** argv) {
   using Bench = void (*)(const Filter&, const std::string&, const Config&);
   const std::pair<const char*, Bench> stages[] = {
       {"mae", bench_mae}, {"ts", bench_ts}, {"fusion", bench_fusion}, {"regressor", bench_regressor}};
+  // As `crossgait train` does.
+  crossgait::util::keep_freed_memory_in_the_heap();
+  crossgait::runtime::install_caching_cpu_allocator();
   torch::manual_seed(0);
   std::printf("# stage\tpreset\tthreads\tbatch\tms_per_step\tsamples_per_s\n");
   for (const auto& [stage, run] : stages) {

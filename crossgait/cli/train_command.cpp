@@ -16,7 +16,9 @@
 #include "crossgait/bundle/model_bundle.h"
 #include "crossgait/cli/common.h"
 #include "crossgait/config/methods.h"
+#include "crossgait/runtime/caching_allocator.h"
 #include "crossgait/train/trainer.h"
+#include "crossgait/util/heap_reuse.h"
 #include "crossgait/util/loopback_port.h"
 
 namespace crossgait::cli {
@@ -200,6 +202,10 @@ void add_train_commands(CLI::App& app) {
       run_local_ranks(nproc, options.config.train.distributed_timeout_s + 30);
       return;
     }
+    // Memory reused from step to step: by default each large activation is mapped and
+    // zero-filled anew (util/heap_reuse.h; the caching allocator serves the sizes that repeat).
+    util::keep_freed_memory_in_the_heap();
+    runtime::install_caching_cpu_allocator();
     options.ranks = train::rank_environment_from_env();
     const bool reports = !options.ranks || options.ranks->rank == 0;
     options.data = data;
