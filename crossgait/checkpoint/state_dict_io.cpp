@@ -360,16 +360,25 @@ auto reading(const std::filesystem::path& file, Read read) {
   }
 }
 
-}  // namespace
-
-PickleValuePtr read_checkpoint(const std::filesystem::path& file) {
+// A checked archive, its reader still open (for later reads), and its unpickled data.pkl;
+// `unread` as load_torch_archive's.
+struct OpenArchive {
+  std::unique_ptr<caffe2::serialize::PyTorchStreamReader> reader;
+  PickleValuePtr root;
+};
+OpenArchive open_archive(const std::filesystem::path& file, StorageRecords* unread) {
   check_is_zip(file);
   check_record_sizes(file);
   return reading(file, [&] {
-    caffe2::serialize::PyTorchStreamReader reader(file.string());
-    return load_torch_archive(reader);
+    auto reader = std::make_unique<caffe2::serialize::PyTorchStreamReader>(file.string());
+    auto root = load_torch_archive(*reader, unread);
+    return OpenArchive{std::move(reader), std::move(root)};
   });
 }
+
+}  // namespace
+
+PickleValuePtr read_checkpoint(const std::filesystem::path& file) { return open_archive(file, nullptr).root; }
 
 std::vector<std::string> read_checkpoint_keys(const std::filesystem::path& file) {
   auto root = read_checkpoint(file);
@@ -398,13 +407,9 @@ struct LazyStateDict::Impl {
 LazyStateDict::LazyStateDict(const std::filesystem::path& file, std::string_view entry)
     : impl_(std::make_unique<Impl>()) {
   impl_->file = file;
-  check_is_zip(file);
-  check_record_sizes(file);
-  reading(file, [&] {
-    impl_->reader = std::make_unique<caffe2::serialize::PyTorchStreamReader>(file.string());
-    impl_->root = load_torch_archive(*impl_->reader, &impl_->records);
-    return 0;
-  });
+  auto archive = open_archive(file, &impl_->records);
+  impl_->reader = std::move(archive.reader);
+  impl_->root = std::move(archive.root);
   impl_->entries = state_dict_of(impl_->root, file, entry);
   for (size_t i = 0; i < impl_->entries.size(); ++i) impl_->index.emplace(impl_->entries[i].first, i);
 }
