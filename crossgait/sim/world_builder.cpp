@@ -261,7 +261,6 @@ World build_world(const Course& course, const SimulatorOptions& options, const R
       x << "  <hfield name=\"" << p.hfield_name << "\" nrow=\"" << p.grid.rows << "\" ncol=\"" << p.grid.cols
         << "\" size=\"" << (p.grid.cols - 1) * p.grid.spacing / 2 << " " << (p.grid.rows - 1) * p.grid.spacing / 2
         << " " << p.grid.max_height << " 0.05\"/>\n";
-
     }
   }
   const PlantMeshes plants = plant_meshes(patches, course.width / 2, rng);
@@ -284,7 +283,6 @@ World build_world(const Course& course, const SimulatorOptions& options, const R
       x << "  <geom name=\"ground" << i << "\" type=\"hfield\" hfield=\"" << p.hfield_name << "\" pos=\""
         << p.grid.x0 + (p.grid.cols - 1) * p.grid.spacing / 2 << " " << p.grid.y0 + (p.grid.rows - 1) * p.grid.spacing / 2
         << " 0\" material=\"mat" << i << "\"" << contact(p.terrain->physics) << "/>\n";
-
       // A flat floor under the height field where it has no stones.
     }
     x << "  <geom name=\"floor" << i << "\" type=\"box\" pos=\"" << cx << " 0 -0.25\" size=\"" << hx << " "
