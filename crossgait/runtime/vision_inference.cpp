@@ -200,71 +200,6 @@ class VectorLayerNorm {
   float eps_;
 };
 
-// softmax(q k^T / sqrt(d_h)) v for every image and head at once, fp32, straight from the qkv
-// projection's output [N * T, 3 * D] (oneDNN matmuls over strided views: no per-head copies or
-// GEMM calls) into [N * T, D], the layout the output projection reads.
-class DnnlAttention {
- public:
-  DnnlAttention(int64_t heads, int64_t head_dim) : heads_(heads), head_dim_(head_dim) {}
-
-  torch::Tensor run(const torch::Tensor& qkv, int64_t images) const {
-    const int64_t dim = heads_ * head_dim_, tokens = qkv.size(0) / images;
-    TORCH_CHECK(qkv.is_contiguous() && qkv.size(1) == 3 * dim, "attention expects [N * T, 3 D], got ", qkv.sizes());
-    const auto& prims = primitives(images, tokens);
-    auto scores = torch::empty({images, heads_, tokens, tokens});
-    auto out = torch::empty({images * tokens, dim});
-    const auto& engine = cpu_engine();
-    auto* base = qkv.data_ptr<float>();
-    dnnl::memory q(prims.q, engine, base), k(prims.k, engine, base + dim), v(prims.v, engine, base + 2 * dim);
-    dnnl::memory s(prims.scores, engine, scores.data_ptr()), o(prims.out, engine, out.data_ptr());
-    execute(prims.qk, prims.qk_scratchpad, {{DNNL_ARG_SRC, q}, {DNNL_ARG_WEIGHTS, k}, {DNNL_ARG_DST, s}});
-    execute(prims.softmax, prims.softmax_scratchpad, {{DNNL_ARG_SRC, s}, {DNNL_ARG_DST, s}});
-    execute(prims.pv, prims.pv_scratchpad, {{DNNL_ARG_SRC, s}, {DNNL_ARG_WEIGHTS, v}, {DNNL_ARG_DST, o}});
-    return out;
-  }
-
- private:
-  struct Primitives {
-    dnnl::memory::desc q, k, v, scores, out;
-    dnnl::matmul qk, pv;
-    dnnl::softmax_forward softmax;
-    dnnl::memory::desc qk_scratchpad, pv_scratchpad, softmax_scratchpad;
-  };
-
-  const Primitives& primitives(int64_t n, int64_t t) const {
-    std::lock_guard<std::mutex> lock(mutex_);
-    const auto key = std::make_pair(n, t);
-    if (auto it = primitives_.find(key); it != primitives_.end()) return it->second;
-    using dt = dnnl::memory::data_type;
-    using dims = dnnl::memory::dims;
-    const int64_t h = heads_, d = head_dim_, row = 3 * h * d;
-    const auto& engine = cpu_engine();
-    Primitives p;
-    p.q = dnnl::memory::desc({n, h, t, d}, dt::f32, dims{t * row, d, row, 1});
-    p.k = dnnl::memory::desc({n, h, d, t}, dt::f32, dims{t * row, d, 1, row});  // k^T
-    p.v = p.q;
-    p.scores = dnnl::memory::desc({n, h, t, t}, dt::f32, dnnl::memory::format_tag::abcd);
-    p.out = dnnl::memory::desc({n, h, t, d}, dt::f32, dims{t * h * d, d, h * d, 1});
-    auto scaled = user_scratchpad();
-    scaled.set_output_scales(0, {static_cast<float>(1.0 / std::sqrt(static_cast<double>(d)))});
-    const dnnl::matmul::primitive_desc qk(dnnl::matmul::desc(p.q, p.k, p.scores), scaled, engine);
-    const dnnl::matmul::primitive_desc pv(dnnl::matmul::desc(p.scores, p.v, p.out), user_scratchpad(), engine);
-    const dnnl::softmax_forward::primitive_desc softmax(
-        dnnl::softmax_forward::desc(dnnl::prop_kind::forward_inference, p.scores, 3), user_scratchpad(), engine);
-    p.qk = dnnl::matmul(qk);
-    p.pv = dnnl::matmul(pv);
-    p.softmax = dnnl::softmax_forward(softmax);
-    p.qk_scratchpad = qk.scratchpad_desc();
-    p.pv_scratchpad = pv.scratchpad_desc();
-    p.softmax_scratchpad = softmax.scratchpad_desc();
-    return primitives_.emplace(key, std::move(p)).first->second;
-  }
-
-  int64_t heads_, head_dim_;
-  mutable std::mutex mutex_;
-  mutable std::map<std::pair<int64_t, int64_t>, Primitives> primitives_;
-};
-
 VisionPrecision parse_vision_precision(const std::string& name) {
   if (name == "fp32") return VisionPrecision::kFp32;
   if (name == "bf16") return VisionPrecision::kBf16;
@@ -353,7 +288,6 @@ VisionEncoder::VisionEncoder(const VisionConfig& config, const WeightSource& wei
                        linear_of(b + "mlp.fc2", Epilogue::kAccumulate)});
   }
   norm_ = norm_of("norm");
-  attention_ = std::make_shared<DnnlAttention>(config_.num_heads, config_.embed_dim / config_.num_heads);
 }
 
 VisionEncoder::~VisionEncoder() = default;
@@ -425,9 +359,15 @@ torch::Tensor VisionEncoder::encode_patches(const torch::Tensor& patches, const 
   auto x = torch::cat({(cls_token_ + pos_embed_.slice(1, 0, 1)).expand({n, -1, -1}), embedded}, 1)
                .reshape({n * tokens, dim})
                .contiguous();
+  const int64_t heads = config_.num_heads;
+  auto attended = torch::empty({n * tokens, dim});
   for (const auto& b : blocks_) {
     const auto a = b.norm1->run(x);
-    b.proj->run(attention_->run(b.qkv->run(a.y, {}, a.max_abs), n), x);
+    const auto qkv = b.qkv->run(a.y, {}, a.max_abs);
+    const float attended_max = self_attention(qkv.data_ptr<float>(), static_cast<size_t>(n), static_cast<size_t>(tokens),
+                                              static_cast<size_t>(heads), static_cast<size_t>(dim / heads),
+                                              attended.data_ptr<float>());
+    b.proj->run(attended, x, attended_max);
     const auto c = b.norm2->run(x);
     b.fc2->run(b.fc1->run(c.y, {}, c.max_abs), x);
   }

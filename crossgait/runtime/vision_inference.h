@@ -7,9 +7,8 @@
 // Every precision calls oneDNN's matmul directly (Debian's libdnnl, the library LibTorch itself
 // links) with the weights reordered once into the kernel's blocked layout and the bias, GELU and
 // residual add fused into the matmul: LibTorch's own bf16 / dynamic-int8 Linear re-packs the
-// weights on every call, which cost 3-4x here. The attention products and softmax are fp32
-// oneDNN too (batched over heads on strided views); the LayerNorms and the int8 inputs'
-// quantisation are vision_kernels.h's. Only the tokens that survive the masking are embedded
+// weights on every call, which cost 3-4x here. The self-attention (fp32, fused per head), the
+// LayerNorms and the int8 inputs' quantisation are vision_kernels.h's. Only the tokens that survive the masking are embedded
 // (the same maths).
 // The forward is the MAE encoder's (models/vit_mae.h, encode) written once over prepared
 // weights; tokens come back in fp32 whatever the precision. The evaluation uses the same class
@@ -37,7 +36,6 @@ const char* vision_precision_name(VisionPrecision precision);
 std::string vision_precision_unavailable(VisionPrecision precision);
 
 class DnnlLinear;     // vision_inference.cpp: a oneDNN matmul with prepacked weights
-class DnnlAttention;  // vision_inference.cpp: the attention products and softmax in oneDNN
 class VectorLayerNorm;  // vision_inference.cpp: LayerNorm (vision_kernels.h)
 
 // y = x W^T + b at a vision precision, as the encoder's layers (oneDNN, weights prepared once).
@@ -98,7 +96,6 @@ class VisionEncoder {
   VisionConfig config_;
   VisionPrecision precision_;
   torch::Tensor cls_token_, pos_embed_;
-  std::shared_ptr<DnnlAttention> attention_;
   Linear patch_;  // the patch embedding as a Linear over flattened patches
   std::vector<Block> blocks_;
   Norm norm_;

@@ -1,6 +1,6 @@
 // The vision encoder at inference: its fp32 forward is the MAE encoder's, and bf16 / int8 stay
 // close to fp32 on the same images (cosine similarity of every token); the encoder's own
-// kernels (int8 quantisation, LayerNorm) against LibTorch's.
+// kernels (int8 quantisation, LayerNorm, self-attention) against LibTorch's.
 #include "crossgait/runtime/vision_inference.h"
 
 #include <gtest/gtest.h>
@@ -211,11 +211,46 @@ TEST(VisionKernels, LayerNormEqualsTorchsAndReturnsItsLargestMagnitude) {
     const auto expected = at::layer_norm(x, {d}, gamma, beta, 1e-6);
     EXPECT_LT((y - expected).abs().max().item<double>(), 1e-5) << d;
     EXPECT_EQ(largest, y.abs().max().item<float>()) << d;
-    auto with_nan = x.clone();
-    with_nan[rows - 1][d / 2] = std::numeric_limits<float>::quiet_NaN();
-    EXPECT_TRUE(std::isnan(layer_norm(with_nan.data_ptr<float>(), rows, static_cast<size_t>(d), gamma.data_ptr<float>(),
-                                      beta.data_ptr<float>(), 1e-6f, y.data_ptr<float>())))
-        << d;
+    for (int64_t row : {int64_t{0}, rows - 1}) {  // a NaN stays whichever row's maximum comes after it
+      auto with_nan = x.clone();
+      with_nan[row][d / 2] = std::numeric_limits<float>::quiet_NaN();
+      EXPECT_TRUE(std::isnan(layer_norm(with_nan.data_ptr<float>(), rows, static_cast<size_t>(d),
+                                        gamma.data_ptr<float>(), beta.data_ptr<float>(), 1e-6f, y.data_ptr<float>())))
+          << d << ", NaN in row " << row;
+    }
+  }
+}
+
+// The fused self-attention against LibTorch's softmax(q k^T / sqrt(d)) v: the vector path (head
+// width 64; 50 tokens, a frame's, and 197, a whole image's, past a 64-token block), the scalar one
+// (head width 8), over two images; its largest |out| is the output's, and a NaN anywhere in q, k
+// or v reaches the output.
+TEST(VisionKernels, SelfAttentionEqualsTorchsAndReturnsItsLargestMagnitude) {
+  at::set_num_threads(2);
+  struct Shape {
+    int64_t images, tokens, heads, head_dim;
+  };
+  for (const auto& shape : {Shape{2, 50, 12, 64}, Shape{1, 197, 3, 64}, Shape{2, 13, 3, 8}}) {
+    const auto [n, t, h, d] = shape;
+    torch::manual_seed(static_cast<uint64_t>(t * d));
+    const auto qkv = torch::randn({n * t, 3 * h * d}) * 2;
+    auto out = torch::empty({n * t, h * d});
+    const float largest = self_attention(qkv.data_ptr<float>(), static_cast<size_t>(n), static_cast<size_t>(t),
+                                         static_cast<size_t>(h), static_cast<size_t>(d), out.data_ptr<float>());
+    // [N, T, 3, H, d] -> q, k, v [N, H, T, d]
+    const auto parts = qkv.view({n, t, 3, h, d}).permute({2, 0, 3, 1, 4});
+    const auto scores = torch::matmul(parts[0], parts[1].transpose(-2, -1)) / std::sqrt(static_cast<double>(d));
+    const auto expected = torch::matmul(torch::softmax(scores, -1), parts[2]).permute({0, 2, 1, 3}).reshape({n * t, h * d});
+    EXPECT_LT((out - expected).abs().max().item<double>(), 2e-5) << t << " tokens, head width " << d;
+    EXPECT_EQ(largest, out.abs().max().item<float>()) << t << " tokens, head width " << d;
+    for (int64_t at : {int64_t{0}, 3 * h * d - 1}) {  // the first q value, the last v value
+      auto with_nan = qkv.clone();
+      with_nan[n * t - 1][at] = std::numeric_limits<float>::quiet_NaN();
+      const float m = self_attention(with_nan.data_ptr<float>(), static_cast<size_t>(n), static_cast<size_t>(t),
+                                     static_cast<size_t>(h), static_cast<size_t>(d), out.data_ptr<float>());
+      EXPECT_TRUE(std::isnan(m)) << t << " tokens, head width " << d << ", NaN at " << at;
+      EXPECT_TRUE(torch::isnan(out).any().item<bool>()) << t << " tokens, head width " << d << ", NaN at " << at;
+    }
   }
 }
 
