@@ -112,6 +112,10 @@ const std::pair<const char*, double RuntimeFigures::*> kFloorKeys[] = {
     {"gemm_peak_gops", &RuntimeFigures::gemm_peak_gops},
     {"weight_floor_ms", &RuntimeFigures::weight_floor_ms},
     {"read_gbs", &RuntimeFigures::read_gbs},
+    {"stage_linear_ms", &RuntimeFigures::stage_linear_ms},
+    {"stage_attention_ms", &RuntimeFigures::stage_attention_ms},
+    {"stage_layer_norm_ms", &RuntimeFigures::stage_layer_norm_ms},
+    {"stage_total_ms", &RuntimeFigures::stage_total_ms},
 };
 
 std::string quote(const std::string& s) {
@@ -295,6 +299,16 @@ RuntimeFigures measure_engine(const fs::path& model_dir, int threads, const std:
   auto figures = median_of(runs);
   figures.rss_mib = status_mib("VmRSS:");
   figures.peak_rss_mib = status_mib("VmHWM:");
+  // The encoder's profile, on frames of its own so that its clock reads stay out of the figures.
+  EncoderStageTimes stages;
+  engine.vision_encoder()->time_stages(&stages);
+  for (int k = 0; k < fresh_ticks; ++k) fresh_tick(vision_ms);
+  engine.vision_encoder()->time_stages(nullptr);
+  const double timed = static_cast<double>(std::max<int64_t>(stages.frames, 1));
+  figures.stage_linear_ms = stages.linear_ms / timed;
+  figures.stage_attention_ms = stages.attention_ms / timed;
+  figures.stage_layer_norm_ms = stages.layer_norm_ms / timed;
+  figures.stage_total_ms = stages.total_ms / timed;
   figures.gemm_peak_gops = gemm_peak_gops(precision, threads);
   figures.floor_ms = encoder_matmul_gop(c.vision) / figures.gemm_peak_gops * 1e3;
   figures.read_gbs = memory_read_gbs(threads);
@@ -340,13 +354,24 @@ double memory_read_gbs(int threads) {
   return static_cast<double>(buffer.numel()) * 4 / (median(ms) * 1e6);
 }
 
-double encoder_matmul_gop(const VisionConfig& v) {
+namespace {
+
+double kept_tokens(const VisionConfig& v) {
+  return static_cast<double>(models::kept_count(v.num_patches(), v.mask_at_inference == "none" ? 0.0 : v.mask_ratio));
+}
+
+}  // namespace
+
+double encoder_linear_gop(const VisionConfig& v) {
   const auto w = encoder_weights(v);
-  const double kept = static_cast<double>(
-      models::kept_count(v.num_patches(), v.mask_at_inference == "none" ? 0.0 : v.mask_ratio));
-  const double tokens = kept + 1;
+  const double kept = kept_tokens(v);
+  return (2 * kept * w.patch_embed + v.depth * 2 * (kept + 1) * w.per_block) / 1e9;
+}
+
+double encoder_matmul_gop(const VisionConfig& v) {
+  const double tokens = kept_tokens(v) + 1;
   const double attention = 2 * 2 * tokens * tokens * v.embed_dim;  // q k^T and a v
-  return (2 * kept * w.patch_embed + v.depth * (2 * tokens * w.per_block + attention)) / 1e9;
+  return encoder_linear_gop(v) + v.depth * attention / 1e9;
 }
 
 double gemm_peak_gops(const std::string& precision, int threads) {
@@ -523,6 +548,14 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
             << "  the encoder takes " << row.cpp->vision_p50 / floor << "x the larger floor";
         if (row.ort) out << "; the most any engine can be faster than ONNX Runtime here: " << row.ort->vision_p50 / floor << "x";
         out << "\n";
+        const auto& f = *row.cpp;
+        const double linear_gops = encoder_linear_gop(config.vision) * 1e3 / f.stage_linear_ms;
+        out << "  encoder stages per frame (mean ms): Linears " << std::setprecision(2) << f.stage_linear_ms << " ("
+            << std::setprecision(0) << linear_gops << " GOP/s, " << std::setprecision(2)
+            << f.gemm_peak_gops / linear_gops << "x the large matmul's time), attention " << std::setprecision(2)
+            << f.stage_attention_ms << ", layer norms " << f.stage_layer_norm_ms << ", the rest "
+            << f.stage_total_ms - f.stage_linear_ms - f.stage_attention_ms - f.stage_layer_norm_ms << " of "
+            << f.stage_total_ms << "\n";
       }
       if (row.ort) {
         out << "  ONNX Runtime against PyTorch fp32 on the same input: lowest token cosine " << std::setprecision(6)

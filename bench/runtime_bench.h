@@ -43,11 +43,16 @@ struct RuntimeFigures {
   // C++ only: the weights' floor, the encoder's weights (which do not fit in the cache) read
   // once per frame at the rate a 512 MiB read reaches on the same threads (read_gbs).
   double weight_floor_ms = 0, read_gbs = 0;
+  // C++ only: the encoder's stages per frame (VisionEncoder::time_stages), over frames timed apart
+  // from the figures above; stage_total_ms is the forward from the patches, the rest is glue.
+  double stage_linear_ms = 0, stage_attention_ms = 0, stage_layer_norm_ms = 0, stage_total_ms = 0;
 };
 
 // The vision encoder's matmul operations per frame (multiply and add counted apart): the patch
 // embedding, every block's four Linears and its two attention products, on 1 + kept tokens.
 double encoder_matmul_gop(const VisionConfig& vision);
+// Of those, the Linears' alone (the patch embedding and every block's four).
+double encoder_linear_gop(const VisionConfig& vision);
 // The rate (GOP/s) a large matmul (1024 x 768 x 3072, the MLP's shape at 1024 tokens) reaches
 // through the encoder's own oneDNN path at a precision and thread count: the practical peak.
 double gemm_peak_gops(const std::string& precision, int threads);

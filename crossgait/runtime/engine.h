@@ -107,6 +107,8 @@ class Engine {
   std::string missing_channels(const std::vector<std::string>& offered) const;
   // The bundle's config, labels and modules; its `vision` is released once the encoder is packed.
   const bundle::ModelBundle& bundle() const { return bundle_; }
+  // The packed vision encoder; null for a model without an image.
+  const VisionEncoder* vision_encoder() const { return vision_encoder_.get(); }
 
   // The masking seed of a frame (mask_at_inference: paper): a function of its stamp, so the
   // same frame gives the same tokens online and offline.

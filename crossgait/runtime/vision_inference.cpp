@@ -3,6 +3,7 @@
 #include <dnnl.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -352,8 +353,21 @@ torch::Tensor VisionEncoder::encode_rgb(const uint8_t* rgb, int64_t row_stride, 
 }
 
 torch::Tensor VisionEncoder::encode_patches(const torch::Tensor& patches, const torch::Tensor& pos) const {
+  EncoderStageTimes* times = stage_times_;
+  using Clock = std::chrono::steady_clock;
+  const auto start = Clock::now();
+  // f(), its wall time added to the stage when timing.
+  auto timed = [times](double EncoderStageTimes::*stage, const auto& f) {
+    if (!times) return f();
+    const auto begin = Clock::now();
+    auto result = f();
+    times->*stage += std::chrono::duration<double, std::milli>(Clock::now() - begin).count();
+    return result;
+  };
+  constexpr auto kLinear = &EncoderStageTimes::linear_ms;
+  constexpr auto kNorm = &EncoderStageTimes::layer_norm_ms;
   const int64_t n = patches.size(0), kept = patches.size(1), dim = config_.embed_dim;
-  auto embedded = patch_->run(patches.reshape({n * kept, -1})).view({n, kept, dim}) + pos;
+  auto embedded = timed(kLinear, [&] { return patch_->run(patches.reshape({n * kept, -1})); }).view({n, kept, dim}) + pos;
   const int64_t tokens = kept + 1;
   // The residual stream, [N * tokens, dim] fp32, updated in place by the fused residual adds.
   auto x = torch::cat({(cls_token_ + pos_embed_.slice(1, 0, 1)).expand({n, -1, -1}), embedded}, 1)
@@ -362,16 +376,22 @@ torch::Tensor VisionEncoder::encode_patches(const torch::Tensor& patches, const 
   const int64_t heads = config_.num_heads;
   auto attended = torch::empty({n * tokens, dim});
   for (const auto& b : blocks_) {
-    const auto a = b.norm1->run(x);
-    const auto qkv = b.qkv->run(a.y, {}, a.max_abs);
-    const float attended_max = self_attention(qkv.data_ptr<float>(), static_cast<size_t>(n), static_cast<size_t>(tokens),
-                                              static_cast<size_t>(heads), static_cast<size_t>(dim / heads),
-                                              attended.data_ptr<float>());
-    b.proj->run(attended, x, attended_max);
-    const auto c = b.norm2->run(x);
-    b.fc2->run(b.fc1->run(c.y, {}, c.max_abs), x);
+    const auto a = timed(kNorm, [&] { return b.norm1->run(x); });
+    const auto qkv = timed(kLinear, [&] { return b.qkv->run(a.y, {}, a.max_abs); });
+    const float attended_max = timed(&EncoderStageTimes::attention_ms, [&] {
+      return self_attention(qkv.data_ptr<float>(), static_cast<size_t>(n), static_cast<size_t>(tokens),
+                            static_cast<size_t>(heads), static_cast<size_t>(dim / heads), attended.data_ptr<float>());
+    });
+    timed(kLinear, [&] { return b.proj->run(attended, x, attended_max); });
+    const auto c = timed(kNorm, [&] { return b.norm2->run(x); });
+    timed(kLinear, [&] { return b.fc2->run(b.fc1->run(c.y, {}, c.max_abs), x); });
   }
-  return norm_->run(x).y.view({n, tokens, dim});
+  auto out = timed(kNorm, [&] { return norm_->run(x).y; }).view({n, tokens, dim});
+  if (times) {
+    times->total_ms += std::chrono::duration<double, std::milli>(Clock::now() - start).count();
+    ++times->frames;
+  }
+  return out;
 }
 
 }  // namespace crossgait::runtime

@@ -49,6 +49,15 @@ class PreparedLinear {
   std::shared_ptr<DnnlLinear> dnnl_;
 };
 
+// Wall time per stage of the encoder, summed over frames (the runtime benchmark's profile).
+struct EncoderStageTimes {
+  double linear_ms = 0;      // the matmuls with their fused epilogues and int8 input quantisation
+  double attention_ms = 0;   // self_attention (vision_kernels.h)
+  double layer_norm_ms = 0;  // the LayerNorms
+  double total_ms = 0;       // the whole forward from the patches; the rest is glue
+  int64_t frames = 0;        // forwards timed
+};
+
 class VisionEncoder {
  public:
   // Packs the encoder's weights once for oneDNN (converted to bf16 or quantised to int8 first).
@@ -81,6 +90,9 @@ class VisionEncoder {
   torch::Tensor encode_rgb(const uint8_t* rgb, int64_t row_stride, double mask_ratio, const torch::Tensor& noise) const;
 
   VisionPrecision precision() const { return precision_; }
+  // From now on every forward adds its stage times to *times (nullptr: stop). A profiling hook
+  // for one thread's calls: the caller owns *times and keeps it alive while it is set.
+  void time_stages(EncoderStageTimes* times) const { stage_times_ = times; }
 
  private:
   using Linear = std::shared_ptr<DnnlLinear>;
@@ -99,6 +111,7 @@ class VisionEncoder {
   Linear patch_;  // the patch embedding as a Linear over flattened patches
   std::vector<Block> blocks_;
   Norm norm_;
+  mutable EncoderStageTimes* stage_times_ = nullptr;
 };
 
 }  // namespace crossgait::runtime
