@@ -222,15 +222,15 @@ TEST(VisionKernels, LayerNormEqualsTorchsAndReturnsItsLargestMagnitude) {
 }
 
 // The fused self-attention against LibTorch's softmax(q k^T / sqrt(d)) v: the vector path (head
-// width 64; 50 tokens, a frame's, and 197, a whole image's, past a 64-token block), the scalar one
-// (head width 8), over two images; its largest |out| is the output's, and a NaN anywhere in q, k
+// width 64; 50 tokens, a frame's, and 197, a whole image's, past a 64-token block; head width 48,
+// a narrower last tile), the scalar one (head width 8), over two images; its largest |out| is the output's, and a NaN anywhere in q, k
 // or v reaches the output.
 TEST(VisionKernels, SelfAttentionEqualsTorchsAndReturnsItsLargestMagnitude) {
   at::set_num_threads(2);
   struct Shape {
     int64_t images, tokens, heads, head_dim;
   };
-  for (const auto& shape : {Shape{2, 50, 12, 64}, Shape{1, 197, 3, 64}, Shape{2, 13, 3, 8}}) {
+  for (const auto& shape : {Shape{2, 50, 12, 64}, Shape{1, 197, 3, 64}, Shape{1, 50, 2, 48}, Shape{2, 13, 3, 8}}) {
     const auto [n, t, h, d] = shape;
     torch::manual_seed(static_cast<uint64_t>(t * d));
     const auto qkv = torch::randn({n * t, 3 * h * d}) * 2;
