@@ -120,10 +120,19 @@ Engine::Engine(bundle::ModelBundle bundle, EngineOptions options)
   bundle_.vision_weights.reset();
   cross_ = dynamic_cast<models::CrossAttentionFusionImpl*>(bundle_.fusion.get());
   const auto& ts = bundle_.config.ts;
-  if (bundle_.fusion->uses_time_series()) tick_cnn_ = std::make_unique<TickCausalCnn>(bundle_.ts, ts);
-  if (cross_) {
-    tick_fusion_ = std::make_unique<TickFusionRegressor>(*cross_, bundle_.regressor, bundle_.config.fusion,
-                                                         parse_vision_precision(runtime_.vision_precision));
+  {
+    // Made on a team of one, as tick() runs them: a oneDNN primitive keeps the thread count it was
+    // made with, and the CNN's would otherwise wake the encoder's threads on every tick (0.6
+    // against 0.5 ms a cached tick at runtime.threads 2). The image K/V projection makes its
+    // primitive on the vision thread, at its first frame.
+    const int caller_threads = omp_get_max_threads();
+    omp_set_num_threads(1);
+    if (bundle_.fusion->uses_time_series()) tick_cnn_ = std::make_unique<TickCausalCnn>(bundle_.ts, ts);
+    if (cross_) {
+      tick_fusion_ = std::make_unique<TickFusionRegressor>(*cross_, bundle_.regressor, bundle_.config.fusion,
+                                                           parse_vision_precision(runtime_.vision_precision));
+    }
+    omp_set_num_threads(caller_threads);
   }
   if (proprioception_.channels() != ts.input_channels) {
     throw std::invalid_argument("model bundle: " + std::to_string(proprioception_.channels()) +
