@@ -23,6 +23,18 @@ void use_threads_on_this_thread(int threads) {
   omp_set_num_threads(threads);
 }
 
+// The calling thread's team size for a scope; the caller's comes back on leaving it, a throw too.
+class ScopedTeamSize {
+ public:
+  explicit ScopedTeamSize(int threads) : caller_(omp_get_max_threads()) { use_threads_on_this_thread(threads); }
+  ~ScopedTeamSize() { omp_set_num_threads(caller_); }
+  ScopedTeamSize(const ScopedTeamSize&) = delete;
+  ScopedTeamSize& operator=(const ScopedTeamSize&) = delete;
+
+ private:
+  int caller_;
+};
+
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 // The joint order of the model: its channel names are acc/gyro then "effort/<joint>".
@@ -99,8 +111,7 @@ Engine::Engine(bundle::ModelBundle bundle, EngineOptions options)
     // thread's team size; the encoder then keeps its packed weights alone. Throws, naming
     // runtime.vision_precision, when the precision cannot run here.
     const auto& v = bundle_.config.vision;
-    const int caller_threads = omp_get_max_threads();
-    use_threads_on_this_thread(runtime_.threads);
+    const ScopedTeamSize team(runtime_.threads);
     const auto precision = parse_vision_precision(runtime_.vision_precision);
     const double mask_ratio = v.mask_at_inference == "none" ? 0.0 : v.mask_ratio;
     if (bundle_.vision) {
@@ -112,7 +123,6 @@ Engine::Engine(bundle::ModelBundle bundle, EngineOptions options)
       vision_encoder_ = std::make_unique<VisionEncoder>(
           v, [&file](const std::string& name) { return file.load("vision." + name); }, precision, mask_ratio);
     }
-    omp_set_num_threads(caller_threads);
   }
   // The module, its fp32 weights and the MAE decoder the runtime never runs are released
   // (343 + 100 MiB at the paper preset), and the file closed.
@@ -125,14 +135,12 @@ Engine::Engine(bundle::ModelBundle bundle, EngineOptions options)
     // made with, and the CNN's would otherwise wake the encoder's threads on every tick (0.6
     // against 0.5 ms a cached tick at runtime.threads 2). The image K/V projection makes its
     // primitive on the vision thread, at its first frame.
-    const int caller_threads = omp_get_max_threads();
-    omp_set_num_threads(1);
+    const ScopedTeamSize team(1);
     if (bundle_.fusion->uses_time_series()) tick_cnn_ = std::make_unique<TickCausalCnn>(bundle_.ts, ts);
     if (cross_) {
       tick_fusion_ = std::make_unique<TickFusionRegressor>(*cross_, bundle_.regressor, bundle_.config.fusion,
                                                            parse_vision_precision(runtime_.vision_precision));
     }
-    omp_set_num_threads(caller_threads);
   }
   if (proprioception_.channels() != ts.input_channels) {
     throw std::invalid_argument("model bundle: " + std::to_string(proprioception_.channels()) +

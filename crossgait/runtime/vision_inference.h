@@ -8,8 +8,8 @@
 // links) with the weights reordered once into the kernel's blocked layout and the bias, GELU and
 // residual add fused into the matmul: LibTorch's own bf16 / dynamic-int8 Linear re-packs the
 // weights on every call, which cost 3-4x here. The self-attention (fp32, fused per head), the
-// LayerNorms and the int8 inputs' quantisation are vision_kernels.h's. Only the tokens that survive the masking are embedded
-// (the same maths).
+// LayerNorms and the int8 inputs' quantisation are vision_kernels.h's. Only the tokens that
+// survive the masking are embedded (the same maths).
 // The forward is the MAE encoder's (models/vit_mae.h, encode) written once over prepared
 // weights; tokens come back in fp32 whatever the precision. The evaluation uses the same class
 // to measure a precision's accuracy.
