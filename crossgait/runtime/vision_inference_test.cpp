@@ -223,8 +223,8 @@ TEST(VisionKernels, LayerNormEqualsTorchsAndReturnsItsLargestMagnitude) {
 
 // The fused self-attention against LibTorch's softmax(q k^T / sqrt(d)) v: the vector path (head
 // width 64; 50 tokens, a frame's, and 197, a whole image's, past a 64-token block; head width 48,
-// a narrower last tile), the scalar one (head width 8), over two images; its largest |out| is the output's, and a NaN anywhere in q, k
-// or v reaches the output.
+// a narrower last tile), the scalar one (head width 8), over two images. Its largest |out| is the
+// output's, and a NaN in q or in v reaches the output and that maximum.
 TEST(VisionKernels, SelfAttentionEqualsTorchsAndReturnsItsLargestMagnitude) {
   at::set_num_threads(2);
   struct Shape {

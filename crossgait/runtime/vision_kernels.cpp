@@ -89,10 +89,11 @@ void quantize_serial(const float* x, size_t n, float inverse_scale, int8_t* q) {
 constexpr size_t kGrain = 16384;
 constexpr int kMaxChunks = 64;
 
-int chunks_for(size_t n) {
+// Chunks for n items of which each thread takes `grain` at least: 1 inside a parallel region.
+int chunks_for(size_t n, size_t grain = kGrain) {
   if (omp_in_parallel()) return 1;
   return static_cast<int>(
-      std::clamp<size_t>(n / kGrain, 1, std::min(omp_get_max_threads(), kMaxChunks)));
+      std::clamp<size_t>(n / grain, 1, std::min(omp_get_max_threads(), kMaxChunks)));
 }
 
 // Calls f(begin, end, chunk) for `chunks` contiguous parts of [0, n), each (but the last) a
@@ -169,13 +170,9 @@ float layer_norm_row(const float* x, size_t d, const float* gamma, const float* 
 // The largest of per-chunk maxima, NaN if any is NaN.
 float combine_maxima(const float* partial, int chunks) {
   float m = 0;
-  for (int c = 0; c < chunks; ++c) {
-    if (std::isnan(partial[c])) return partial[c];
-    m = std::max(m, partial[c]);
-  }
+  for (int c = 0; c < chunks; ++c) m = larger_or_nan(m, partial[c]);
   return m;
 }
-
 
 // ---- Self-attention: softmax(q k^T / sqrt(d)) v per image and head ----
 
@@ -397,7 +394,7 @@ float self_attention(const float* qkv, size_t images, size_t tokens, size_t head
   const size_t dim = heads * head_dim, row = 3 * dim, pairs = images * heads;
   if (pairs == 0 || tokens == 0) return 0;
   const float scale = 1.0f / std::sqrt(static_cast<float>(head_dim));
-  const int chunks = omp_in_parallel() ? 1 : static_cast<int>(std::min<size_t>(pairs, std::min(omp_get_max_threads(), kMaxChunks)));
+  const int chunks = chunks_for(pairs, /*grain: one head*/ 1);
   float partial[kMaxChunks];
   for_chunks(pairs, chunks, 1, [&](size_t begin, size_t end, int c) {
     auto& scratch = attention_scratch();
