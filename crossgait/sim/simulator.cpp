@@ -25,6 +25,10 @@ void ensure_gl_context() {
   static std::string error;
   std::call_once(once, [] {
     setenv("EGL_PLATFORM", "surfaceless", 0);  // no display here; keeps a user's choice
+    // llvmpipe draws on the calling thread alone: the camera's small frames of many small
+    // triangles were 10-15 % slower with its rasteriser threads, which also take the core that
+    // a second shard runs on. A user's own LP_NUM_THREADS stays.
+    setenv("LP_NUM_THREADS", "0", 0);
     EGLDisplay display = eglGetDisplay(EGL_DEFAULT_DISPLAY);
     EGLint major = 0, minor = 0;
     if (display == EGL_NO_DISPLAY || !eglInitialize(display, &major, &minor)) {
@@ -60,7 +64,7 @@ struct Simulator::Impl {
   SimulatorOptions options;
   RobotGeometry geometry;
   std::vector<WorldPatch> patches;
-  std::string xml;
+  std::string xml, camera_xml;
   Lighting light = Lighting::kSun;
   mjModel* m = nullptr;
   mjData* d = nullptr;
@@ -76,8 +80,12 @@ struct Simulator::Impl {
   std::array<bool, kLegs> tethered{};
   std::array<std::array<double, 3>, kLegs> anchor{};
   std::vector<mjtNum> jacobian;
-  // Rendering (only with the camera on).
+  // Rendering (only with the camera on), of the camera's own model when it has ground tiles
+  // (else of m, d), posed as the physics was at its last forward pass.
   bool render = false;
+  mjModel* camera_m = nullptr;
+  mjData* camera_d = nullptr;
+  std::vector<mjtNum> posed_qpos;  // d->qpos at the last forward pass (mj_step integrates after it)
   mjvScene scene;
   mjvOption vis_options;
   mjrContext context;
@@ -90,6 +98,8 @@ struct Simulator::Impl {
       mjr_freeContext(&context);
       mjv_freeScene(&scene);
     }
+    if (camera_d && camera_d != d) mj_deleteData(camera_d);
+    if (camera_m && camera_m != m) mj_deleteModel(camera_m);
     if (d) mj_deleteData(d);
     if (m) mj_deleteModel(m);
   }
@@ -124,10 +134,13 @@ void Simulator::Impl::build(const Course& course) {
   patches = std::move(w.patches);
   light = w.light;
   xml = std::move(w.xml);
+  camera_xml = std::move(w.camera_xml);
   options_width_ = course.width;
 }
 
-void Simulator::Impl::compile() {
+namespace {
+
+mjModel* compile_mjcf(const std::string& xml) {
   auto vfs = std::make_unique<mjVFS>();
   mj_defaultVFS(vfs.get());
   const char* name = "crossgait_world.xml";
@@ -137,23 +150,33 @@ void Simulator::Impl::compile() {
   const int index = mj_findFileVFS(vfs.get(), name);
   std::memcpy(vfs->filedata[index], xml.data(), xml.size());
   char error[1000] = "";
-  m = mj_loadXML(name, vfs.get(), error, sizeof(error));
+  mjModel* m = mj_loadXML(name, vfs.get(), error, sizeof(error));
   mj_deleteVFS(vfs.get());
   if (!m) throw std::runtime_error(std::string("MuJoCo could not compile the world: ") + error);
-  // Height fields: normalised elevations.
+  return m;
+}
+
+// The height fields' normalised elevations (the full grids, and the tiles where m has them).
+void fill_height_fields(mjModel* m, const std::vector<WorldPatch>& patches) {
+  auto fill = [m](const std::string& field, const std::vector<float>& h, double max_height) {
+    const int id = mj_name2id(m, mjOBJ_HFIELD, field.c_str());
+    if (id < 0) return false;
+    float* data = m->hfield_data + m->hfield_adr[id];
+    for (size_t k = 0; k < h.size(); ++k) data[k] = static_cast<float>(h[k] / max_height);
+    return true;
+  };
   for (const auto& p : patches) {
     if (!p.rough) continue;
-    const int id = mj_name2id(m, mjOBJ_HFIELD, p.hfield_name.c_str());
-    float* data = m->hfield_data + m->hfield_adr[id];
-    for (size_t k = 0; k < p.grid.h.size(); ++k) data[k] = static_cast<float>(p.grid.h[k] / p.grid.max_height);
-    for (const auto& t : p.tiles) {
-      const int tile_field = mj_name2id(m, mjOBJ_HFIELD, t.hfield_name.c_str());
-      float* tile_data = m->hfield_data + m->hfield_adr[tile_field];
-      for (size_t k = 0; k < t.h.size(); ++k) tile_data[k] = static_cast<float>(t.h[k] / p.grid.max_height);
-      if (tile_of_geom.empty()) tile_of_geom.assign(static_cast<size_t>(m->ngeom), nullptr);
-      tile_of_geom[static_cast<size_t>(mj_name2id(m, mjOBJ_GEOM, t.hfield_name.c_str()))] = &t;
-    }
+    CROSSGAIT_DEMAND(fill(p.hfield_name, p.grid.h, p.grid.max_height), "a height field is missing from its MJCF");
+    for (const auto& t : p.tiles) fill(t.hfield_name, t.h, p.grid.max_height);
   }
+}
+
+}  // namespace
+
+void Simulator::Impl::compile() {
+  m = compile_mjcf(xml);
+  fill_height_fields(m, patches);
   d = mj_makeData(m);
   const auto& names = joint_names();
   for (int j = 0; j < kJoints; ++j) {
@@ -179,14 +202,29 @@ void Simulator::Impl::compile() {
   camera_every = steps_between(c.camera_rate_hz, c.dt);
   if (options.camera) {
     ensure_gl_context();
+    if (camera_xml.empty()) {
+      camera_m = m, camera_d = d;
+    } else {
+      camera_m = compile_mjcf(camera_xml);
+      fill_height_fields(camera_m, patches);
+      CROSSGAIT_DEMAND(camera_m->nq == m->nq && camera_m->nbody == m->nbody, "the camera's model has another robot");
+      camera_d = mj_makeData(camera_m);
+      front_camera = mj_name2id(camera_m, mjOBJ_CAMERA, "front");
+      tile_of_geom.assign(static_cast<size_t>(camera_m->ngeom), nullptr);
+      for (const auto& p : patches) {
+        for (const auto& t : p.tiles) {
+          tile_of_geom[static_cast<size_t>(mj_name2id(camera_m, mjOBJ_GEOM, t.hfield_name.c_str()))] = &t;
+        }
+      }
+    }
     mjv_defaultScene(&scene);
     mjv_defaultOption(&vis_options);
     // The tiles or the full height fields (the physics'), never both.
     vis_options.geomgroup[kGroundTileGroup] = options.ground_tiles;
     vis_options.geomgroup[kPhysicsGroundGroup] = !options.ground_tiles;
     mjr_defaultContext(&context);
-    mjv_makeScene(m, &scene, m->ngeom + 200);
-    mjr_makeContext(m, &context, mjFONTSCALE_100);
+    mjv_makeScene(camera_m, &scene, camera_m->ngeom + 200);
+    mjr_makeContext(camera_m, &context, mjFONTSCALE_100);
     mjr_setBuffer(mjFB_OFFSCREEN, &context);
     render = true;
   }
@@ -205,6 +243,7 @@ void Simulator::Impl::set_initial_pose() {
   const auto q = controller.standing_pose(command.hip_splay);
   for (int j = 0; j < kJoints; ++j) d->qpos[qpos_adr[j]] = q[j];
   mj_forward(m, d);
+  posed_qpos.assign(d->qpos, d->qpos + m->nq);
 }
 
 ControllerInput Simulator::Impl::controller_input() {
@@ -330,7 +369,7 @@ void Simulator::Impl::keep_ground_tiles_at_their_level(const mjrRect& viewport) 
   int kept = 0;
   for (int i = 0; i < scene.ngeom; ++i) {
     const mjvGeom& g = scene.geoms[i];
-    if (g.objtype == mjOBJ_GEOM && g.objid >= 0 && g.objid < m->ngeom) {
+    if (g.objtype == mjOBJ_GEOM && g.objid >= 0 && g.objid < camera_m->ngeom) {
       if (const GroundTile* tile = tile_of_geom[static_cast<size_t>(g.objid)]) {
         const GroundTile& t = *tile;
         const double dx = std::max({t.x_begin - view.eye[0], 0.0, view.eye[0] - t.x_end});
@@ -352,7 +391,15 @@ cv::Mat Simulator::Impl::render_camera(const mjvCamera& camera, int width, int h
   height = std::min(height, context.offHeight);
   mjrRect viewport{0, 0, width, height};
   mjvCamera cam = camera;
-  mjv_updateScene(m, d, &vis_options, nullptr, &cam, mjCAT_ALL, &scene);
+  if (camera_d != d) {
+    // The pose the physics' own data holds (its last forward pass), in the camera's model.
+    mju_copy(camera_d->qpos, posed_qpos.data(), m->nq);
+    camera_d->time = d->time;
+    mj_kinematics(camera_m, camera_d);
+    mj_comPos(camera_m, camera_d);
+    mj_camlight(camera_m, camera_d);
+  }
+  mjv_updateScene(camera_m, camera_d, &vis_options, nullptr, &cam, mjCAT_ALL, &scene);
   keep_ground_tiles_at_their_level(viewport);
   mjr_render(viewport, &scene, &context);
   pixels.resize(static_cast<size_t>(width) * height * 3);
@@ -384,6 +431,8 @@ void Simulator::step(const data::RecordingVisitor& sink) {
   const auto tau = s.controller.update(s.controller_input(), s.command, s.options.config.dt);
   for (int j = 0; j < kJoints; ++j) s.d->ctrl[s.actuator[j]] = tau[j];
   s.apply_terrain_forces();
+  // mj_step's forward pass poses the bodies at the state before its integration.
+  if (s.camera_d && s.camera_d != s.d) std::copy(s.d->qpos, s.d->qpos + s.m->nq, s.posed_qpos.begin());
   mj_step(s.m, s.d);
   ++s.step_index;
   const auto& c = s.options.config;

@@ -110,6 +110,52 @@ TEST(SimDeterminism, SameSeedSameRecordingOtherSeedOtherRecording) {
   EXPECT_EQ(a.frames[0].rows, c.camera_height);
 }
 
+// The camera draws a model of its own (the physics' plus the ground tiles): the physics is the
+// same with the camera as without it, and the camera's model stands where the physics' does.
+TEST(SimCamera, TheCamerasModelIsPosedAsThePhysicsAndLeavesItUnchanged) {
+  Course course;
+  course.patches = {{"hard", -2, 3, 0}, {"pebbles", 3, 8, 0}};
+  struct Walk {
+    std::vector<double> values;
+    cv::Mat last_frame;
+  };
+  auto walk = [&](bool camera, bool tiles) {
+    SimulatorOptions o;
+    o.seed = 5;
+    o.lighting = 0;
+    o.camera = camera;
+    o.ground_tiles = tiles;
+    o.config.ground_detail_distances = {};  // every tile at full detail: the full grid's geometry
+    Simulator sim(course, o);
+    sim.set_command({0.12, 0.09, 0.5, 0});
+    Walk w;
+    data::RecordingVisitor v;
+    v.on_imu = [&](const data::ImuSample& x) {
+      w.values.insert(w.values.end(), x.linear_acceleration.begin(), x.linear_acceleration.end());
+      w.values.insert(w.values.end(), x.angular_velocity.begin(), x.angular_velocity.end());
+    };
+    v.on_joints = [&](const data::JointStateSample& x) { w.values.insert(w.values.end(), x.effort.begin(), x.effort.end()); };
+    if (camera) v.on_camera = [&](data::CameraFrame&& f) { w.last_frame = f.rgb.clone(); };
+    for (int i = 0; i < 400; ++i) sim.step(v);  // 0.8 s: the trot under way
+    return w;
+  };
+  const Walk blind = walk(false, false), tiled = walk(true, true), full = walk(true, false);
+  ASSERT_FALSE(blind.values.empty());
+  EXPECT_EQ(tiled.values, blind.values);
+  EXPECT_EQ(full.values, blind.values);
+  // The lower quarter of the frame is the hard ground in front of the feet, which both models
+  // draw alike: the same pixels if the camera's model stands where the physics' does (a pose one
+  // 2 ms step off already moves the ground's texture).
+  ASSERT_FALSE(tiled.last_frame.empty());
+  const int rows = tiled.last_frame.rows;
+  const cv::Range near(rows * 3 / 4, rows);
+  cv::Mat d;
+  cv::absdiff(tiled.last_frame.rowRange(near), full.last_frame.rowRange(near), d);
+  double largest = 0;
+  cv::minMaxLoc(d.reshape(1), nullptr, &largest);
+  EXPECT_EQ(largest, 0) << "the camera's model is posed elsewhere than the physics";
+}
+
 // The camera's ground tiles against the full height field they stand for, from the same place.
 TEST(SimCamera, GroundTilesLookLikeTheFullHeightField) {
   auto view = [](bool tiles, std::vector<double> detail_distances) {

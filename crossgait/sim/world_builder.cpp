@@ -309,100 +309,107 @@ World build_world(const Course& course, const SimulatorOptions& options, const R
     patches.push_back(std::move(w));
   }
 
-  // The MJCF: lights, per-patch ground (box or height field) with its own contact parameters,
-  // visual-only plants, then the robot.
-  std::ostringstream x;
-  const auto& c = options.config;
-  x << "<mujoco model=\"crossgait_world\">\n<compiler angle=\"radian\"/>\n"
-    << "<option timestep=\"" << c.dt << "\"/>\n"
-    << "<size njmax=\"1500\" nconmax=\"400\"/>\n"
-    << "<visual>\n  <global offwidth=\"" << std::max(c.camera_width, 960) << "\" offheight=\""
-    << std::max(c.camera_height, 540) << "\"/>\n  <quality shadowsize=\"0\" offsamples=\"0\" numslices=\"12\" numstacks=\"6\"/>\n"
-    // Near clipping scales with the model's extent (tens of metres with the run-out): keep it
-    // well under the 0.4 m from the front camera to the ground it looks at.
-    << "  <map znear=\"0.002\"/>\n";
-  const char* headlight = light == Lighting::kSun        ? "ambient=\"0.35 0.35 0.35\" diffuse=\"0.25 0.25 0.25\""
-                          : light == Lighting::kOvercast ? "ambient=\"0.55 0.55 0.57\" diffuse=\"0.25 0.25 0.26\""
-                                                         : "ambient=\"0.22 0.24 0.28\" diffuse=\"0.15 0.16 0.2\"";
-  x << "  <headlight " << headlight << " specular=\"0 0 0\"/>\n</visual>\n"
-    // Robot geoms collide with the ground only (terrain geoms: contype 0, conaffinity 1).
-    << "<default><geom contype=\"1\" conaffinity=\"0\"/><site group=\"4\"/>"
-    << "<joint armature=\"0.02\" damping=\"0.3\"/></default>\n<asset>\n";
-  const char* sky = light == Lighting::kSun ? "0.45 0.65 0.95" : light == Lighting::kOvercast ? "0.7 0.72 0.75" : "0.35 0.42 0.5";
-  x << "  <texture name=\"sky\" type=\"skybox\" builtin=\"gradient\" rgb1=\"" << sky
-    << "\" rgb2=\"0.9 0.9 0.9\" width=\"64\" height=\"64\"/>\n";
-  for (size_t i = 0; i < patches.size(); ++i) {
-    const auto& p = patches[i];
-    const auto& l = *p.look;
-    x << "  <texture name=\"tex" << i << "\" type=\"2d\" builtin=\"" << l.builtin << "\" rgb1=\"" << rgb(l.rgb1)
-      << "\" rgb2=\"" << rgb(l.rgb2) << "\" mark=\"random\" random=\"" << l.random << "\" markrgb=\""
-      << rgb(l.mark) << "\" width=\"256\" height=\"256\"/>\n"
-      << "  <material name=\"mat" << i << "\" texture=\"tex" << i << "\" texuniform=\"true\" texrepeat=\""
-      << 1.0 / l.texture_size << " " << 1.0 / l.texture_size << "\"/>\n";
-    if (p.rough) {
-      x << "  <hfield name=\"" << p.hfield_name << "\" nrow=\"" << p.grid.rows << "\" ncol=\"" << p.grid.cols
-        << "\" size=\"" << (p.grid.cols - 1) * p.grid.spacing / 2 << " " << (p.grid.rows - 1) * p.grid.spacing / 2
-        << " " << p.grid.max_height << " 0.05\"/>\n";
-      for (const auto& t : p.tiles) {
-        x << "  <hfield name=\"" << t.hfield_name << "\" nrow=\"" << t.rows << "\" ncol=\"" << t.cols << "\" size=\""
-          << (t.x_end - t.x_begin) / 2 << " " << (t.y_end - t.y_begin) / 2 << " " << p.grid.max_height
-          << " 0.05\"/>\n";
-      }
-    }
-  }
   const PlantMeshes plants = plant_meshes(patches, course.width / 2, rng);
-  x << plants.assets << "  <material name=\"runout\" rgba=\"0.5 0.5 0.5 1\"/>\n</asset>\n<worldbody>\n";
-  const char* sun = light == Lighting::kSun ? "0.85 0.82 0.75" : light == Lighting::kOvercast ? "0.35 0.35 0.36" : "0.12 0.13 0.16";
-  x << "  <light directional=\"true\" pos=\"0 0 10\" dir=\"-0.3 0.2 -1\" diffuse=\"" << sun
-    << "\" specular=\"0.1 0.1 0.1\" castshadow=\"false\"/>\n";
-  auto contact = [](const TerrainPhysics& t) {
-    std::ostringstream s;
-    s << " contype=\"0\" conaffinity=\"1\" priority=\"1\" friction=\"" << t.friction << " 0.005 0.0001\" solref=\""
-      << t.solref[0] << " " << t.solref[1] << "\" solimp=\"" << t.solimp[0] << " " << t.solimp[1] << " "
-      << t.solimp[2] << "\"";
-    return s.str();
-  };
-  const double half_width = course.width / 2;
-  for (size_t i = 0; i < patches.size(); ++i) {
-    const auto& p = patches[i];
-    const double cx = (p.patch.x_begin + p.patch.x_end) / 2, hx = (p.patch.x_end - p.patch.x_begin) / 2;
-    if (p.rough) {
-      x << "  <geom name=\"ground" << i << "\" type=\"hfield\" hfield=\"" << p.hfield_name << "\" pos=\""
-        << p.grid.x0 + (p.grid.cols - 1) * p.grid.spacing / 2 << " " << p.grid.y0 + (p.grid.rows - 1) * p.grid.spacing / 2
-        << " 0\" material=\"mat" << i << "\" group=\"" << kPhysicsGroundGroup << "\"" << contact(p.terrain->physics)
-        << "/>\n";
-      for (const auto& t : p.tiles) {
-        x << "  <geom name=\"" << t.hfield_name << "\" type=\"hfield\" hfield=\"" << t.hfield_name << "\" pos=\""
-          << (t.x_begin + t.x_end) / 2 << " " << (t.y_begin + t.y_end) / 2 << " 0\" material=\"mat" << i
-          << "\" contype=\"0\" conaffinity=\"0\" group=\"" << kGroundTileGroup << "\"/>\n";
+  // The MJCF: lights, per-patch ground (box or height field) with its own contact parameters,
+  // visual-only plants, then the robot; with_tiles adds the camera's ground tiles.
+  const std::vector<GroundTile> no_tiles;
+  auto write_mjcf = [&](bool with_tiles) {
+    std::ostringstream x;
+    const auto& c = options.config;
+    x << "<mujoco model=\"crossgait_world\">\n<compiler angle=\"radian\"/>\n"
+      << "<option timestep=\"" << c.dt << "\"/>\n"
+      << "<size njmax=\"1500\" nconmax=\"400\"/>\n"
+      << "<visual>\n  <global offwidth=\"" << std::max(c.camera_width, 960) << "\" offheight=\""
+      << std::max(c.camera_height, 540) << "\"/>\n  <quality shadowsize=\"0\" offsamples=\"0\" numslices=\"12\" numstacks=\"6\"/>\n"
+      // Near clipping scales with the model's extent (tens of metres with the run-out): keep it
+      // well under the 0.4 m from the front camera to the ground it looks at.
+      << "  <map znear=\"0.002\"/>\n";
+    const char* headlight = light == Lighting::kSun        ? "ambient=\"0.35 0.35 0.35\" diffuse=\"0.25 0.25 0.25\""
+                            : light == Lighting::kOvercast ? "ambient=\"0.55 0.55 0.57\" diffuse=\"0.25 0.25 0.26\""
+                                                           : "ambient=\"0.22 0.24 0.28\" diffuse=\"0.15 0.16 0.2\"";
+    x << "  <headlight " << headlight << " specular=\"0 0 0\"/>\n</visual>\n"
+      // Robot geoms collide with the ground only (terrain geoms: contype 0, conaffinity 1).
+      << "<default><geom contype=\"1\" conaffinity=\"0\"/><site group=\"4\"/>"
+      << "<joint armature=\"0.02\" damping=\"0.3\"/></default>\n<asset>\n";
+    const char* sky = light == Lighting::kSun ? "0.45 0.65 0.95" : light == Lighting::kOvercast ? "0.7 0.72 0.75" : "0.35 0.42 0.5";
+    x << "  <texture name=\"sky\" type=\"skybox\" builtin=\"gradient\" rgb1=\"" << sky
+      << "\" rgb2=\"0.9 0.9 0.9\" width=\"64\" height=\"64\"/>\n";
+    for (size_t i = 0; i < patches.size(); ++i) {
+      const auto& p = patches[i];
+      const auto& l = *p.look;
+      x << "  <texture name=\"tex" << i << "\" type=\"2d\" builtin=\"" << l.builtin << "\" rgb1=\"" << rgb(l.rgb1)
+        << "\" rgb2=\"" << rgb(l.rgb2) << "\" mark=\"random\" random=\"" << l.random << "\" markrgb=\""
+        << rgb(l.mark) << "\" width=\"256\" height=\"256\"/>\n"
+        << "  <material name=\"mat" << i << "\" texture=\"tex" << i << "\" texuniform=\"true\" texrepeat=\""
+        << 1.0 / l.texture_size << " " << 1.0 / l.texture_size << "\"/>\n";
+      if (p.rough) {
+        x << "  <hfield name=\"" << p.hfield_name << "\" nrow=\"" << p.grid.rows << "\" ncol=\"" << p.grid.cols
+          << "\" size=\"" << (p.grid.cols - 1) * p.grid.spacing / 2 << " " << (p.grid.rows - 1) * p.grid.spacing / 2
+          << " " << p.grid.max_height << " 0.05\"/>\n";
+        for (const auto& t : with_tiles ? p.tiles : no_tiles) {
+          x << "  <hfield name=\"" << t.hfield_name << "\" nrow=\"" << t.rows << "\" ncol=\"" << t.cols << "\" size=\""
+            << (t.x_end - t.x_begin) / 2 << " " << (t.y_end - t.y_begin) / 2 << " " << p.grid.max_height
+            << " 0.05\"/>\n";
+        }
       }
-      // A flat floor under the height field where it has no stones.
     }
-    x << "  <geom name=\"floor" << i << "\" type=\"box\" pos=\"" << cx << " 0 -0.25\" size=\"" << hx << " "
-      << half_width << " 0.25\" material=\"mat" << i << "\""
-      // Under a height field the camera draws the field (or its tiles) and not the floor: the two
-      // meet at z = 0, where the floor's top would fight the field for the same pixels.
-      << (p.rough ? " group=\"" + std::to_string(kPhysicsGroundGroup) + "\"" : std::string()) << contact(p.terrain->physics)
-      << "/>\n";
-  }
-  // Hard run-out beyond the ends and along the sides (top at z = 0, not under the course, so
-  // soft patches stay soft), so a robot that strays does not fall off the world.
-  const double x0 = patches.front().patch.x_begin, x1 = patches.back().patch.x_end;
-  const double side = 20, mid = (x0 + x1) / 2, half = (x1 - x0) / 2;
-  const TerrainPhysics hard;
-  auto box = [&](const char* name, double px, double py, double sx, double sy) {
-    x << "  <geom name=\"" << name << "\" type=\"box\" pos=\"" << px << " " << py << " -0.05\" size=\"" << sx
-      << " " << sy << " 0.05\" material=\"runout\"" << contact(hard) << "/>\n";
+    x << plants.assets << "  <material name=\"runout\" rgba=\"0.5 0.5 0.5 1\"/>\n</asset>\n<worldbody>\n";
+    const char* sun = light == Lighting::kSun ? "0.85 0.82 0.75" : light == Lighting::kOvercast ? "0.35 0.35 0.36" : "0.12 0.13 0.16";
+    x << "  <light directional=\"true\" pos=\"0 0 10\" dir=\"-0.3 0.2 -1\" diffuse=\"" << sun
+      << "\" specular=\"0.1 0.1 0.1\" castshadow=\"false\"/>\n";
+    auto contact = [](const TerrainPhysics& t) {
+      std::ostringstream s;
+      s << " contype=\"0\" conaffinity=\"1\" priority=\"1\" friction=\"" << t.friction << " 0.005 0.0001\" solref=\""
+        << t.solref[0] << " " << t.solref[1] << "\" solimp=\"" << t.solimp[0] << " " << t.solimp[1] << " "
+        << t.solimp[2] << "\"";
+      return s.str();
+    };
+    const double half_width = course.width / 2;
+    for (size_t i = 0; i < patches.size(); ++i) {
+      const auto& p = patches[i];
+      const double cx = (p.patch.x_begin + p.patch.x_end) / 2, hx = (p.patch.x_end - p.patch.x_begin) / 2;
+      if (p.rough) {
+        x << "  <geom name=\"ground" << i << "\" type=\"hfield\" hfield=\"" << p.hfield_name << "\" pos=\""
+          << p.grid.x0 + (p.grid.cols - 1) * p.grid.spacing / 2 << " " << p.grid.y0 + (p.grid.rows - 1) * p.grid.spacing / 2
+          << " 0\" material=\"mat" << i << "\" group=\"" << kPhysicsGroundGroup << "\"" << contact(p.terrain->physics)
+          << "/>\n";
+        for (const auto& t : with_tiles ? p.tiles : no_tiles) {
+          x << "  <geom name=\"" << t.hfield_name << "\" type=\"hfield\" hfield=\"" << t.hfield_name << "\" pos=\""
+            << (t.x_begin + t.x_end) / 2 << " " << (t.y_begin + t.y_end) / 2 << " 0\" material=\"mat" << i
+            << "\" contype=\"0\" conaffinity=\"0\" group=\"" << kGroundTileGroup << "\"/>\n";
+        }
+        // A flat floor under the height field where it has no stones.
+      }
+      x << "  <geom name=\"floor" << i << "\" type=\"box\" pos=\"" << cx << " 0 -0.25\" size=\"" << hx << " "
+        << half_width << " 0.25\" material=\"mat" << i << "\""
+        // Under a height field the camera draws the field (or its tiles) and not the floor: the two
+        // meet at z = 0, where the floor's top would fight the field for the same pixels.
+        << (p.rough ? " group=\"" + std::to_string(kPhysicsGroundGroup) + "\"" : std::string()) << contact(p.terrain->physics)
+        << "/>\n";
+    }
+    // Hard run-out beyond the ends and along the sides (top at z = 0, not under the course, so
+    // soft patches stay soft), so a robot that strays does not fall off the world.
+    const double x0 = patches.front().patch.x_begin, x1 = patches.back().patch.x_end;
+    const double side = 20, mid = (x0 + x1) / 2, half = (x1 - x0) / 2;
+    const TerrainPhysics hard;
+    auto box = [&](const char* name, double px, double py, double sx, double sy) {
+      x << "  <geom name=\"" << name << "\" type=\"box\" pos=\"" << px << " " << py << " -0.05\" size=\"" << sx
+        << " " << sy << " 0.05\" material=\"runout\"" << contact(hard) << "/>\n";
+    };
+    box("runout_back", x0 - side / 2, 0, side / 2, half_width + side);
+    box("runout_front", x1 + side / 2, 0, side / 2, half_width + side);
+    box("runout_left", mid, half_width + side / 2, half, side / 2);
+    box("runout_right", mid, -half_width - side / 2, half, side / 2);
+    // Plants: thin stems with a flat leaf, visual only (the canopy forces act on the legs).
+    x << plants.geoms;
+    x << robot_body_mjcf(geometry, geometry.thigh_length + geometry.shank_length) << "</worldbody>\n"
+      << robot_actuator_mjcf() << robot_sensor_mjcf() << "</mujoco>\n";
+    return x.str();
   };
-  box("runout_back", x0 - side / 2, 0, side / 2, half_width + side);
-  box("runout_front", x1 + side / 2, 0, side / 2, half_width + side);
-  box("runout_left", mid, half_width + side / 2, half, side / 2);
-  box("runout_right", mid, -half_width - side / 2, half, side / 2);
-  // Plants: thin stems with a flat leaf, visual only (the canopy forces act on the legs).
-  x << plants.geoms;
-  x << robot_body_mjcf(geometry, geometry.thigh_length + geometry.shank_length) << "</worldbody>\n"
-    << robot_actuator_mjcf() << robot_sensor_mjcf() << "</mujoco>\n";
-  world.xml = x.str();
+  world.xml = write_mjcf(false);
+  if (std::any_of(patches.begin(), patches.end(), [](const WorldPatch& p) { return !p.tiles.empty(); })) {
+    world.camera_xml = write_mjcf(true);
+  }
   return world;
 }
 

@@ -86,7 +86,11 @@ std::array<std::array<double, 3>, 8> box_corners(const std::array<double, 3>& ce
 struct World {
   std::vector<WorldPatch> patches;  // the course's, in order
   Lighting light = Lighting::kSun;
-  std::string xml;                  // the MJCF
+  std::string xml;                  // the MJCF the physics steps
+  // The MJCF the camera draws when it has ground tiles (empty otherwise: it draws `xml`): `xml`
+  // plus the tiles, kept out of the physics, whose every step would pass their geoms (a fifth
+  // of a height-field terrain's physics time).
+  std::string camera_xml;
 };
 
 // SimError if the course is empty, its patches are not contiguous or a terrain is unknown.

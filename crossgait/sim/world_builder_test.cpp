@@ -259,11 +259,22 @@ TEST(WorldBuilder, TheCameraDrawsTilesAndThePhysicsCollidesWithTheFullGrid) {
   const World w = build_world(c, o, RobotGeometry{});
   ASSERT_FALSE(w.patches[1].tiles.empty());
   EXPECT_NE(w.xml.find("type=\"hfield\" hfield=\"relief1\""), std::string::npos);
+  EXPECT_NE(w.camera_xml.find("type=\"hfield\" hfield=\"relief1\""), std::string::npos);
   for (const auto& t : w.patches[1].tiles) {
-    EXPECT_NE(w.xml.find("<geom name=\"" + t.hfield_name + "\" type=\"hfield\""), std::string::npos) << t.hfield_name;
+    EXPECT_NE(w.camera_xml.find("<geom name=\"" + t.hfield_name + "\" type=\"hfield\""), std::string::npos)
+        << t.hfield_name;
+    // The physics' model has no tiles (their geoms would cost it every step).
+    EXPECT_EQ(w.xml.find(t.hfield_name), std::string::npos) << t.hfield_name;
   }
-  mjModel* m = compile(w.xml);
+  mjModel* physics_model = compile(w.xml);
+  ASSERT_NE(physics_model, nullptr);
+  mjModel* m = compile(w.camera_xml);
   ASSERT_NE(m, nullptr);
+  // The same robot, so the physics' pose is the camera's.
+  EXPECT_EQ(m->nq, physics_model->nq);
+  EXPECT_EQ(m->nbody, physics_model->nbody);
+  EXPECT_EQ(m->ngeom, physics_model->ngeom + static_cast<int>(w.patches[1].tiles.size()));
+  mj_deleteModel(physics_model);
   const int physics = mj_name2id(m, mjOBJ_GEOM, "ground1");
   EXPECT_EQ(m->geom_group[physics], kPhysicsGroundGroup);
   EXPECT_EQ(m->geom_conaffinity[physics], 1);
@@ -280,10 +291,12 @@ TEST(WorldBuilder, TheCameraDrawsTilesAndThePhysicsCollidesWithTheFullGrid) {
     EXPECT_NEAR(m->hfield_size[4 * field], (t.x_end - t.x_begin) / 2, 1e-9);
   }
   mj_deleteModel(m);
-  o.camera = false;  // no camera: no tiles
+  o.camera = false;  // no camera: no tiles, and the camera's model is the physics'
   EXPECT_TRUE(build_world(c, o, RobotGeometry{}).patches[1].tiles.empty());
+  EXPECT_TRUE(build_world(c, o, RobotGeometry{}).camera_xml.empty());
   o.camera = true, o.ground_tiles = false;
   EXPECT_TRUE(build_world(c, o, RobotGeometry{}).patches[1].tiles.empty());
+  EXPECT_TRUE(build_world(c, o, RobotGeometry{}).camera_xml.empty());
 }
 
 }  // namespace
