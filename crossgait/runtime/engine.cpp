@@ -186,7 +186,8 @@ void Engine::on_camera(const data::CameraFrame& frame) {
     last_frame_hash_ = hash;
     if (has_pending_) ++stats_.frames_superseded;
   }
-  frame.rgb.copyTo(pending_);  // reuses the buffer while the frame size stays the same
+  // Only the crop the encoder reads (reusing the buffer while the crop size stays the same).
+  data::bottom_centre_crop(frame.rgb, bundle_.config.vision.crop, "camera").copyTo(pending_);
   pending_stamp_ = frame.stamp;
   has_pending_ = true;
   frame_ready_.notify_one();
@@ -216,16 +217,19 @@ bool Engine::encode_pending_frame() {
   {
     std::lock_guard<std::mutex> lock(frame_mutex_);
     if (!has_pending_) return false;
-    rgb = pending_.clone();
+    std::swap(rgb, pending_);
+    std::swap(pending_, spare_);
     stamp = pending_stamp_;
     has_pending_ = false;
     ++encoding_;
   }
-  // However the encoding ends, it is no longer in progress (wait_for_vision waits for that).
-  auto done = [this] {
+  // However the encoding ends, it is no longer in progress (wait_for_vision waits for that), and
+  // its buffer is the camera's spare again.
+  auto done = [this, &rgb] {
     {
       std::lock_guard<std::mutex> lock(frame_mutex_);
       --encoding_;
+      if (spare_.empty()) std::swap(spare_, rgb);
     }
     frame_ready_.notify_all();
   };

@@ -136,10 +136,13 @@ class Engine {
   torch::Tensor series_;  // [1, C, T] normalised, reused every tick
   std::vector<float> mean_, inv_std_;
 
-  // Camera frames: the newest waits in `pending_` for the encoder (older ones are superseded).
+  // Camera frames: the newest one's crop waits in `pending_` for the encoder (older ones are
+  // superseded). The encoder takes that buffer and hands it back as `spare_` for the crop after
+  // next, so a frame is copied once, and a buffer is never written while it is being encoded.
   mutable std::mutex frame_mutex_;
   std::condition_variable frame_ready_;
   cv::Mat pending_;
+  cv::Mat spare_;
   double pending_stamp_ = 0;
   bool has_pending_ = false;
   uint64_t last_frame_hash_ = 0;
