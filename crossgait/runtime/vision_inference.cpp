@@ -18,10 +18,12 @@
 
 namespace crossgait::runtime {
 
-// y = x W^T + b through oneDNN's matmul. The weights are reordered once into the layout the
+// y = x W^T + b through oneDNN's inner product (the same brgemm kernels as its matmul, and
+// 4-5 % faster at the encoder's 50 rows at int8: 7.25-7.44 against 7.65-7.77 ms for its 48
+// Linears on two threads, a standalone run). The weights are reordered once into the layout the
 // kernel asks for (format_tag::any); a primitive is made per row count M (batch x tokens) and
 // kept. int8: y = s_x * s_w[n] * (q(x) . q(w)) + b, s_w per output channel fixed here (the
-// matmul's output scales), s_x per call (vision_kernels.h quantises x). s_x enters as a
+// primitive's output scales), s_x per call (vision_kernels.h quantises x). s_x enters as a
 // binary-multiply post-op, so that the primitive stays the same across calls and oneDNN keeps
 // its fast brgemm kernel: runtime output scales would drop it to the reference one.
 class DnnlLinear {
@@ -80,7 +82,7 @@ class DnnlLinear {
     const auto& engine = cpu_engine();
     using dt = dnnl::memory::data_type;
     using tag = dnnl::memory::format_tag;
-    torch::Tensor source;  // fp32 / bf16: the matmul's input
+    torch::Tensor source;  // fp32 / bf16: the inner product's input
     void* source_data = nullptr;
     if (int8_) {
       source = x.contiguous();
@@ -110,13 +112,13 @@ class DnnlLinear {
     }
     args.emplace(DNNL_ARG_ATTR_MULTIPLE_POST_OP(post) | DNNL_ARG_SRC_1,
                  dnnl::memory({{1, n_}, dt::f32, tag::ab}, engine, bias_.data_ptr()));
-    execute(prim.matmul, prim.scratchpad, std::move(args));
+    execute(prim.inner_product, prim.scratchpad, std::move(args));
     return out;
   }
 
  private:
   struct Primitive {
-    dnnl::matmul matmul;
+    dnnl::inner_product_forward inner_product;
     dnnl::memory::desc scratchpad;
     std::shared_ptr<dnnl::memory> weights;  // in the primitive's layout
   };
@@ -136,18 +138,19 @@ class DnnlLinear {
     auto attr = user_scratchpad();
     attr.set_post_ops(ops);
     if (int8_) attr.set_output_scales(/*mask: per N*/ 2, weight_scales_);
-    const dnnl::matmul::primitive_desc pd(
-        dnnl::matmul::desc({{m, k_}, wdt, tag::ab}, {{k_, n_}, wdt, tag::any}, {{m, n_}, dt::f32, tag::ab}), attr,
-        engine);
-    Primitive prim{dnnl::matmul(pd), pd.scratchpad_desc(), nullptr};
+    const dnnl::inner_product_forward::primitive_desc pd(
+        dnnl::inner_product_forward::desc(dnnl::prop_kind::forward_inference, {{m, k_}, wdt, tag::ab},
+                                          {{n_, k_}, wdt, tag::any}, {{m, n_}, dt::f32, tag::ab}),
+        attr, engine);
+    Primitive prim{dnnl::inner_product_forward(pd), pd.scratchpad_desc(), nullptr};
     for (const auto& [other_m, other] : primitives_) {
       if (other.weights->get_desc() == pd.weights_desc()) prim.weights = other.weights;  // the usual case
     }
     if (!prim.weights) {
       CROSSGAIT_DEMAND(plain_.defined(), "a Linear packed for frames met a token count whose weight layout differs, "
                                          "and its plain weights are gone (VisionEncoder's frame_mask_ratio)");
-      // The plain weights are [N, K] row-major: the K x N matrix in "ba" order.
-      dnnl::memory plain({{k_, n_}, wdt, tag::ba}, engine, plain_.data_ptr());
+      // The plain weights are [N, K] row-major, the inner product's "oi".
+      dnnl::memory plain({{n_, k_}, wdt, tag::ab}, engine, plain_.data_ptr());
       prim.weights = std::make_shared<dnnl::memory>(pd.weights_desc(), engine);
       dnnl::stream stream(engine);
       dnnl::reorder(plain, *prim.weights).execute(stream, plain, *prim.weights);

@@ -4,9 +4,9 @@
 //         accumulation and outputs;
 //   int8  every Linear with int8 weights (symmetric, per output channel) and int8 inputs
 //         quantised per call (symmetric, per tensor: max |x| / 127), int32 accumulation.
-// Every precision calls oneDNN's matmul directly (Debian's libdnnl, the library LibTorch itself
-// links) with the weights reordered once into the kernel's blocked layout and the bias, GELU and
-// residual add fused into the matmul: LibTorch's own bf16 / dynamic-int8 Linear re-packs the
+// Every precision calls oneDNN's inner product directly (Debian's libdnnl, the library LibTorch
+// itself links) with the weights reordered once into the kernel's blocked layout and the bias,
+// GELU and residual add fused into it: LibTorch's own bf16 / dynamic-int8 Linear re-packs the
 // weights on every call, which cost 3-4x here. The self-attention (fp32, fused per head), the
 // LayerNorms and the int8 inputs' quantisation are vision_kernels.h's. Only the tokens that
 // survive the masking are embedded (the same maths).
@@ -35,7 +35,7 @@ const char* vision_precision_name(VisionPrecision precision);
 // Empty when the precision runs on this LibTorch and CPU, else why not (and the fix).
 std::string vision_precision_unavailable(VisionPrecision precision);
 
-class DnnlLinear;     // vision_inference.cpp: a oneDNN matmul with prepacked weights
+class DnnlLinear;     // vision_inference.cpp: a oneDNN inner product with prepacked weights
 class VectorLayerNorm;  // vision_inference.cpp: LayerNorm (vision_kernels.h)
 
 // y = x W^T + b at a vision precision, as the encoder's layers (oneDNN, weights prepared once).
