@@ -318,7 +318,9 @@ World build_world(const Course& course, const SimulatorOptions& options, const R
     const auto& c = options.config;
     x << "<mujoco model=\"crossgait_world\">\n<compiler angle=\"radian\"/>\n"
       << "<option timestep=\"" << c.dt << "\"/>\n"
-      << "<size njmax=\"1500\" nconmax=\"400\"/>\n"
+      // The camera's data only ever holds a pose (no contacts, no constraints): a small arena,
+      // where the physics' 1500 constraint rows would take tens of MB to allocate and clear.
+      << (with_tiles ? "<size njmax=\"10\" nconmax=\"10\"/>\n" : "<size njmax=\"1500\" nconmax=\"400\"/>\n")
       << "<visual>\n  <global offwidth=\"" << std::max(c.camera_width, 960) << "\" offheight=\""
       << std::max(c.camera_height, 540) << "\"/>\n  <quality shadowsize=\"0\" offsamples=\"0\" numslices=\"12\" numstacks=\"6\"/>\n"
       // Near clipping scales with the model's extent (tens of metres with the run-out): keep it
