@@ -88,8 +88,9 @@ struct World {
   Lighting light = Lighting::kSun;
   std::string xml;                  // the MJCF the physics steps
   // The MJCF the camera draws when it has ground tiles (empty otherwise: it draws `xml`): `xml`
-  // plus the tiles, kept out of the physics, whose every step would pass their geoms (a fifth
-  // of a height-field terrain's physics time).
+  // plus the tiles, with a small constraint arena (its data only holds a pose). The tiles stay
+  // out of the physics, whose every step would pass their geoms (a fifth of a height-field
+  // terrain's physics time).
   std::string camera_xml;
 };
 
