@@ -11,6 +11,7 @@
 #include <tuple>
 
 #include "crossgait/cli/common.h"
+#include "crossgait/config/config.h"
 #include "crossgait/eval/engine_gait_source.h"
 #include "crossgait/sim/collect.h"
 #include "crossgait/sim/scenario.h"
@@ -305,14 +306,19 @@ void add_sim_commands(CLI::App& app) {
 
   // sim bench
   auto* bench = sim_cmd->add_subcommand(
-      "bench", "Per terrain: physics steps per second, then a walk with the camera at its rate, and camera frames/s");
+      "bench",
+      "Per terrain: physics steps per second, then walks with the camera at its rate (the whole frame, and the "
+      "crop the engine reads), and camera frames/s");
   bench->callback([] {
     sim::SimConfig c;
     const int steps = 2500;
+    // What the engine reads of a frame (both presets), and so what Table II's camera draws.
+    const int crop = VisionConfig{}.crop;
     // A walk of `steps` with the robot trotting: seconds of wall time per simulated second.
-    auto walk = [&](const std::string& terrain, bool camera, int& frames) {
+    auto walk = [&](const std::string& terrain, bool camera, int camera_crop, int& frames) {
       sim::SimulatorOptions so;
       so.camera = camera;
+      so.camera_crop = camera_crop;
       sim::Simulator s(sim::single_terrain_course(terrain, -2, 8), so);
       s.set_command({0.12, 0.09, 0.5, 0});
       data::RecordingVisitor sink;
@@ -322,18 +328,37 @@ void add_sim_commands(CLI::App& app) {
       for (int i = 0; i < steps; ++i) s.step(sink);
       return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() / (steps * c.dt);
     };
-    std::cout << "terrain      physics steps/s  x real time   with the camera at " << c.camera_rate_hz << " Hz ("
-              << c.camera_width << "x" << c.camera_height << "): x real time, camera frames/s\n";
+    std::cout << "x real time (simulated seconds per wall second); the camera at " << c.camera_rate_hz
+              << " Hz, drawing its whole " << c.camera_width << "x" << c.camera_height << " frame or only the "
+              << crop << " px crop the engine reads (Table II)\n"
+              << "terrain      physics steps/s  physics alone   whole frame  frames/s   crop " << crop
+              << "  frames/s\n";
+    const double target = 10;
+    std::vector<std::string> met, missed;
     for (const auto& t : sim::terrain_names()) {
-      int frames = 0;
-      const double physics = walk(t, false, frames);
-      const double with_camera = walk(t, true, frames);
-      // The camera's share of the walk: its frames over the time they added.
-      const double camera_fps = frames / std::max(1e-9, (with_camera - physics) * steps * c.dt);
+      int frames = 0, crop_frames = 0;
+      const double physics = walk(t, false, 0, frames);
+      const double whole = walk(t, true, 0, frames);
+      const double cropped = walk(t, true, crop, crop_frames);
+      // The camera's share of a walk: its frames over the time they added.
+      auto fps = [&](double with_camera, int n) { return n / std::max(1e-9, (with_camera - physics) * steps * c.dt); };
       std::cout << std::left << std::setw(12) << t << std::right << std::fixed << std::setprecision(0) << std::setw(16)
-                << 1.0 / (physics * c.dt) << std::setw(13) << std::setprecision(1) << 1.0 / physics << std::setw(14)
-                << 1.0 / with_camera << std::setw(18) << std::setprecision(0) << camera_fps << "\n";
+                << 1.0 / (physics * c.dt) << std::setw(15) << std::setprecision(1) << 1.0 / physics << std::setw(14)
+                << 1.0 / whole << std::setw(10) << std::setprecision(0) << fps(whole, frames) << std::setw(11)
+                << std::setprecision(1) << 1.0 / cropped << std::setw(10) << std::setprecision(0)
+                << fps(cropped, crop_frames) << "\n";
+      std::ostringstream entry;
+      entry << t << " " << std::fixed << std::setprecision(1) << 1.0 / cropped << "x";
+      (1.0 / cropped >= target ? met : missed).push_back(entry.str());
     }
+    auto join = [](const std::vector<std::string>& v) {
+      std::string out;
+      for (const auto& x : v) out += (out.empty() ? "" : ", ") + x;
+      return out.empty() ? std::string("none") : out;
+    };
+    std::cout << "target >= " << std::setprecision(0) << target << "x real time with the camera as Table II draws it: met on "
+              << met.size() << " of " << met.size() + missed.size() << " terrains (" << join(met) << "); not on "
+              << join(missed) << "\n";
   });
 }
 

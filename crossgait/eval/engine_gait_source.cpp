@@ -24,6 +24,8 @@ void EngineGaitSource::reset() {
   nominal_ticks_ = 0;
 }
 
+int EngineGaitSource::camera_crop() const { return needs_camera_ ? engine_->bundle().config.vision.crop : 0; }
+
 void EngineGaitSource::on_camera(const data::CameraFrame& frame) {
   engine_->on_camera(frame);
   engine_->encode_pending_frame();

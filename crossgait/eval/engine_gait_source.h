@@ -25,6 +25,8 @@ class EngineGaitSource : public sim::GaitSource {
 
   std::string name() const override { return name_; }
   bool needs_camera() const override { return needs_camera_; }
+  // The bundle's crop (vision.crop): the engine reads only that square of a frame.
+  int camera_crop() const override;
   void reset() override;
   void on_camera(const data::CameraFrame& frame) override;
   void on_imu(const data::ImuSample& sample) override;

@@ -31,6 +31,9 @@ class GaitSource {
   virtual std::string name() const = 0;
   // Whether the source reads camera frames (the runner renders only if someone needs them).
   virtual bool needs_camera() const { return false; }
+  // The bottom-centre square of the camera frame the source reads, px (0: the whole frame). The
+  // runner then has the camera draw only that square and sends it as the frame.
+  virtual int camera_crop() const { return 0; }
   // Called once before a run.
   virtual void reset() {}
   virtual void on_camera(const data::CameraFrame& frame) {}

@@ -79,6 +79,7 @@ RunMetrics run_scenario(const Scenario& scenario, GaitSource& source, const RunO
   so.start_x = scenario.start_x;
   const bool video = !options.video.empty();
   so.camera = source.needs_camera() || options.camera || video;
+  if (source.needs_camera()) so.camera_crop = source.camera_crop();
   Simulator sim(scenario.course, so);
   source.reset();
 
@@ -118,7 +119,9 @@ RunMetrics run_scenario(const Scenario& scenario, GaitSource& source, const RunO
     if (writer) {
       cv::Mat view = sim.render_chase(options.video_width, options.video_height);
       cv::Mat inset;
-      cv::resize(frame.rgb, inset, cv::Size(options.video_width / 4, options.video_width * 3 / 16));
+      // The frame as the source gets it (the whole frame or its crop), a quarter of the width.
+      const int inset_width = options.video_width / 4;
+      cv::resize(frame.rgb, inset, cv::Size(inset_width, inset_width * frame.rgb.rows / frame.rgb.cols));
       inset.copyTo(view(cv::Rect(view.cols - inset.cols - 8, 8, inset.cols, inset.rows)));
       const auto g = sim.command();
       const std::string text = "t " + std::to_string(frame.stamp).substr(0, 5) + " s  step " +

@@ -104,6 +104,9 @@ struct Simulator::Impl {
     if (m) mj_deleteModel(m);
   }
 
+  // Whether the camera draws a model of its own (with ground tiles) rather than the physics'.
+  bool camera_has_own_model() const { return camera_d != nullptr && camera_d != d; }
+
   const WorldPatch* patch_at(double x) const {
     for (const auto& p : patches) {
       if (x < p.patch.x_end) return &p;
@@ -124,7 +127,9 @@ struct Simulator::Impl {
   void set_initial_pose();
   void apply_terrain_forces();
   ControllerInput controller_input();
-  cv::Mat render_camera(const mjvCamera& camera, int width, int height);
+  // The camera's view at width x height px; with crop > 0 only the bottom-centre crop x crop
+  // square of it, drawn through the part of the view's frustum that square covers.
+  cv::Mat render_camera(const mjvCamera& camera, int width, int height, int crop = 0);
   // Drops from the scene every ground tile not at the level its distance from the eye asks for.
   void keep_ground_tiles_at_their_level(const mjrRect& viewport);
 };
@@ -385,13 +390,13 @@ void Simulator::Impl::keep_ground_tiles_at_their_level(const mjrRect& viewport) 
   scene.ngeom = kept;
 }
 
-cv::Mat Simulator::Impl::render_camera(const mjvCamera& camera, int width, int height) {
+cv::Mat Simulator::Impl::render_camera(const mjvCamera& camera, int width, int height, int crop) {
   CROSSGAIT_DEMAND(render, "rendering needs SimulatorOptions::camera = true");
+  CROSSGAIT_DEMAND(crop <= std::min(width, height), "a camera crop larger than its frame");
   width = std::min(width, context.offWidth);
   height = std::min(height, context.offHeight);
-  mjrRect viewport{0, 0, width, height};
   mjvCamera cam = camera;
-  if (camera_d != d) {
+  if (camera_has_own_model()) {
     // The pose the physics' own data holds (its last forward pass), in the camera's model.
     mju_copy(camera_d->qpos, posed_qpos.data(), m->nq);
     camera_d->time = d->time;
@@ -400,6 +405,19 @@ cv::Mat Simulator::Impl::render_camera(const mjvCamera& camera, int width, int h
     mj_camlight(camera_m, camera_d);
   }
   mjv_updateScene(camera_m, camera_d, &vis_options, nullptr, &cam, mjCAT_ALL, &scene);
+  if (crop > 0) {
+    // The frustum through the crop's pixels of the full view, as data::bottom_centre_crop places
+    // them (columns from (width - crop) / 2, the bottom rows). The near plane's pixels are square
+    // (mjr_render takes the half-width from the viewport's aspect), of side s.
+    const int left_column = (width - crop) / 2;
+    for (auto& eye : scene.camera) {
+      const double s = (eye.frustum_top - eye.frustum_bottom) / height;
+      eye.frustum_center += static_cast<float>((left_column + 0.5 * crop - 0.5 * width) * s);
+      eye.frustum_top = static_cast<float>(eye.frustum_bottom + crop * s);
+    }
+    width = height = crop;
+  }
+  const mjrRect viewport{0, 0, width, height};
   keep_ground_tiles_at_their_level(viewport);
   mjr_render(viewport, &scene, &context);
   pixels.resize(static_cast<size_t>(width) * height * 3);
@@ -415,6 +433,12 @@ cv::Mat Simulator::Impl::render_camera(const mjvCamera& camera, int width, int h
 
 Simulator::Simulator(const Course& course, const SimulatorOptions& options)
     : impl_(std::make_unique<Impl>(course, options)) {
+  const auto& c = options.config;
+  if (options.camera_crop < 0 || options.camera_crop > std::min(c.camera_width, c.camera_height)) {
+    throw SimError("camera crop of " + std::to_string(options.camera_crop) + " px for a " +
+                   std::to_string(c.camera_width) + "x" + std::to_string(c.camera_height) +
+                   " px camera: give 0 (the whole frame) or at most the frame's shorter side");
+  }
   impl_->noise_rng.seed(options.seed * 7919ull + 17);
   impl_->build(course);
   impl_->compile();
@@ -432,7 +456,7 @@ void Simulator::step(const data::RecordingVisitor& sink) {
   for (int j = 0; j < kJoints; ++j) s.d->ctrl[s.actuator[j]] = tau[j];
   s.apply_terrain_forces();
   // mj_step's forward pass poses the bodies at the state before its integration.
-  if (s.camera_d && s.camera_d != s.d) std::copy(s.d->qpos, s.d->qpos + s.m->nq, s.posed_qpos.begin());
+  if (s.camera_has_own_model()) std::copy(s.d->qpos, s.d->qpos + s.m->nq, s.posed_qpos.begin());
   mj_step(s.m, s.d);
   ++s.step_index;
   const auto& c = s.options.config;
@@ -518,7 +542,7 @@ cv::Mat Simulator::render_front() {
   cam.type = mjCAMERA_FIXED;
   cam.fixedcamid = impl_->front_camera;
   const auto& c = impl_->options.config;
-  return impl_->render_camera(cam, c.camera_width, c.camera_height);
+  return impl_->render_camera(cam, c.camera_width, c.camera_height, impl_->options.camera_crop);
 }
 
 const std::string& Simulator::mjcf() const { return impl_->xml; }

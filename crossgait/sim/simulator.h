@@ -38,12 +38,17 @@ struct SimulatorOptions {
   // The camera draws height fields as tiles at distance-dependent detail
   // (SimConfig::ground_detail_distances); false: the full grids, as the physics sees them (slower).
   bool ground_tiles = true;
+  // > 0: the front camera draws only the bottom-centre square of this side of its frame (px), the
+  // part a source that crops the frame reads, and sends that square as the frame. Its pixels are
+  // the whole frame's, up to float rounding (docs/simulator.md); 0: the whole frame.
+  int camera_crop = 0;
 };
 
 class Simulator {
  public:
-  // Builds and compiles the world; SimError if the course is empty or a terrain is unknown,
-  // std::runtime_error with MuJoCo's message if it does not compile or headless GL fails.
+  // Builds and compiles the world; SimError if the course is empty, a terrain is unknown or the
+  // camera crop is larger than the frame; std::runtime_error with MuJoCo's message if it does not
+  // compile or headless GL fails.
   Simulator(const Course& course, const SimulatorOptions& options);
   ~Simulator();
   Simulator(const Simulator&) = delete;
@@ -70,7 +75,8 @@ class Simulator {
 
   // A third-person view following the robot (for videos), RGB. Needs the camera enabled.
   cv::Mat render_chase(int width, int height);
-  // The robot's front camera now, RGB (also what step() sends at the camera rate).
+  // The robot's front camera now, RGB (also what step() sends at the camera rate): the whole
+  // frame, or its bottom-centre square with SimulatorOptions::camera_crop.
   cv::Mat render_front();
 
   const std::string& mjcf() const;

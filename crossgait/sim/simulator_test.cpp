@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "crossgait/data/image_crop.h"
 #include "crossgait/sim/collect.h"
 
 namespace crossgait::sim {
@@ -154,6 +155,63 @@ TEST(SimCamera, TheCamerasModelIsPosedAsThePhysicsAndLeavesItUnchanged) {
   double largest = 0;
   cv::minMaxLoc(d.reshape(1), nullptr, &largest);
   EXPECT_EQ(largest, 0) << "the camera's model is posed elsewhere than the physics";
+}
+
+// A camera that draws only the crop the engine reads: the whole frame's bottom-centre square, as
+// the importer and the engine cut it (data::bottom_centre_crop), up to float rounding.
+TEST(SimCamera, TheCropIsTheWholeFramesBottomCentreSquare) {
+  Course course;
+  course.patches = {{"hard", -2, 1, 0}, {"pebbles", 1, 8, 0}};  // tiles at every level in view
+  auto frames = [&](int crop) {
+    SimulatorOptions o;
+    o.seed = 3;
+    o.lighting = 1;
+    o.camera_crop = crop;
+    Simulator sim(course, o);
+    sim.set_command({0.12, 0.09, 0.5, 0});
+    std::vector<cv::Mat> out;
+    data::RecordingVisitor v;
+    v.on_camera = [&](data::CameraFrame&& f) { out.push_back(f.rgb.clone()); };
+    for (int i = 0; i < 400; ++i) sim.step(v);
+    return out;
+  };
+  const SimConfig defaults;
+  const int crop = 224;
+  const auto whole = frames(0), cropped = frames(crop);
+  ASSERT_EQ(whole.size(), cropped.size());
+  ASSERT_GE(whole.size(), 10u);
+  long pixels = 0, off_by_more_than_2 = 0;
+  double sum = 0;
+  for (size_t k = 0; k < whole.size(); ++k) {
+    ASSERT_EQ(whole[k].cols, defaults.camera_width);
+    ASSERT_EQ(cropped[k].cols, crop);
+    ASSERT_EQ(cropped[k].rows, crop);
+    cv::Mat d, largest;
+    cv::absdiff(data::bottom_centre_crop(whole[k], crop, "whole frame"), cropped[k], d);
+    sum += cv::sum(d)[0] + cv::sum(d)[1] + cv::sum(d)[2];
+    cv::Mat channels[3];
+    cv::split(d, channels);
+    cv::max(channels[0], channels[1], largest);
+    cv::max(largest, channels[2], largest);
+    off_by_more_than_2 += cv::countNonZero(largest > 2);
+    pixels += d.rows * d.cols;
+  }
+  const double mean = sum / (3.0 * static_cast<double>(pixels));
+  const double share = static_cast<double>(off_by_more_than_2) / static_cast<double>(pixels);
+  std::printf("%zu frames: mean |difference| %.5f of 255, %.4f %% of pixels off by more than 2\n", whole.size(), mean,
+              100 * share);
+  // Measured: 0.07 % of pixels off by 1 (rounding in a different projection), about one pixel a
+  // frame by more (a triangle's edge through a pixel centre). A pixel's shift is 6-20 on average.
+  EXPECT_LT(mean, 0.02);
+  EXPECT_LT(share, 1e-3);
+}
+
+TEST(SimCamera, ACropLargerThanTheFrameIsRefused) {
+  SimulatorOptions o;
+  o.camera_crop = 241;  // the frame is 320x240
+  EXPECT_THROW(Simulator(single_terrain_course("hard", -2, 4), o), SimError);
+  o.camera_crop = -1;
+  EXPECT_THROW(Simulator(single_terrain_course("hard", -2, 4), o), SimError);
 }
 
 // The camera's ground tiles against the full height field they stand for, from the same place.
