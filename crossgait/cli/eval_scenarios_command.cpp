@@ -48,6 +48,7 @@ void add_eval_scenarios_command(CLI::App& eval) {
     double speed = 0.5;
     bool video = false;
     std::string shard;
+    int threads = 0;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--model", a->model,
@@ -67,6 +68,10 @@ void add_eval_scenarios_command(CLI::App& eval) {
   cmd->add_option("--shard", a->shard,
                   "K/N: run only shard K of N (0-based) of the trials, for N processes or machines sharing --out; "
                   "the last to finish writes the table");
+  cmd->add_option("--threads", a->threads,
+                  "The learned methods' vision-encoder threads (default: the bundle's runtime.threads; with --shard K/N, "
+                  "the machine's cores / N, as shards on one machine share its cores)")
+      ->check(CLI::Range(1, 256));
   cmd->callback([a] {
     eval::ScenarioEvalOptions o;
     if (a->model.empty() && a->out.empty()) {
@@ -85,6 +90,7 @@ void add_eval_scenarios_command(CLI::App& eval) {
     o.forward_speed = a->speed;
     o.video = a->video;
     if (!a->shard.empty()) std::tie(o.shard, o.shards) = parse_shard(a->shard);
+    o.threads = a->threads;
     o.on_message = [](const std::string& s) { std::cerr << s << "\n"; };
     const auto r = eval::evaluate_scenarios(o);
     if (!r.complete) {

@@ -8,15 +8,17 @@ using runtime::Engine;
 using runtime::EngineOptions;
 using runtime::Health;
 
-EngineGaitSource::EngineGaitSource(const std::filesystem::path& model_dir)
-    : model_dir_(model_dir), last_health_(Health::kStarting) {
+EngineGaitSource::EngineGaitSource(const std::filesystem::path& model_dir, int threads)
+    : model_dir_(model_dir), threads_(threads), last_health_(Health::kStarting) {
   reset();
 }
 
 EngineGaitSource::~EngineGaitSource() = default;
 
 void EngineGaitSource::reset() {
-  engine_ = std::make_unique<Engine>(bundle::load_model_bundle(model_dir_, bundle::BundleParts::kRuntime), EngineOptions{.vision_thread = false});
+  auto bundle = bundle::load_model_bundle(model_dir_, bundle::BundleParts::kRuntime);
+  if (threads_ > 0) bundle.config.runtime.threads = threads_;
+  engine_ = std::make_unique<Engine>(std::move(bundle), EngineOptions{.vision_thread = false});
   const auto& config = engine_->bundle().config;
   name_ = "cross-gait (" + config.fusion.variant + ")";
   needs_camera_ = engine_->bundle().fusion->uses_image();

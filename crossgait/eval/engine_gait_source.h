@@ -20,7 +20,9 @@ namespace crossgait::eval {
 class EngineGaitSource : public sim::GaitSource {
  public:
   // Loads the model bundle (bundle::load_model_bundle); BundleError naming the folder if bad.
-  explicit EngineGaitSource(const std::filesystem::path& model_dir);
+  // threads > 0: the vision encoder's intra-op threads instead of the bundle's runtime.threads
+  // (processes sharing a machine's cores each take their share).
+  explicit EngineGaitSource(const std::filesystem::path& model_dir, int threads = 0);
   ~EngineGaitSource() override;
 
   std::string name() const override { return name_; }
@@ -42,6 +44,7 @@ class EngineGaitSource : public sim::GaitSource {
 
  private:
   std::filesystem::path model_dir_;
+  int threads_ = 0;
   std::string name_;
   bool needs_camera_ = true;
   std::unique_ptr<runtime::Engine> engine_;

@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <set>
+
 #include "crossgait/testing/test_support.h"
 #include "crossgait/runtime/engine.h"
 #include "crossgait/testing/test_bundle.h"
@@ -35,6 +37,33 @@ TEST(EngineGaitSource, WalksAScenarioOnTheEnginesGaitFromItsSensors) {
   }
   EXPECT_GT(source.nominal_ticks(), 10u);  // camera and proprioception reached the model
   EXPECT_EQ(source.last_health(), runtime::Health::kNominal);
+}
+
+// Shards that share a machine run the encoder on fewer threads (scenario_eval.h); their walks must
+// be the walks of one process on the bundle's threads, to the bit.
+TEST(EngineGaitSource, TheWalkDoesNotDependOnTheEncodersThreads) {
+  const auto dir = testing::make_temp_dir("engine_gait_source_threads");
+  const auto model = testing::save_untrained_simulator_bundle(dir, sim::joint_names(), {{"hard", {0.03, 0.09}}, {"rocks", {0.03, 0.20}}});
+  auto walk = [&](int threads) {
+    EngineGaitSource source(model, threads);
+    auto scenario = sim::scenario(2);
+    scenario.time_limit = 6.0;  // s: past the 4 s of history, so the model's gaits drive the walk
+    const auto m = sim::run_scenario(scenario, source, sim::RunOptions{});
+    EXPECT_GT(source.nominal_ticks(), 10u);
+    return m.trace;
+  };
+  const auto one = walk(1), two = walk(2);
+  ASSERT_EQ(one.size(), two.size());
+  ASSERT_FALSE(one.empty());
+  std::set<double> step_heights;  // the model's gaits, not a constant, drove the walk
+  for (const auto& p : one) step_heights.insert(p.gait.step_height);
+  EXPECT_GT(step_heights.size(), 2u);
+  for (size_t i = 0; i < one.size(); ++i) {
+    ASSERT_EQ(one[i].x, two[i].x) << "at " << one[i].time << " s";
+    ASSERT_EQ(one[i].y, two[i].y) << "at " << one[i].time << " s";
+    ASSERT_EQ(one[i].gait.step_height, two[i].gait.step_height) << "at " << one[i].time << " s";
+    ASSERT_EQ(one[i].gait.hip_splay, two[i].gait.hip_splay) << "at " << one[i].time << " s";
+  }
 }
 
 }  // namespace

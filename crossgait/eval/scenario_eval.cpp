@@ -12,6 +12,7 @@
 #include <optional>
 #include <set>
 #include <sstream>
+#include <thread>
 
 #include <opencv2/imgproc.hpp>
 
@@ -77,6 +78,11 @@ void write_png(const cv::Mat& image, const fs::path& png) {
 }
 
 }  // namespace
+
+int engine_threads(const ScenarioEvalOptions& o, int cores) {
+  if (o.threads > 0) return o.threads;
+  return o.shards > 1 ? std::max(1, cores / o.shards) : 0;
+}
 
 ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
   auto say = [&](const std::string& s) {
@@ -162,6 +168,7 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
   PredefinedGaits gaits;
   std::optional<BaselineCalibration> calibration;
   std::map<std::string, gait::GaitParameters> labels;
+  const int threads = engine_threads(o, static_cast<int>(std::max(1u, std::thread::hardware_concurrency())));
   const auto t0 = std::chrono::steady_clock::now();
   int ran = 0;
   for (const auto& method : methods) {
@@ -177,7 +184,7 @@ ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& o) {
         if (method == "pronav") return std::make_unique<ProNavLikeGait>(*calibration, gaits);
         return std::make_unique<AmcoLikeGait>(*calibration, gaits);
       }
-      auto engine = std::make_unique<EngineGaitSource>(model_of(o, method));
+      auto engine = std::make_unique<EngineGaitSource>(model_of(o, method), threads);
       if (labels.empty()) labels = engine->labels();
       return engine;
     };

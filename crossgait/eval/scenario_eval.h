@@ -52,6 +52,10 @@ struct ScenarioEvalOptions {
   // trial, from the shard-th, into results.shard<K>of<N>.csv; the table and plots are written by
   // whichever run finds every trial done (the last shard, or a run without shards).
   int shard = 0, shards = 1;
+  // The learned methods' vision-encoder threads; 0: the bundle's runtime.threads, or with shards
+  // the machine's cores over the shards (the shards of one machine share its cores: with more
+  // threads than cores, each process's OpenMP threads spin while the others wait for a core).
+  int threads = 0;
   std::function<void(const std::string&)> on_message;  // progress lines
 };
 
@@ -67,5 +71,9 @@ struct ScenarioEvalResult {
 // unknown method, a missing model or a results file of another version; SimError for an
 // unknown scenario.
 ScenarioEvalResult evaluate_scenarios(const ScenarioEvalOptions& options);
+
+// The learned methods' vision-encoder threads for these options on a machine of `cores` cores
+// (0: the bundle's own runtime.threads).
+int engine_threads(const ScenarioEvalOptions& options, int cores);
 
 }  // namespace crossgait::eval

@@ -252,6 +252,20 @@ TEST(EvaluateScenarios, ShardsSplitTheTrialsAndTheLastOneWritesTheTableOfASingle
   EXPECT_THROW(evaluate_scenarios(bad), ScenarioEvalError);
 }
 
+// Shards on one machine share its cores: each learned method's encoder gets the cores over the
+// shards, at least one; --threads wins; one process keeps the bundle's own threads (0).
+TEST(EvaluateScenarios, ShardsTakeTheirShareOfTheCoresForTheEncoder) {
+  ScenarioEvalOptions o;
+  EXPECT_EQ(engine_threads(o, 2), 0);
+  o.shards = 2;
+  EXPECT_EQ(engine_threads(o, 2), 1);
+  EXPECT_EQ(engine_threads(o, 16), 8);
+  o.shards = 3;
+  EXPECT_EQ(engine_threads(o, 2), 1);
+  o.threads = 4;
+  EXPECT_EQ(engine_threads(o, 2), 4);
+}
+
 // A disk that fills up during an evaluation: the error names the file, what was written is whole
 // (the table, the results, the trace) and no temporary is left; the same command with room
 // continues and gives what a fresh folder gets. A results row cut short (a crash, a full disk)
