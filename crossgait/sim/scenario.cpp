@@ -79,7 +79,16 @@ RunMetrics run_scenario(const Scenario& scenario, GaitSource& source, const RunO
   so.start_x = scenario.start_x;
   const bool video = !options.video.empty();
   so.camera = source.needs_camera() || options.camera || video;
-  if (source.needs_camera()) so.camera_crop = source.camera_crop();
+  if (source.needs_camera()) {
+    so.camera_crop = source.camera_crop();
+    const auto& c = options.config;
+    if (so.camera_crop > std::min(c.camera_width, c.camera_height)) {
+      throw SimError(source.name() + " reads a " + std::to_string(so.camera_crop) + " px square of the camera frame " +
+                     "(a bundle's vision.crop), more than the simulated camera's " + std::to_string(c.camera_width) +
+                     "x" + std::to_string(c.camera_height) + " px: train with vision.crop at most " +
+                     std::to_string(std::min(c.camera_width, c.camera_height)));
+    }
+  }
   Simulator sim(scenario.course, so);
   source.reset();
 

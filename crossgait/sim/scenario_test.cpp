@@ -79,6 +79,26 @@ TEST(SimScenario, OracleCrossesTheVegetationWhereLowFixedStepsGetStuck) {
 }
 
 
+// A source that reads more of a frame than the simulated camera has: an error naming the source
+// and the fix, before any walking.
+TEST(SimScenario, ASourceCroppingMoreThanTheFrameIsRefused) {
+  class WideEyed : public FixedGait {
+   public:
+    WideEyed() : FixedGait({0.12, 0.09}) {}
+    std::string name() const override { return "wide-eyed"; }
+    bool needs_camera() const override { return true; }
+    int camera_crop() const override { return 256; }
+  } source;
+  try {
+    run_scenario(scenario(2), source, RunOptions{});
+    FAIL() << "no error";
+  } catch (const SimError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("wide-eyed reads a 256 px square"), std::string::npos) << m;
+    EXPECT_NE(m.find("vision.crop at most 240"), std::string::npos) << m;
+  }
+}
+
 TEST(SimScenario, UnknownScenariosAreRefused) {
   EXPECT_THROW(scenario(7), SimError);
 }
