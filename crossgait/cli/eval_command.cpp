@@ -23,6 +23,7 @@ struct EmbeddingsOptions {
   int threads = 0;
   std::string masking = "both";
   std::string vision_precision = "fp32";
+  bool own_image_passes = false;
 };
 
 void run_embeddings(const EmbeddingsOptions& o) {
@@ -33,6 +34,7 @@ void run_embeddings(const EmbeddingsOptions& o) {
   options.max_windows = o.max_windows;
   options.threads = o.threads;
   options.vision_precision = o.vision_precision;
+  options.share_image_passes = !o.own_image_passes;
   options.masked = o.masking != "none";
   options.unmasked = o.masking != "paper";
   const bool tty = ::isatty(STDERR_FILENO) != 0;
@@ -87,6 +89,9 @@ void add_embeddings_command(CLI::App& eval) {
       ->check(CLI::IsMember({"fp32", "bf16", "int8"}));
   cmd->add_option("--threads", o->threads, "LibTorch intra-op threads (default: the model's train.threads)")
       ->check(CLI::Range(1, 256));
+  cmd->add_flag("--own-image-passes", o->own_image_passes,
+                "Each variant encodes the images itself instead of sharing the MAE's passes (the same results, "
+                "slower: for timing the sharing)");
   cmd->callback([o] { run_embeddings(*o); });
 }
 
