@@ -556,6 +556,16 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
             << f.stage_attention_ms << ", layer norms " << f.stage_layer_norm_ms << ", the rest "
             << f.stage_total_ms - f.stage_linear_ms - f.stage_attention_ms - f.stage_layer_norm_ms << " of "
             << f.stage_total_ms << "\n";
+        if (row.ort) {
+          // The floor with the rest of the encoder as measured: 50-row matmuls at a large one's rate.
+          const double linear_floor_ms = encoder_linear_gop(config.vision) * 1e3 / f.gemm_peak_gops;
+          const double rest_ms = std::max(0.0, f.vision_p50 - f.stage_linear_ms);
+          const double at_floor_ms = linear_floor_ms + rest_ms;
+          out << "  with its Linears at the large matmul's rate and the rest as measured the encoder would take "
+              << at_floor_ms << " ms: ONNX Runtime over that " << row.ort->vision_p50 / at_floor_ms
+              << "x; 1.5x ONNX Runtime needs the Linears at "
+              << (row.ort->vision_p50 / 1.5 - rest_ms) / linear_floor_ms << "x the large matmul's time\n";
+        }
       }
       if (row.ort) {
         out << "  ONNX Runtime against PyTorch fp32 on the same input: lowest token cosine " << std::setprecision(6)
