@@ -9,6 +9,7 @@
 
 #include "crossgait/cli/common.h"
 #include "crossgait/eval/embedding_eval.h"
+#include "crossgait/util/heap_reuse.h"
 
 namespace crossgait::cli {
 
@@ -27,6 +28,9 @@ struct EmbeddingsOptions {
 };
 
 void run_embeddings(const EmbeddingsOptions& o) {
+  // The shared passes keep their tokens, so glibc's mmap threshold never grows past them and
+  // every large activation after them is mapped and zero-filled anew (util/heap_reuse.h).
+  util::keep_freed_memory_in_the_heap();
   eval::EmbeddingEvalOptions options;
   options.model = o.model;
   options.data = o.data;
