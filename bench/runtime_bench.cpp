@@ -31,6 +31,12 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// The targets (issue 18, docs/benchmarks.md), for the paper preset.
+constexpr double kFreshFrameTargetHz = 100;      // int8 on two threads
+constexpr double kPeakRssTargetMib = 400;        // int8
+constexpr double kCachedTickP99TargetMs = 1.0;   // every row
+constexpr double kSpeedupTarget = 1.5;           // over PyTorch eager and over ONNX Runtime
+
 using Clock = std::chrono::steady_clock;
 
 double ms_since(Clock::time_point start) {
@@ -563,8 +569,8 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
           const double at_floor_ms = linear_floor_ms + rest_ms;
           out << "  with its Linears at the large matmul's rate and the rest as measured the encoder would take "
               << at_floor_ms << " ms: ONNX Runtime over that " << row.ort->vision_p50 / at_floor_ms
-              << "x; 1.5x ONNX Runtime needs the Linears at "
-              << (row.ort->vision_p50 / 1.5 - rest_ms) / linear_floor_ms << "x the large matmul's time\n";
+              << "x; " << std::setprecision(1) << kSpeedupTarget << std::setprecision(2)
+              << "x ONNX Runtime needs the Linears at " << (row.ort->vision_p50 / kSpeedupTarget - rest_ms) / linear_floor_ms << "x the large matmul's time\n";
         }
       }
       if (row.ort) {
@@ -587,28 +593,31 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
   for (const auto& r : rows) {
     if (r.cpp && r.threads == 2 && r.precision == "int8") {
       const double hz = 1000.0 / r.cpp->fresh_p50;
-      out << "  fresh frame every tick >= 100 Hz at int8 on 2 threads: " << std::setprecision(1) << hz << " Hz: "
-          << verdict(hz >= 100) << "\n";
+      out << "  fresh frame every tick >= " << std::setprecision(0) << kFreshFrameTargetHz
+          << " Hz at int8 on 2 threads: " << std::setprecision(1) << hz << " Hz: " << verdict(hz >= kFreshFrameTargetHz)
+          << "\n";
     }
     if (r.cpp && r.precision == "int8") {
-      out << "  " << r.threads << " thread(s) int8 peak RSS <= 400 MiB: " << std::setprecision(0)
-          << r.cpp->peak_rss_mib << " MiB: " << verdict(r.cpp->peak_rss_mib <= 400) << "\n";
+      out << "  " << r.threads << " thread(s) int8 peak RSS <= " << std::setprecision(0) << kPeakRssTargetMib
+          << " MiB: " << r.cpp->peak_rss_mib << " MiB: " << verdict(r.cpp->peak_rss_mib <= kPeakRssTargetMib) << "\n";
     }
   }
   for (const auto& r : rows) {
     if (!r.cpp) continue;
     out << "  " << r.threads << " thread(s) " << std::left << std::setw(5) << r.precision << std::right
-        << " cached tick p99 <= 1 ms: " << std::setprecision(3) << r.cpp->cached_p99 << " ms "
-        << verdict(r.cpp->cached_p99 <= 1.0);
+        << " cached tick p99 <= " << std::setprecision(0) << kCachedTickP99TargetMs << " ms: " << std::setprecision(3)
+        << r.cpp->cached_p99 << " ms " << verdict(r.cpp->cached_p99 <= kCachedTickP99TargetMs);
     if (r.py) {
       const double cached = r.py->cached_p50 / r.cpp->cached_p50, fresh = r.py->fresh_p50 / r.cpp->fresh_p50;
-      out << "; >= 1.5x PyTorch eager: cached " << std::setprecision(2) << cached << "x "
-          << verdict(cached >= 1.5) << ", fresh frame " << fresh << "x " << verdict(fresh >= 1.5);
+      out << "; >= " << std::setprecision(1) << kSpeedupTarget << "x PyTorch eager: cached " << std::setprecision(2)
+          << cached << "x " << verdict(cached >= kSpeedupTarget) << ", fresh frame " << fresh << "x "
+          << verdict(fresh >= kSpeedupTarget);
     }
     if (r.ort) {
       const double vision = r.ort->vision_p50 / r.cpp->vision_p50, fresh = r.ort_fresh_p50() / r.cpp->fresh_p50;
-      out << "; >= 1.5x ONNX Runtime: encoder " << std::setprecision(2) << vision << "x " << verdict(vision >= 1.5)
-          << ", fresh frame " << fresh << "x " << verdict(fresh >= 1.5);
+      out << "; >= " << std::setprecision(1) << kSpeedupTarget << "x ONNX Runtime: encoder " << std::setprecision(2)
+          << vision << "x " << verdict(vision >= kSpeedupTarget) << ", fresh frame " << fresh << "x "
+          << verdict(fresh >= kSpeedupTarget);
     }
     out << "\n";
   }

@@ -9,8 +9,10 @@
 
 namespace crossgait::util {
 
-// mallopt: mmap threshold 1 GiB, trim threshold 2 GiB. Process-wide, for training processes
-// (their RSS then stays at a step's peak). Returns false if the C library refused either.
+// mallopt: mmap threshold 1 GiB, trim threshold 2 GiB. Process-wide, for processes that allocate
+// and free large activations over and over: training, and `eval embeddings`, whose cached shared
+// image tokens otherwise keep glibc's adaptive threshold down (their RSS then stays at a step's
+// peak). Returns false if the C library refused either.
 bool keep_freed_memory_in_the_heap();
 
 }  // namespace crossgait::util
