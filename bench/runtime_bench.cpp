@@ -570,7 +570,8 @@ bool run_runtime_bench(const Config& config, const RuntimeBenchOptions& o, const
           out << "  with its Linears at the large matmul's rate and the rest as measured the encoder would take "
               << at_floor_ms << " ms: ONNX Runtime over that " << row.ort->vision_p50 / at_floor_ms
               << "x; " << std::setprecision(1) << kSpeedupTarget << std::setprecision(2)
-              << "x ONNX Runtime needs the Linears at " << (row.ort->vision_p50 / kSpeedupTarget - rest_ms) / linear_floor_ms << "x the large matmul's time\n";
+              << "x ONNX Runtime needs the Linears at "
+              << (row.ort->vision_p50 / kSpeedupTarget - rest_ms) / linear_floor_ms << "x the large matmul's time\n";
         }
       }
       if (row.ort) {
