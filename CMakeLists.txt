@@ -185,6 +185,7 @@ target_compile_options(crossgait_sim PRIVATE ${CROSSGAIT_WARNINGS})
 # the runtime engine as a gait source; libsvm links only here.
 add_library(crossgait_eval STATIC
   crossgait/eval/svc.cpp
+  crossgait/eval/window_features.cpp
   crossgait/eval/metrics.cpp
   crossgait/eval/confusion_plot.cpp
   crossgait/eval/embedding_report.cpp
@@ -302,6 +303,7 @@ if(CROSSGAIT_BUILD_TESTS)
     crossgait/eval/metrics_test.cpp
     crossgait/eval/confusion_plot_test.cpp
     crossgait/eval/svc_test.cpp
+    crossgait/eval/window_features_test.cpp
     crossgait/eval/embedding_eval_test.cpp
     crossgait/eval/embedding_report_test.cpp
     crossgait/runtime/engine_test.cpp

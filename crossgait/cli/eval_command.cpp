@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
+#include <vector>
 
 #include "crossgait/cli/common.h"
 #include "crossgait/eval/embedding_eval.h"
@@ -18,7 +19,9 @@ namespace {
 // ---- eval embeddings: Table I -----------------------------------------------------------------
 
 struct EmbeddingsOptions {
-  std::string model, data, out;
+  std::vector<std::string> models;
+  std::string data, out;
+  bool write_embeddings = false;
   int seeds = 3;
   int64_t max_windows = 0;
   int threads = 0;
@@ -32,7 +35,6 @@ void run_embeddings(const EmbeddingsOptions& o) {
   // every large activation after them is mapped and zero-filled anew (util/heap_reuse.h).
   util::keep_freed_memory_in_the_heap();
   eval::EmbeddingEvalOptions options;
-  options.model = o.model;
   options.data = o.data;
   options.seeds = o.seeds;
   options.max_windows = o.max_windows;
@@ -64,10 +66,12 @@ void run_embeddings(const EmbeddingsOptions& o) {
     std::fprintf(stderr, "%s%s\n", tty ? "\r\033[K" : "", m.c_str());
     std::fflush(stderr);
   };
-  const auto model_dir = eval::resolve_model_dir(o.model);
-  const auto result = eval::evaluate_embeddings(options);
+  std::vector<std::filesystem::path> models;
+  for (const auto& m : o.models) models.push_back(eval::resolve_model_dir(m));
   const std::filesystem::path out =
-      o.out.empty() ? model_dir.parent_path() / "eval" / "embeddings" : std::filesystem::path(o.out);
+      o.out.empty() ? models.front().parent_path() / "eval" / "embeddings" : std::filesystem::path(o.out);
+  if (o.write_embeddings) options.embeddings_out = out / "embeddings";
+  const auto result = eval::evaluate_embeddings_over_trainings(options, models);
   const auto files = eval::write_embedding_report(result, out);
   std::cout << "\n" << eval::format_report(result) << "\nwrote:\n";
   for (const auto& f : files) std::cout << "  " << f.string() << "\n";
@@ -77,7 +81,9 @@ void add_embeddings_command(CLI::App& eval) {
   auto* cmd = eval.add_subcommand(
       "embeddings", "Table I: classify the terrain from each trained model's fused embeddings with an SVC");
   auto o = std::make_shared<EmbeddingsOptions>();
-  cmd->add_option("--model", o->model, "The CROSS-GAiT bundle RUN/model (its run's variants are found beside it)")
+  cmd->add_option("--model", o->models,
+                  "The CROSS-GAiT bundle RUN/model (its run's variants are found beside it); give it once per "
+                  "training (runs trained alike with other train.seed values) for Table I over trainings")
       ->required();
   cmd->add_option("--data", o->data, "Dataset (HDF5): the SVC fits the training split, scores the test split")
       ->required();
@@ -93,6 +99,9 @@ void add_embeddings_command(CLI::App& eval) {
       ->check(CLI::IsMember({"fp32", "bf16", "int8"}));
   cmd->add_option("--threads", o->threads, "LibTorch intra-op threads (default: the model's train.threads)")
       ->check(CLI::Range(1, 256));
+  cmd->add_flag("--write-embeddings", o->write_embeddings,
+                "Also write every window's embedding (each method and masking) as OUT/embeddings/<method>_<masking>.csv: "
+                "recording, terrain, split, end_time_s, z0.. (pandas.read_csv reads it)");
   cmd->add_flag("--own-image-passes", o->own_image_passes,
                 "Each variant encodes the images itself instead of sharing the MAE's passes (the same results, "
                 "slower: for timing the sharing)");

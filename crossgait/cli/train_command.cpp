@@ -220,8 +220,13 @@ void add_train_commands(CLI::App& app) {
     for (const auto& s : result.stages) {
       std::cout << train::stage_name(s.stage) << ": " << s.epochs_run << " epochs run";
       if (s.epochs_run > 0) {
-        std::cout << ", final train loss " << s.final_train_loss << ", validation loss " << s.final_val_loss
-                  << ", " << std::lround(s.seconds) << " s";
+        std::cout << ", final train loss " << s.final_train_loss << ", validation loss ";
+        if (std::isfinite(s.final_val_loss)) {
+          std::cout << s.final_val_loss;
+        } else {
+          std::cout << "none (no validation recordings)";
+        }
+        std::cout << ", keeps epoch " << s.kept_epoch << ", " << std::lround(s.seconds) << " s";
       }
       std::cout << "\n";
     }

@@ -188,6 +188,9 @@ struct StageConfig {
   int epochs = 10;
   double weight_decay = 0.0;
   int warmup_epochs = 0;            // linear warm-up, then cosine decay (MAE); 0: constant lr
+  // Which epoch's weights the stage hands on: "last", or "best_val", the epoch with the lowest
+  // loss on the validation recordings (no stage trains on them), "last" without any.
+  std::string keep = "last";
 
   template <class V>
   void visit(V& v) {
@@ -197,6 +200,8 @@ struct StageConfig {
     v("epochs", epochs, "passes over the training split", Range{0, 100000});
     v("weight_decay", weight_decay, "decoupled weight decay", Range{0, 10});
     v("warmup_epochs", warmup_epochs, "linear warm-up epochs", Range{0, 100000});
+    v("keep", keep, "the epoch handed on: last, or best_val (lowest validation loss)",
+      std::vector<std::string>{"last", "best_val"});
   }
 };
 
@@ -270,8 +275,10 @@ struct InitConfig {
 struct TrainConfig {
   StageConfig mae{"adamw", 2.5e-4, 128, 400, 0.05, 40};
   StageConfig ts{"adam", 1e-4, 256, 10, 0.0, 0};
-  StageConfig fusion{"adamw", 5e-5, 1024, 100, 0.01, 0};
-  StageConfig regressor{"adamw", 1e-4, 1024, 5, 0.01, 0};
+  // The supervised stages keep their best epoch on the validation recordings: trained on terrain
+  // labels, they fit the training recordings long after they stop improving on others.
+  StageConfig fusion{"adamw", 5e-5, 1024, 100, 0.01, 0, "best_val"};
+  StageConfig regressor{"adamw", 1e-4, 1024, 5, 0.01, 0, "best_val"};
   int seed = 0;
   std::string device = "cpu";  // "cpu" or "cuda"
   int threads = 2;             // intra-op threads

@@ -17,6 +17,8 @@ const std::vector<Method>& methods() {
       {"amco", "", 0, "", 2, "AMCO-like"},
       {"fixed", "", 0, "", 6, "fixed built-in gait"},
       {"oracle", "", 0, "", 7, "terrain oracle (ground truth)"},
+      // Table I's classical reference: an SVC on hand-made features of the windows, no model.
+      {"features", "", 6, "Hand-made features (no learning)", 0, ""},
   };
   return all;
 }

@@ -17,12 +17,13 @@ std::vector<std::string> keys_of(const std::vector<Method>& methods) {
 
 TEST(Methods, TheTablesListTheirRowsInThePapersOrder) {
   EXPECT_EQ(keys_of(table_i_methods()),
-            (std::vector<std::string>{"sterling", "no_vision", "no_proprio", "mlp", "cross_gait"}));
+            (std::vector<std::string>{"sterling", "no_vision", "no_proprio", "mlp", "cross_gait", "features"}));
   EXPECT_EQ(keys_of(table_ii_methods()), (std::vector<std::string>{"pronav", "amco", "no_proprio", "no_vision",
                                                                    "cross_gait", "fixed", "oracle"}));
   EXPECT_EQ(find_method(kCrossGait)->table_i_label, "CROSS-GAiT (ours)");
   EXPECT_EQ(find_method("no_vision")->table_ii_label, "CROSS-GAiT w/o vision");
-  for (const auto& m : table_i_methods()) EXPECT_TRUE(m.learned()) << m.key;  // Table I scores models
+  // Table I scores models, and one classical row without a model.
+  for (const auto& m : table_i_methods()) EXPECT_EQ(m.learned(), m.key != "features") << m.key;
   EXPECT_EQ(find_method("transformer"), nullptr);
 }
 

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <limits>
 #include <map>
 
 namespace crossgait::data {
@@ -317,7 +318,7 @@ void DatasetWriter::finish(const std::vector<RecordingRow>& recordings,
 struct DatasetReader::Impl {
   std::filesystem::path file;
   H5::H5File h5;
-  std::vector<H5::DataSet> time_series, image, recording;
+  std::vector<H5::DataSet> time_series, image, recording, stamp;
 };
 
 namespace {
@@ -431,6 +432,7 @@ DatasetReader::DatasetReader(const std::filesystem::path& file) : impl_(std::mak
       impl_->time_series.push_back(ts);
       impl_->image.push_back(im);
       if (g.nameExists("recording")) impl_->recording.push_back(g.openDataSet("recording"));
+      if (g.nameExists("stamp")) impl_->stamp.push_back(g.openDataSet("stamp"));
     }
     if (info_.channel_names.empty()) {
       info_.channel_names = channel_names({});
@@ -497,19 +499,36 @@ void DatasetReader::read(int class_index, int64_t index, float* time_series, uin
   });
 }
 
-int DatasetReader::recording_of(int class_index, int64_t index) const {
-  if (impl_->recording.empty()) return -1;
-  int32_t value = -1;
-  with_file_errors(impl_->file, "reading a recording index", [&] {
-    auto ds = impl_->recording.at(static_cast<size_t>(class_index));
+namespace {
+
+// Row `index` of a per-class dataset of scalars.
+template <class T>
+T read_scalar(const std::filesystem::path& file, const char* what, const H5::DataSet& ds, int64_t index,
+              const H5::PredType& type) {
+  T value{};
+  with_file_errors(file, what, [&] {
     auto space = ds.getSpace();
     hsize_t one = 1, offset = static_cast<hsize_t>(index);
     space.selectHyperslab(H5S_SELECT_SET, &one, &offset);
     H5::DataSpace memory(1, &one);
-    ds.read(&value, H5::PredType::NATIVE_INT32, memory, space);
+    ds.read(&value, type, memory, space);
     return 0;
   });
   return value;
+}
+
+}  // namespace
+
+int DatasetReader::recording_of(int class_index, int64_t index) const {
+  if (impl_->recording.empty()) return -1;
+  return read_scalar<int32_t>(impl_->file, "reading a recording index", impl_->recording.at(static_cast<size_t>(class_index)),
+                              index, H5::PredType::NATIVE_INT32);
+}
+
+double DatasetReader::stamp_of(int class_index, int64_t index) const {
+  if (impl_->stamp.empty()) return std::numeric_limits<double>::quiet_NaN();
+  return read_scalar<double>(impl_->file, "reading a window's stamp", impl_->stamp.at(static_cast<size_t>(class_index)),
+                             index, H5::PredType::NATIVE_DOUBLE);
 }
 
 void write_labels(const std::filesystem::path& file, const gait::LabelTable& table) {

@@ -91,6 +91,8 @@ class DatasetReader {
   void read(int class_index, int64_t index, float* time_series, uint8_t* image) const;
   // The recording row of a window (-1 in the authors' layout).
   int recording_of(int class_index, int64_t index) const;
+  // The stamp (s, the recording's clock) at which a window ends (NaN in the authors' layout).
+  double stamp_of(int class_index, int64_t index) const;
 
  private:
   struct Impl;

@@ -8,11 +8,14 @@
 #include <cstdio>
 #include <limits>
 #include <map>
+#include <sstream>
 #include <memory>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "crossgait/bundle/model_bundle.h"
+#include "crossgait/eval/window_features.h"
 #include "crossgait/runtime/vision_inference.h"
 #include "crossgait/train/embeddings.h"
 #include "crossgait/train/trainer.h"
@@ -116,6 +119,50 @@ bool same_vision_encoder(const models::MaskedAutoencoderViT& a, const models::Ma
   return true;
 }
 
+struct EmbeddedSplit {
+  const std::vector<train::SampleRef>* refs;
+  const Matrix* z;
+  const char* split;
+};
+
+// One row per window: recording, terrain, split, end_time_s, z0..z{d-1} (pandas.read_csv and
+// numpy.genfromtxt(names=True) read it as it is).
+void write_embeddings_csv(const fs::path& file, const train::TrainingData& data, const std::vector<EmbeddedSplit>& splits) {
+  std::error_code ec;
+  fs::create_directories(file.parent_path(), ec);
+  if (ec) throw EvalError(file.parent_path().string() + ": cannot create the embeddings folder: " + ec.message());
+  int64_t dim = 0;
+  for (const auto& sp : splits) dim = std::max(dim, sp.z->cols);
+  std::ostringstream out;
+  out << "recording,terrain,split,end_time_s";
+  for (int64_t j = 0; j < dim; ++j) out << ",z" << j;
+  out << "\n";
+  const auto& info = data.info();
+  char number[32];
+  for (const auto& sp : splits) {
+    for (size_t i = 0; i < sp.refs->size() && static_cast<int64_t>(i) < sp.z->rows; ++i) {
+      const auto& ref = (*sp.refs)[i];
+      const int rec = data.recording_of(ref);
+      std::string name = rec >= 0 && static_cast<size_t>(rec) < info.recordings.size()
+                             ? info.recordings[static_cast<size_t>(rec)].file
+                             : std::string();
+      if (name.find_first_of(",\"\n") != std::string::npos) {
+        std::string quoted = "\"";
+        for (char ch : name) quoted += ch == '"' ? std::string("\"\"") : std::string(1, ch);
+        name = quoted + "\"";
+      }
+      std::snprintf(number, sizeof number, "%.6f", data.stamp_of(ref));
+      out << name << "," << info.classes[static_cast<size_t>(ref.cls)] << "," << sp.split << "," << number;
+      for (int64_t j = 0; j < sp.z->cols; ++j) {
+        std::snprintf(number, sizeof number, ",%.7g", sp.z->at(static_cast<int64_t>(i), j));
+        out << number;
+      }
+      out << "\n";
+    }
+  }
+  write_text_atomic(file, out.str());
+}
+
 }  // namespace
 
 fs::path resolve_model_dir(const fs::path& model) {
@@ -178,7 +225,15 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
   };
   const auto train_refs = refs_of(data::Split::kTrain, "training");
   const auto test_refs = refs_of(data::Split::kTest, "test");
-  std::vector<int> y_train, y_test, recording_train;
+  std::vector<train::SampleRef> val_refs;
+  if (!data->split(data::Split::kVal).empty()) val_refs = refs_of(data::Split::kVal, "validation");
+  if (val_refs.empty()) {
+    message("warning: " + o.data.string() + " has no validation recordings: Table I has no selection figure (Val "
+            "accuracy); give some recordings 'split: val' in the manifest, or leave split unset so that import "
+            "assigns them");
+  }
+  std::vector<int> y_train, y_val, y_test, recording_train;
+  for (const auto& r : val_refs) y_val.push_back(r.cls);
   for (const auto& r : train_refs) y_train.push_back(r.cls);
   // The CV folds keep each recording whole (its windows are near copies of each other); the
   // authors' layout records no recordings, so its folds are window-level.
@@ -206,6 +261,8 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
     throw EvalError("--vision-precision " + o.vision_precision + " cannot run here: " + why);
   }
   e.train_windows = static_cast<int64_t>(train_refs.size());
+  e.val_windows = static_cast<int64_t>(val_refs.size());
+  e.training_seeds = {first.config.train.seed};
   for (const auto& r : test_refs) e.test.push_back({r.cls, r.index});
   torch::set_num_threads(o.threads > 0 ? o.threads : std::max(1, first.config.train.threads));
 
@@ -226,6 +283,7 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
   std::vector<Variant> variants;
   std::vector<SharedEncoder> encoders;
   for (const auto& method : table_i_methods()) {
+    if (!method.learned()) continue;  // the hand-made features: below
     const fs::path dir = method.key == given_method ? given : train::model_dir(run, method.key);
     if (!fs::exists(dir / "bundle.yaml")) {
       e.missing.push_back(method.key + " (" + dir.string() + ")");
@@ -259,7 +317,81 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
       if (wanted(masked)) results.push_back({v.method->key, masked, 0, {}});
     }
   }
-  std::vector<std::pair<Matrix, Matrix>> embedded(variants.size());  // the latest train, test
+  const auto result_of = [&](const std::string& method, bool masked) -> MethodRun& {
+    return *std::find_if(results.begin(), results.end(),
+                         [&](const MethodRun& m) { return m.method == method && m.masked == masked; });
+  };
+  // The SVC fitted on the training split's rows, scored on the validation and test splits'.
+  const auto score = [&](const std::string& method, bool masked, uint64_t seed, const Matrix& z_train,
+                         const Matrix& z_val, const Matrix& z_test, double embed_s) {
+    if (o.on_progress) o.on_progress({method, masked, seed, "svc", 0, 0});
+    const auto t1 = std::chrono::steady_clock::now();
+    auto svc_options = o.svc;
+    svc_options.seed = seed;
+    const auto fitted = fit_svc(z_train, y_train, svc_options, recording_train);
+    SeedRun r;
+    r.seed = seed;
+    r.c = fitted.c;
+    r.gamma = fitted.gamma;
+    r.folds = fitted.folds;
+    r.grouped_folds = fitted.grouped;
+    r.cv_accuracy = std::numeric_limits<double>::quiet_NaN();
+    for (size_t k = 0; k < fitted.cv_accuracy.size(); ++k) {
+      if (o.svc.c_grid[k] == fitted.c) r.cv_accuracy = fitted.cv_accuracy[k];
+    }
+    r.support_vectors = fitted.svc->support_vectors();
+    r.predicted = fitted.predict(z_test);
+    r.metrics = classification_metrics(y_test, r.predicted, data->num_classes());
+    r.val_accuracy = z_val.rows > 0 ? classification_metrics(y_val, fitted.predict(z_val), data->num_classes()).accuracy
+                                    : std::numeric_limits<double>::quiet_NaN();
+    char line[360];
+    std::snprintf(line, sizeof line,
+                  "%-10s %-8s seed %d: SVC C=%g gamma=%.3g (%d-fold CV%s accuracy %.1f %%), val accuracy %.1f %%, "
+                  "test accuracy %.1f %%, macro F1 %.1f %%  [embed %.1f s, SVC %.1f s]",
+                  method.c_str(), masked ? "masked" : "unmasked", static_cast<int>(seed), r.c, r.gamma, fitted.folds,
+                  fitted.grouped ? " by recording" : "", 100 * r.cv_accuracy, 100 * r.val_accuracy,
+                  100 * r.metrics.accuracy, 100 * r.metrics.f1, embed_s, seconds_since(t1));
+    message(line);
+    auto& result = result_of(method, masked);
+    result.dim = z_train.cols;
+    result.seeds.push_back(std::move(r));
+  };
+
+  // The classical row: hand-made features of the normalised windows, the same for every masking
+  // (fitted once per seed, shown in each table).
+  if (o.features) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto features_of = [&](const std::vector<train::SampleRef>& refs, const char* split) {
+      Matrix m{static_cast<int64_t>(refs.size()), 0, {}};
+      for (size_t at = 0; at < refs.size(); at += 256) {
+        const std::vector<train::SampleRef> batch(refs.begin() + static_cast<std::ptrdiff_t>(at),
+                                                  refs.begin() + static_cast<std::ptrdiff_t>(std::min(refs.size(), at + 256)));
+        const auto series = data->load(batch, {false, true}).series.contiguous();
+        const auto f = window_features(series.data_ptr<float>(), series.size(0), static_cast<int>(series.size(1)),
+                                       static_cast<int>(series.size(2)), data->info().sample_rate_hz);
+        m.data.insert(m.data.end(), f.begin(), f.end());
+        if (o.on_progress) o.on_progress({"features", true, 1, split, static_cast<int64_t>(at + batch.size()), m.rows});
+      }
+      m.cols = m.rows ? static_cast<int64_t>(m.data.size()) / m.rows : 0;
+      return m;
+    };
+    const Matrix f_train = features_of(train_refs, "train"), f_val = features_of(val_refs, "val"),
+                 f_test = features_of(test_refs, "test");
+    const double embed_s = seconds_since(t0);
+    const bool first_masking = o.masked;
+    for (bool masked : {true, false}) {
+      if (wanted(masked)) results.push_back({"features", masked, f_train.cols, {}});
+    }
+    for (int s = 1; s <= o.seeds; ++s) {
+      score("features", first_masking, static_cast<uint64_t>(s), f_train, f_val, f_test, embed_s);
+      if (o.masked && o.unmasked) result_of("features", false).seeds.push_back(result_of("features", true).seeds.back());
+    }
+  }
+
+  struct Embedded {
+    Matrix train, val, test;
+  };
+  std::vector<Embedded> embedded(variants.size());  // the latest of each variant
   for (bool masked : {true, false}) {
     if (!wanted(masked)) continue;
     for (int s = 1; s <= o.seeds; ++s) {
@@ -301,41 +433,18 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
                 },
                 encode_images, cached_tokens));
           };
-          embedded[i] = {embed(train_refs, "train"), embed(test_refs, "test")};
+          embedded[i] = {embed(train_refs, "train"), val_refs.empty() ? Matrix{} : embed(val_refs, "val"),
+                         embed(test_refs, "test")};
+          if (!o.embeddings_out.empty() && s == 1) {
+            const auto file = o.embeddings_out / (v.method->key + (masked ? "_masked" : "_unmasked") + ".csv");
+            write_embeddings_csv(file, *data, {{&train_refs, &embedded[i].train, "train"},
+                                               {&val_refs, &embedded[i].val, "val"},
+                                               {&test_refs, &embedded[i].test, "test"}});
+            message("embeddings: " + file.string());
+          }
         }
-        const auto& [z_train, z_test] = embedded[i];
         const double embed_s = seconds_since(t0);
-        if (o.on_progress) o.on_progress({v.method->key, masked, seed, "svc", 0, 0});
-        const auto t1 = std::chrono::steady_clock::now();
-        auto svc_options = o.svc;
-        svc_options.seed = seed;
-        const auto fitted = fit_svc(z_train, y_train, svc_options, recording_train);
-        SeedRun r;
-        r.seed = seed;
-        r.c = fitted.c;
-        r.gamma = fitted.gamma;
-        r.folds = fitted.folds;
-        r.grouped_folds = fitted.grouped;
-        r.cv_accuracy = std::numeric_limits<double>::quiet_NaN();
-        for (size_t k = 0; k < fitted.cv_accuracy.size(); ++k) {
-          if (o.svc.c_grid[k] == fitted.c) r.cv_accuracy = fitted.cv_accuracy[k];
-        }
-        r.support_vectors = fitted.svc->support_vectors();
-        r.predicted = fitted.predict(z_test);
-        r.metrics = classification_metrics(y_test, r.predicted, data->num_classes());
-        auto& result = *std::find_if(results.begin(), results.end(), [&](const MethodRun& m) {
-          return m.method == v.method->key && m.masked == masked;
-        });
-        result.dim = z_train.cols;
-        char line[320];
-        std::snprintf(line, sizeof line,
-                      "%-10s %-8s seed %d: SVC C=%g gamma=%.3g (%d-fold CV%s accuracy %.1f %%), test accuracy %.1f %%, "
-                      "macro F1 %.1f %%  [embed %.1f s, SVC %.1f s]",
-                      v.method->key.c_str(), masked ? "masked" : "unmasked", s, r.c, r.gamma, fitted.folds,
-                      fitted.grouped ? " by recording" : "",
-                      100 * r.cv_accuracy, 100 * r.metrics.accuracy, 100 * r.metrics.f1, embed_s, seconds_since(t1));
-        message(line);
-        result.seeds.push_back(std::move(r));
+        score(v.method->key, masked, seed, embedded[i].train, embedded[i].val, embedded[i].test, embed_s);
       }
     }
   }
@@ -345,6 +454,36 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
           " variants with images (" + std::to_string(encoders.size()) + " distinct encoder" +
           (encoders.size() == 1 ? "" : "s") + ")");
   return e;
+}
+
+EmbeddingEvaluation evaluate_embeddings_over_trainings(const EmbeddingEvalOptions& options,
+                                                       const std::vector<fs::path>& models) {
+  if (models.empty()) throw EvalError("--model: give at least one model");
+  std::vector<EmbeddingEvaluation> each;
+  for (size_t k = 0; k < models.size(); ++k) {
+    EmbeddingEvalOptions o = options;
+    o.model = models[k];
+    o.features = options.features && k == 0;  // no training: the same for every model
+    if (!options.embeddings_out.empty() && models.size() > 1) {
+      o.embeddings_out = options.embeddings_out / ("training_" + std::to_string(k + 1));
+    }
+    if (o.on_message && models.size() > 1) {
+      o.on_message("training " + std::to_string(k + 1) + " of " + std::to_string(models.size()) + ": " + models[k].string());
+    }
+    each.push_back(evaluate_embeddings(o));
+  }
+  if (each.size() > 1) {
+    std::set<int> seeds(each.front().training_seeds.begin(), each.front().training_seeds.end());
+    for (size_t k = 1; k < each.size(); ++k) {
+      for (int t : each[k].training_seeds) {
+        if (!seeds.insert(t).second && options.on_message) {
+          options.on_message("warning: " + models[k].string() + " was trained with train.seed " + std::to_string(t) +
+                             " as an earlier model was: the spread over trainings needs different seeds");
+        }
+      }
+    }
+  }
+  return merge_trainings(std::move(each));
 }
 
 }  // namespace crossgait::eval

@@ -20,7 +20,7 @@ struct EmbeddingEvalProgress {
   std::string method;  // Method::key
   bool masked = true;
   uint64_t seed = 0;
-  std::string split;   // "train" or "test" (embedding), "svc" (fitting: done = total = 0)
+  std::string split;   // "train", "val" or "test" (embedding), "svc" (fitting: done = total = 0)
   int64_t done = 0, total = 0;  // windows embedded
 };
 
@@ -38,6 +38,11 @@ struct EmbeddingEvalOptions {
   // Variants whose vision encoder has the same weights (the run's variants share the MAE) share
   // its passes over the images; false: each encodes them itself (the same results, slower).
   bool share_image_passes = true;
+  // Table I's classical row: the SVC on hand-made features of the windows (window_features.h).
+  bool features = true;
+  // Non-empty: every window's embedding of every model and masking (the first seed's masking),
+  // one CSV per model and masking, written here (see write_embeddings_csv).
+  std::filesystem::path embeddings_out;
   SvcSearchOptions svc = {};     // its seed is replaced by each run's seed
   std::function<void(const EmbeddingEvalProgress&)> on_progress = nullptr;
   std::function<void(const std::string&)> on_message = nullptr;  // one line per fit, warnings
@@ -51,6 +56,11 @@ std::filesystem::path resolve_model_dir(const std::filesystem::path& model);
 // channels are not the model's, or a split without windows; a variant that was not trained is
 // listed in `missing`, not an error.
 EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& options);
+
+// Several trainings of a run's models (RUN/model of each), each evaluated as evaluate_embeddings
+// does and merged (merge_trainings): Table I over trainings. One model: evaluate_embeddings.
+EmbeddingEvaluation evaluate_embeddings_over_trainings(const EmbeddingEvalOptions& options,
+                                                       const std::vector<std::filesystem::path>& models);
 
 // The windows of a split kept by max_windows, as indices into `classes` (each window's class),
 // ascending: per class in proportion to its share (at least one), evenly spaced inside the class

@@ -11,6 +11,7 @@
 #include <fstream>
 #include <map>
 #include <random>
+#include <set>
 #include <opencv2/imgcodecs.hpp>
 #include <regex>
 #include <sstream>
@@ -101,14 +102,16 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
         EXPECT_LE(v, 100.0);
         ++found;
       }
-      EXPECT_EQ(found, 5) << line;  // the four metrics and the CV accuracy
+      EXPECT_EQ(found, 6) << line;  // the four metrics, the validation and the CV accuracy
     }
   }
   EXPECT_EQ(table.find("Not trained"), std::string::npos);
 
-  // results.csv: 5 methods x 2 maskings x 2 seeds, CROSS-GAiT far above chance (1/3).
+  // results.csv: 6 methods (the hand-made features too) x 2 maskings x 2 seeds, CROSS-GAiT far
+  // above chance (1/3), each scored on the validation recordings too.
   const auto results = read_csv(out / "results.csv");
-  ASSERT_EQ(results.size(), 1u + 5 * 2 * 2);
+  ASSERT_EQ(results.size(), 1u + 6 * 2 * 2);
+  ASSERT_EQ(results[0][18], "val_accuracy");
   ASSERT_EQ(results[0][12], "accuracy");
   ASSERT_EQ(results[0][16], "cv_by_recording");
   double cross_gait_masked = 0;
@@ -118,6 +121,9 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
     EXPECT_EQ(results[i][16], "1");    // cv_by_recording
     EXPECT_EQ(results[i][10], "144");  // training windows
     EXPECT_EQ(results[i][11], "48");   // test windows
+    EXPECT_EQ(results[i][17], "48");   // validation windows: one recording of each class
+    EXPECT_GE(std::stod(results[i][18]), 0.0);
+    EXPECT_LE(std::stod(results[i][18]), 1.0);
     if (results[i][0] == "cross_gait" && results[i][2] == "paper") cross_gait_masked += std::stod(results[i][12]) / 2;
   }
   EXPECT_GT(cross_gait_masked, 0.75) << "chance is 1/3";
@@ -142,7 +148,7 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
   int groups = 0;
   double worst = 1;
   recomputed >> groups >> worst;
-  EXPECT_EQ(groups, 20);
+  EXPECT_EQ(groups, 24);
   EXPECT_LT(worst, 1e-9);
 
   // A confusion-matrix picture per method: blue cells, text, a sensible size.
@@ -210,6 +216,67 @@ TEST_F(EvalEmbeddings, VariantsSharingTheMaeEncodeEachImageOncePerMaskingAndSeed
   }
 }
 
+// Table I over two trainings (the second with another train.seed), every window's embedding
+// written out: the CSVs hold each split's windows with their recording, terrain and end time, and
+// scikit-learn's SVC fitted on the CSV's training rows scores its test rows as results.csv says.
+TEST_F(EvalEmbeddings, OverTrainingsWithEveryWindowsEmbeddingWrittenOut) {
+  train::TrainOptions options;
+  options.config = testing::tiny_config();
+  options.config.train.seed = 1;
+  options.data = *dir_ / "data.h5";
+  options.out = *dir_ / "run_seed1";
+  ASSERT_TRUE(train::train(options).model.has_value());
+  const auto out = *dir_ / "over_trainings";
+  auto r = testing::run_command(cli() + " --model " + (*dir_ / "run" / "model").string() + " --model " +
+                                (options.out / "model").string() + " --data " + (*dir_ / "data.h5").string() +
+                                " --seeds 1 --masking paper --write-embeddings --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const auto table = testing::read_text(out / "table.md");
+  EXPECT_NE(table.find("over 2 trainings (train.seed 0, 1"), std::string::npos) << table;
+  std::map<std::string, std::set<std::string>> trainings;
+  double accuracy_of_second = -1;
+  std::string c_of_second, dim_of_second;
+  for (const auto& row : read_csv(out / "results.csv")) {
+    if (row[0] == "method") continue;
+    trainings[row[0]].insert(row[19]);
+    if (row[0] == "cross_gait" && row[19] == "1") {
+      accuracy_of_second = std::stod(row[12]), c_of_second = row[5], dim_of_second = row[4];
+    }
+  }
+  EXPECT_EQ(trainings["cross_gait"], (std::set<std::string>{"0", "1"}));
+  EXPECT_EQ(trainings["features"], (std::set<std::string>{"0"}));  // no training: once
+  EXPECT_EQ(trainings["mlp"], (std::set<std::string>{"0"}));       // not trained in the second run
+  const auto csv = out / "embeddings" / "training_2" / "cross_gait_masked.csv";
+  ASSERT_TRUE(fs::exists(csv)) << r.output;
+  EXPECT_TRUE(fs::exists(out / "embeddings" / "training_1" / "mlp_masked.csv"));
+  std::ofstream(*dir_ / "rescore.py") <<
+      "import sys, warnings, numpy as np\n"
+      "warnings.filterwarnings('ignore')\n"
+      "from sklearn.preprocessing import StandardScaler\n"
+      "from sklearn.svm import SVC\n"
+      "t = np.genfromtxt(sys.argv[1], delimiter=',', names=True, dtype=None, encoding='utf-8')\n"
+      "z = np.stack([t[n] for n in t.dtype.names if n.startswith('z')], axis=1).astype(float)\n"
+      "split, terrain = t['split'], t['terrain']\n"
+      "tr, te = split == 'train', split == 'test'\n"
+      "s = StandardScaler().fit(z[tr])\n"
+      "svc = SVC(C=float(sys.argv[2]), gamma='scale').fit(s.transform(z[tr]), terrain[tr])\n"
+      "acc = (svc.predict(s.transform(z[te])) == terrain[te]).mean()\n"
+      "print(tr.sum(), (split == 'val').sum(), te.sum(), z.shape[1], int(np.isfinite(t['end_time_s']).all()),\n"
+      "      len(set(t['recording'])), repr(acc))\n";
+  std::istringstream rescored(testing::run_python(*dir_ / "rescore.py", {csv.string(), c_of_second}));
+  int n_train = 0, n_val = 0, n_test = 0, dim = 0, finite_times = 0, recordings = 0;
+  double accuracy = -1;
+  rescored >> n_train >> n_val >> n_test >> dim >> finite_times >> recordings >> accuracy;
+  EXPECT_EQ(n_train, 144);
+  EXPECT_EQ(n_val, 48);
+  EXPECT_EQ(n_test, 48);
+  EXPECT_EQ(std::to_string(dim), dim_of_second);
+  EXPECT_EQ(finite_times, 1);
+  EXPECT_EQ(recordings, 15);  // 5 recordings of each of 3 terrains
+  // The CSV's 7 significant digits may move a window across the boundary, no more.
+  EXPECT_NEAR(accuracy, accuracy_of_second, 1.0 / 48 + 1e-9);
+}
+
 TEST_F(EvalEmbeddings, AMissingVariantIsReportedAndMaxWindowsSubsamples) {
   const auto lonely = *dir_ / "lonely";
   fs::create_directories(lonely);
@@ -225,7 +292,8 @@ TEST_F(EvalEmbeddings, AMissingVariantIsReportedAndMaxWindowsSubsamples) {
   EXPECT_NE(table.find("Not trained in this run"), std::string::npos) << table;
   EXPECT_EQ(table.find("## Unmasked"), std::string::npos) << table;
   const auto results = read_csv(out / "results.csv");
-  ASSERT_EQ(results.size(), 2u);
+  ASSERT_EQ(results.size(), 3u);  // CROSS-GAiT and the hand-made features
+  EXPECT_EQ(results[2][0], "features");
   EXPECT_EQ(results[1][10], "24");  // 8 windows of each class, from each split
   EXPECT_EQ(results[1][11], "24");
   EXPECT_TRUE(fs::exists(out / "confusion_cross_gait.png"));
@@ -382,11 +450,16 @@ TEST(EvalEmbeddingsWithoutCamera, CsvLogsOfAWheeledRobotGiveTheWithoutVisionRow)
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("cross_gait: not trained in this run"), std::string::npos) << r.output;
   const auto results = read_csv(dir / "table" / "results.csv");
-  ASSERT_EQ(results.size(), 2u) << testing::read_text(dir / "table" / "results.csv");  // header + w/o vision
+  // header, w/o vision, the hand-made features
+  ASSERT_EQ(results.size(), 3u) << testing::read_text(dir / "table" / "results.csv");
   EXPECT_EQ(results[1][0], "no_vision");
-  const double accuracy = std::stod(results[1][12]);
-  std::printf("[ result   ] w/o-vision row on CSV logs: test accuracy %.1f %% (chance 33.3 %%)\n", 100 * accuracy);
+  EXPECT_EQ(results[2][0], "features");
+  const double accuracy = std::stod(results[1][12]), features = std::stod(results[2][12]);
+  std::printf("[ result   ] on CSV logs: w/o-vision row test accuracy %.1f %%, hand-made features %.1f %% (chance 33.3 %%)\n",
+              100 * accuracy, 100 * features);
   EXPECT_GT(accuracy, 0.6) << testing::read_text(dir / "table" / "table.md");
+  // Each terrain shakes at its own frequency: the band powers separate them.
+  EXPECT_GT(features, 0.9) << testing::read_text(dir / "table" / "table.md");
   EXPECT_NE(testing::read_text(dir / "table" / "table.md").find("CROSS-GAiT w/o Vision"), std::string::npos);
 }
 

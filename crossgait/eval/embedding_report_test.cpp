@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <map>
 #include <stdexcept>
@@ -135,6 +136,51 @@ TEST(EmbeddingReport, AFullDiskNamesTheFileKeepsThePreviousReportAndARerunSuccee
   write_embedding_report(evaluation(1), report);
   EXPECT_EQ(differing(contents(report), wanted), "");
   fs::remove_all(dir);
+}
+
+// Table I over trainings: each training's mean over its seeds, then mean ± std over the
+// trainings (hand-computed); merge_trainings renumbers the trainings and keeps the row without
+// training from the first; the report names the gaps between own recordings, validation and test.
+TEST(EmbeddingReport, OverTrainingsTheSpreadIsBetweenTrainingsAndGapsAreSaid) {
+  auto one = evaluation(0), two = evaluation(1);
+  one.training_seeds = {0};
+  two.training_seeds = {7};
+  const auto set = [](EmbeddingEvaluation& e, double cv, double val, const std::vector<double>& test) {
+    for (auto& run : e.runs) {
+      for (size_t k = 0; k < run.seeds.size(); ++k) {
+        run.seeds[k].cv_accuracy = cv;
+        run.seeds[k].val_accuracy = val;
+        run.seeds[k].metrics.accuracy = test[k];
+      }
+    }
+  };
+  set(one, 0.95, 0.60, {0.50, 0.60});  // training 1: test mean 0.55
+  set(two, 0.95, 0.60, {0.80, 0.90});  // training 2: test mean 0.85
+  const auto merged = merge_trainings({one, two});
+  EXPECT_EQ(merged.training_seeds, (std::vector<int>{0, 7}));
+  ASSERT_EQ(merged.runs.size(), one.runs.size());
+  ASSERT_EQ(merged.runs[0].seeds.size(), 4u);
+  EXPECT_EQ(merged.runs[0].seeds[2].training, 1);
+  const auto test = over_trainings(merged.runs[0], [](const SeedRun& s) { return 100 * s.metrics.accuracy; });
+  ASSERT_TRUE(test.has_value());
+  EXPECT_NEAR(test->mean, 70.0, 1e-9);
+  EXPECT_NEAR(test->std, std::sqrt(2 * 15.0 * 15.0), 1e-9);  // two values 55 and 85: sample std 21.21
+  // One training: the spread over its seeds.
+  const auto seeds = over_trainings(one.runs[0], [](const SeedRun& s) { return 100 * s.metrics.accuracy; });
+  EXPECT_NEAR(seeds->std, std::sqrt(50.0), 1e-9);
+
+  const auto report = format_report(merged);
+  EXPECT_NE(report.find("over 2 trainings (train.seed 0, 7"), std::string::npos) << report;
+  const std::string label = table_i_methods().at(0).table_i_label;
+  EXPECT_NE(report.find("- " + label + ": 95.0 % on its own training recordings (CV), 60.0 %"), std::string::npos) << report;
+  EXPECT_NE(report.find("- " + label + ": test accuracy 70.0 ± 21.2 % over trainings"), std::string::npos) << report;
+  EXPECT_NE(report.find("| " + label), std::string::npos) << report;
+  EXPECT_NE(report.find("70.00 ± 21.21"), std::string::npos) << report;
+
+  // Evaluations of other windows are not merged.
+  auto other = evaluation(0);
+  other.test.pop_back();
+  EXPECT_THROW(merge_trainings({one, other}), EvalError);
 }
 
 }  // namespace

@@ -11,7 +11,8 @@
 namespace crossgait::testing {
 
 const std::vector<std::string> kTinyTerrains = {"smooth", "rough", "soft"};
-const gait::GaitParameters kTinyBestGait[3] = {{0.03, 0.05}, {0.21, 0.13}, {0.12, 0.20}};
+const gait::GaitParameters kTinyBestGait[kTinyMaxTerrains] = {{0.03, 0.05}, {0.21, 0.13}, {0.12, 0.20},
+                                                              {0.30, 0.09}, {0.12, 0.05}, {0.21, 0.20}};
 
 const char* const kTinyConfigYaml = R"(
 vision: {image_size: 32, patch_size: 8, embed_dim: 32, depth: 2, num_heads: 2,
@@ -34,7 +35,10 @@ Config tiny_config() { return parse_config(kTinyConfigYaml, "test_fixture tiny c
 // dominant frequency and amplitude depend on the terrain; noise everywhere.
 void write_tiny_dataset(const std::filesystem::path& file, const TinyDatasetOptions& options) {
   const auto& terrains = options.terrains;
-  if (terrains.size() != 3) throw std::invalid_argument("write_tiny_dataset: three terrains");
+  if (terrains.size() < 2 || terrains.size() > static_cast<size_t>(kTinyMaxTerrains)) {
+    throw std::invalid_argument("write_tiny_dataset: 2 to 6 terrains");
+  }
+  const int classes = static_cast<int>(terrains.size());
   const int nch = options.channels;
   std::vector<std::string> channels;
   for (int i = 0; i < nch; ++i) channels.push_back("ch" + std::to_string(i));
@@ -45,7 +49,7 @@ void write_tiny_dataset(const std::filesystem::path& file, const TinyDatasetOpti
   std::vector<float> ts(static_cast<size_t>(nch) * 100);
   std::vector<uint8_t> image(224 * 224 * 3);
   int recording = 0;
-  for (int c = 0; c < 3; ++c) {
+  for (int c = 0; c < classes; ++c) {
     for (int r = 0; r < kTinyRecordingsPerTerrain; ++r, ++recording) {
       const data::Split split = r < 3 ? data::Split::kTrain : r == 3 ? data::Split::kVal : data::Split::kTest;
       for (int w = 0; w < kTinyWindowsPerRecording; ++w) {
@@ -59,9 +63,10 @@ void write_tiny_dataset(const std::filesystem::path& file, const TinyDatasetOpti
         }
         for (int y = 0; y < 224; ++y) {
           for (int x = 0; x < 224; ++x) {
-            const int stripe = ((c == 0 ? x : c == 1 ? y : x + y) / 16) % 2;
+            // Terrains 3-5 repeat the colours of 0-2 with stripes of another width.
+            const int stripe = ((c % 3 == 0 ? x : c % 3 == 1 ? y : x + y) / (c < 3 ? 16 : 40)) % 2;
             for (int k = 0; k < 3; ++k) {
-              const int base = (k == c ? 180 : 60) + 50 * stripe;
+              const int base = (k == c % 3 ? 180 : 60) + 50 * stripe;
               image[static_cast<size_t>((y * 224 + x) * 3 + k)] =
                   static_cast<uint8_t>(std::clamp(base + static_cast<int>(20 * noise(rng)), 0, 255));
             }
@@ -75,7 +80,7 @@ void write_tiny_dataset(const std::filesystem::path& file, const TinyDatasetOpti
   }
   // A label table whose argmin is kTinyBestGait: each terrain's best gait costs less than another.
   std::vector<gait::TrialTerms> trials;
-  for (int c = 0; c < 3; ++c) {
+  for (int c = 0; c < classes; ++c) {
     trials.push_back({terrains[static_cast<size_t>(c)], kTinyBestGait[c], 1.0, 1.0, 1.0, 100});
     trials.push_back({terrains[static_cast<size_t>(c)], {0.30, 0.09}, 2.0, 2.0, 2.0, 100});
   }

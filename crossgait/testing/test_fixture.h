@@ -14,7 +14,8 @@
 namespace crossgait::testing {
 
 extern const std::vector<std::string> kTinyTerrains;          // smooth, rough, soft
-extern const gait::GaitParameters kTinyBestGait[3];           // each terrain's labelled gait
+constexpr int kTinyMaxTerrains = 6;
+extern const gait::GaitParameters kTinyBestGait[kTinyMaxTerrains];  // each terrain's labelled gait
 constexpr int kTinyRecordingsPerTerrain = 5;                   // 3 train, 1 val, 1 test
 constexpr int kTinyWindowsPerRecording = 16;
 
@@ -23,7 +24,7 @@ extern const char* const kTinyConfigYaml;
 Config tiny_config();
 
 struct TinyDatasetOptions {
-  std::vector<std::string> terrains = kTinyTerrains;  // three names (the generator draws three)
+  std::vector<std::string> terrains = kTinyTerrains;  // 2 to kTinyMaxTerrains names
   int channels = 18;
 };
 // Writes the dataset (HDF5, with recordings, normalisation and a label table) to `file`.

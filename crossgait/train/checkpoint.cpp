@@ -43,6 +43,8 @@ void save_stage_checkpoint(const fs::path& file, Stage stage, const StageCheckpo
   archive.write("epoch", c10::IValue(int64_t{meta.epoch}));
   archive.write("step", c10::IValue(meta.step));
   archive.write("config", c10::IValue(meta.config_yaml));
+  archive.write("best_epoch", c10::IValue(int64_t{meta.best_epoch}));
+  archive.write("best_val", c10::IValue(meta.best_val));
   std::ostringstream rng_text;
   rng_text << rng;
   archive.write("sampling_rng", c10::IValue(rng_text.str()));
@@ -65,6 +67,43 @@ void save_stage_checkpoint(const fs::path& file, Stage stage, const StageCheckpo
     fs::remove(tmp, ignored);
     throw TrainingError(file.string() + ": cannot write the checkpoint (" + e.what() +
                         "); the previous one is kept, and re-running resumes from it once there is room");
+  }
+}
+
+fs::path best_weights_file(const fs::path& checkpoint) { return checkpoint.parent_path() / "best.pt"; }
+
+void save_best_weights(const fs::path& file, nn::Module& model) {
+  torch::serialize::OutputArchive archive, model_archive;
+  archive.write("format", c10::IValue(std::string("crossgait-best-weights")));
+  archive.write("format_version", c10::IValue(int64_t{kCheckpointFormatVersion}));
+  model.save(model_archive);
+  archive.write("model", model_archive);
+  const fs::path tmp = file.string() + ".tmp-" + std::to_string(::getpid());
+  try {
+    archive.save_to(tmp.string());
+    util::commit_file(tmp, file);
+  } catch (const std::exception& e) {
+    std::error_code ignored;
+    fs::remove(tmp, ignored);
+    throw TrainingError(file.string() + ": cannot write the best epoch's weights (" + e.what() +
+                        "); re-running resumes from the last checkpoint once there is room");
+  }
+}
+
+void load_best_weights(const fs::path& file, nn::Module& model) {
+  const std::string fix = ": delete it and its checkpoint.pt to retrain the stage, or use another --out";
+  try {
+    torch::serialize::InputArchive archive, model_archive;
+    archive.load_from(file.string());
+    c10::IValue format;
+    if (!archive.try_read("format", format) || !format.isString() || format.toStringRef() != "crossgait-best-weights") {
+      throw TrainingError(file.string() + ": not the best epoch's weights of a crossgait stage" + fix);
+    }
+    archive.read("model", model_archive);
+    model.load(model_archive);
+  } catch (const c10::Error& e) {
+    throw TrainingError(file.string() + ": unreadable best-epoch weights (" +
+                        std::string(e.what_without_backtrace()).substr(0, 200) + ")" + fix);
   }
 }
 
@@ -116,6 +155,9 @@ StageCheckpoint load_stage_checkpoint(const fs::path& file, Stage stage, const C
   meta.epoch = static_cast<int>(read_int(archive, "epoch", file));
   meta.step = read_int(archive, "step", file);
   meta.config_yaml = read_string(archive, "config", file);
+  c10::IValue best;  // absent in checkpoints written before stages kept their best epoch
+  if (archive.try_read("best_epoch", best) && best.isInt()) meta.best_epoch = static_cast<int>(best.toInt());
+  if (archive.try_read("best_val", best) && best.isDouble()) meta.best_val = best.toDouble();
   const std::string difference =
       first_difference(architecture_yaml(parse_config(meta.config_yaml, file.string())),
                        architecture_yaml(config));

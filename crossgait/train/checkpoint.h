@@ -8,6 +8,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <limits>
 #include <random>
 #include <string>
 
@@ -22,7 +23,20 @@ struct StageCheckpoint {
   int epoch = 0;            // complete epochs
   int64_t step = 0;         // optimiser steps
   std::string config_yaml;  // the config the stage trained with
+  // The epoch with the lowest validation loss so far (1-based; 0: none yet) and that loss; its
+  // weights are in best_weights_file() when the stage keeps its best epoch.
+  int best_epoch = 0;
+  double best_val = std::numeric_limits<double>::quiet_NaN();
 };
+
+// Where a stage that keeps its best epoch (train.<stage>.keep: best_val) holds that epoch's
+// weights: beside the checkpoint.
+std::filesystem::path best_weights_file(const std::filesystem::path& checkpoint);
+
+// The weights alone, written atomically (TrainingError naming the file if it cannot be); read
+// into `model` (TrainingError naming the file and the fix if it is damaged or does not fit).
+void save_best_weights(const std::filesystem::path& file, torch::nn::Module& model);
+void load_best_weights(const std::filesystem::path& file, torch::nn::Module& model);
 
 // Writes atomically (a temporary beside the file, synced, renamed): a crash or a full disk leaves
 // the previous checkpoint; TrainingError naming the file otherwise.

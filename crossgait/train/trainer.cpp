@@ -73,8 +73,10 @@ namespace {
 
 constexpr size_t kMaxValidationSamples = 512;
 
+// `ranks`: a split smaller than one batch makes one batch of a multiple of the ranks (each takes
+// an equal share); batch_size itself is a multiple of them (checked before training).
 std::vector<std::vector<SampleRef>> shuffled_batches(std::vector<SampleRef> refs, int batch_size,
-                                                     std::mt19937_64& rng, bool flips) {
+                                                     std::mt19937_64& rng, bool flips, int ranks = 1) {
   std::shuffle(refs.begin(), refs.end(), rng);
   if (flips) {
     for (auto& r : refs) r.flip = (rng() & 1) != 0;
@@ -82,6 +84,7 @@ std::vector<std::vector<SampleRef>> shuffled_batches(std::vector<SampleRef> refs
   const size_t b = static_cast<size_t>(batch_size);
   std::vector<std::vector<SampleRef>> batches;
   if (refs.size() <= b) {
+    refs.resize(refs.size() / static_cast<size_t>(ranks) * static_cast<size_t>(ranks));
     batches.push_back(refs);
     return batches;
   }
@@ -155,6 +158,7 @@ class Trainer {
               " channels (the config says " + std::to_string(options_.config.ts.input_channels) + ")");
     }
     check_modalities();
+    check_batches_split_over_ranks();
     // Fail before hours of training, not at the last stage.
     if (!skipped(Stage::kRegressor) && (!options_.only_stage || *options_.only_stage == Stage::kRegressor)) {
       data_.gait_labels();
@@ -203,8 +207,7 @@ class Trainer {
     if (n % w != 0) {
       throw TrainingError("train." + std::string(stage_name(s)) + ": a batch of " + std::to_string(n) +
                           " windows does not split evenly over " + std::to_string(w) +
-                          " ranks: make train." + stage_name(s) + ".batch_size a multiple of WORLD_SIZE" +
-                          (s == Stage::kFusion ? " (fusion batches take batch_size / classes windows of each class)" : ""));
+                          " ranks: make train." + stage_name(s) + ".batch_size a multiple of WORLD_SIZE");
     }
     const size_t b = n / w, r = static_cast<size_t>(group_->rank());
     return std::vector<T>(batch.begin() + static_cast<std::ptrdiff_t>(r * b),
@@ -256,6 +259,22 @@ class Trainer {
       // TrainingData reports the file's problem
     }
     return config;
+  }
+
+  // Data-parallel: every rank takes an equal share of each batch, so batch sizes must divide by
+  // the ranks (the fusion's class-balanced batches round themselves; see fusion_stage). Refused
+  // before any stage runs.
+  void check_batches_split_over_ranks() const {
+    if (world() <= 1) return;
+    for (Stage s : {Stage::kMae, Stage::kTimeSeries, Stage::kRegressor}) {
+      const int b = hyper(s).batch_size;
+      if (skipped(s) || b % world() == 0) continue;
+      const int down = b / world() * world(), up = down + world();
+      throw TrainingError("train." + std::string(stage_name(s)) + ".batch_size " + std::to_string(b) +
+                          " does not split evenly over " + std::to_string(world()) + " ranks (WORLD_SIZE): set it to " +
+                          (down > 0 ? std::to_string(down) + " or " : std::string()) + std::to_string(up) +
+                          ", or train on a number of ranks that divides it");
+    }
   }
 
   // A dataset with recordings that have no camera trains only the variants that read no image
@@ -361,7 +380,8 @@ class Trainer {
                           " epochs in " + file.string() + "): run `crossgait train` without --stage, or with --stage " +
                           stage_name(s));
     }
-    load_stage_checkpoint(file, s, config_, model, nullptr, nullptr);
+    const auto meta = load_stage_checkpoint(file, s, config_, model, nullptr, nullptr);
+    if (hyper(s).keep == "best_val" && meta.best_epoch > 0) load_best_weights(best_weights_file(file), model);
     model.to(device_);
     model.eval();
     for (auto& p : model.parameters()) p.set_requires_grad(false);
@@ -412,6 +432,8 @@ class Trainer {
       const auto stored = load_stage_checkpoint(file, s, config_, *spec.model, spec.optimizer, &rng);
       meta.epoch = stored.epoch;
       meta.step = stored.step;
+      meta.best_epoch = stored.best_epoch;
+      meta.best_val = stored.best_val;
       if (meta.epoch > 0 && meta.epoch < hp.epochs) {
         message("stage " + std::string(stage_name(s)) + ": resuming after epoch " + std::to_string(meta.epoch) +
                 " of " + std::to_string(hp.epochs));
@@ -429,7 +451,8 @@ class Trainer {
       if (writes() && !fs::exists(file)) save_stage_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);  // 0 epochs
       if (group_) group_->barrier();
       epochs_done_[s] = meta.epoch;
-      message("stage " + std::string(stage_name(s)) + ": complete (" + std::to_string(meta.epoch) + " epochs)");
+      message("stage " + std::string(stage_name(s)) + ": complete (" + std::to_string(meta.epoch) + " epochs" +
+              (hp.keep == "best_val" && meta.best_epoch > 0 ? ", keeps epoch " + std::to_string(meta.best_epoch) : "") + ")");
       return result;
     }
     std::optional<MetricsLog> log;  // rank 0's
@@ -481,6 +504,11 @@ class Trainer {
       const double val = spec.validate ? spec.validate() : std::numeric_limits<double>::quiet_NaN();
       if (log) log->append({epoch, meta.step, "val", val, lr, 0, clock_offset + elapsed()});
       if (spec.after_epoch && writes()) spec.after_epoch(epoch);
+      if (hp.keep == "best_val" && std::isfinite(val) && (meta.best_epoch == 0 || val < meta.best_val)) {
+        meta.best_epoch = epoch + 1;
+        meta.best_val = val;
+        if (writes()) save_best_weights(best_weights_file(file), *spec.model);  // before the checkpoint that names it
+      }
       meta.epoch = epoch + 1;
       if (writes()) save_stage_checkpoint(file, s, meta, *spec.model, *spec.optimizer, rng);
       if (group_) group_->barrier();  // the others read it only once it is complete
@@ -490,9 +518,27 @@ class Trainer {
       result.final_val_loss = val;
     }
     result.seconds = elapsed();
+    result.kept_epoch = meta.epoch;
+    std::string kept = "keeps the last epoch";
+    if (hp.keep == "best_val") {
+      if (meta.best_epoch > 0) {
+        result.kept_epoch = meta.best_epoch;
+        char text[160];
+        std::snprintf(text, sizeof text, "keeps epoch %d of %d (validation loss %.4g, the lowest; train.%s.keep: best_val)",
+                      meta.best_epoch, meta.epoch, meta.best_val, stage_name(s));
+        kept = text;
+      } else {
+        kept += " (train." + std::string(stage_name(s)) +
+                ".keep is best_val, but the dataset has no validation recordings to choose by: give some recordings "
+                "'split: val' in the manifest, or leave split unset so that import assigns them)";
+      }
+    }
     message("stage " + std::string(stage_name(s)) + ": " + std::to_string(result.epochs_run) + " epochs in " +
             std::to_string(static_cast<int>(result.seconds)) + " s, train loss " +
-            std::to_string(result.final_train_loss) + ", validation loss " + std::to_string(result.final_val_loss));
+            std::to_string(result.final_train_loss) + ", validation loss " +
+            (std::isfinite(result.final_val_loss) ? std::to_string(result.final_val_loss)
+                                                  : std::string("none (no validation recordings)")) +
+            "; " + kept);
     return result;
   }
 
@@ -536,7 +582,7 @@ class Trainer {
     const auto averager = averager_for(*mae, Stage::kMae);
     spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
                            const std::function<void(double, int64_t)>& end) {
-      const auto batches = shuffled_batches(train_refs, hp.batch_size, rng, /*flips=*/true);
+      const auto batches = shuffled_batches(train_refs, hp.batch_size, rng, /*flips=*/true, world());
       BatchPrefetcher loader(data_, shares_of(batches, Stage::kMae), {true, false});
       for (const auto& global : batches) {
         Batch b = loader.next()->to(device_);
@@ -596,7 +642,7 @@ class Trainer {
     const auto averager = averager_for(*encoder, Stage::kTimeSeries);
     spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
                            const std::function<void(double, int64_t)>& end) {
-      const auto batches = shuffled_batches(train_refs, hp.batch_size, rng, false);
+      const auto batches = shuffled_batches(train_refs, hp.batch_size, rng, false, world());
       BatchPrefetcher loader(data_, shares_of(batches, Stage::kTimeSeries), {false, true});
       while (auto batch = loader.next()) {
         Batch b = batch->to(device_);
@@ -689,11 +735,21 @@ class Trainer {
                                  config_.fusion.temperature, config_.fusion.base_temperature);
     };
     const auto averager = averager_for(model, Stage::kFusion);
+    // Windows of each class per batch: batch / classes, rounded down to a multiple that splits
+    // the batch evenly over the ranks (with 5 classes on 2 ranks, 24 of each: 120 windows).
+    const int64_t present_n = std::max<int64_t>(1, static_cast<int64_t>(present.size()));
+    const int64_t multiple = world() / std::gcd(present_n, static_cast<int64_t>(world()));
+    int64_t per_class = std::max<int64_t>(2, batch / present_n) / multiple * multiple;
+    while (per_class < 2) per_class += multiple;
+    if (per_class * present_n != batch && group_) {
+      message("stage fusion: batches of " + std::to_string(per_class) + " windows of each of " +
+              std::to_string(present_n) + " classes (" + std::to_string(per_class * present_n) + " for train.fusion.batch_size " +
+              std::to_string(hp.batch_size) + "), so that each of the " + std::to_string(world()) + " ranks takes an equal share");
+    }
     spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,
                            const std::function<void(double, int64_t)>& end) {
       for (auto& list : by_class) std::shuffle(list.begin(), list.end(), rng);
       std::fill(cursor.begin(), cursor.end(), 0);
-      const int64_t per_class = std::max<int64_t>(2, batch / static_cast<int64_t>(present.size()));
       for (int64_t step = 0; step < spec.steps_per_epoch; ++step) {
         std::vector<int64_t> chosen;
         for (int c : present) {
@@ -773,7 +829,7 @@ class Trainer {
     const auto y_train = targets_by_class.index_select(0, train_in.labels);
     const auto y_val = val_in.labels.defined() ? targets_by_class.index_select(0, val_in.labels) : torch::Tensor();
     const int64_t n = z_train.size(0);
-    const int64_t batch = std::min<int64_t>(hp.batch_size, n);
+    const int64_t batch = std::min<int64_t>(hp.batch_size, n) / world() * world();  // an equal share per rank
     StageSpec spec{Stage::kRegressor, regressor.ptr().get(), optimizer.get(), std::max<int64_t>(1, n / batch), {}, {}, {}, {}};
     const auto averager = averager_for(*regressor, Stage::kRegressor);
     spec.train_epoch = [&](std::mt19937_64& rng, const std::function<void()>& begin,

@@ -71,6 +71,7 @@ struct StageResult {
   double final_train_loss = 0;  // mean over the last epoch run (NaN if none ran)
   double final_val_loss = 0;
   double seconds = 0;
+  int kept_epoch = 0;       // the epoch (1-based) whose weights the stage hands on (train.<stage>.keep)
 };
 
 struct TrainResult {

@@ -11,6 +11,7 @@
 #include <csignal>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <map>
 
 #include "crossgait/data/dataset.h"
@@ -129,6 +130,39 @@ TEST_F(TrainedRun, FusedEmbeddingsSeparateTheTerrainsAndTheRegressorFitsTheLabel
   const double mse = torch::mse_loss(predicted_gait, truth).item<double>();
   const double baseline = torch::mse_loss(truth.mean(0, true).expand_as(truth), truth).item<double>();
   EXPECT_LT(mse, 0.2 * baseline) << "mse " << mse << ", predicting the mean " << baseline;
+}
+
+// The supervised stages hand on their epoch of lowest validation loss (train.<stage>.keep:
+// best_val): the kept epoch is metrics.csv's lowest val row, and its weights are those of the same
+// training stopped after that many epochs (the fusion's learning rate is constant, so the first k
+// epochs of a longer run are that run).
+TEST_F(TrainedRun, TheFusionStageKeepsItsEpochOfLowestValidationLoss) {
+  const auto& fusion = result_->stages.at(2);
+  ASSERT_EQ(fusion.stage, Stage::kFusion);
+  const auto rows = read_metrics(*dir_ / "run" / "fusion" / "metrics.csv");
+  int best_epoch = 0;
+  double best = std::numeric_limits<double>::infinity();
+  for (const auto& r : rows) {
+    if (r.split == "val" && r.loss < best) best = r.loss, best_epoch = r.epoch + 1;
+  }
+  ASSERT_GT(best_epoch, 0);
+  EXPECT_EQ(fusion.kept_epoch, best_epoch);
+  EXPECT_TRUE(fs::exists(*dir_ / "run" / "fusion" / "best.pt"));
+
+  // The same run stopped after the kept epoch, keeping its last: the same fusion weights (and so
+  // the same regressor after it).
+  const auto shorter = *dir_ / "fusion_stopped_at_best";
+  fs::create_directories(shorter);
+  for (const char* part : {"config.yaml", "mae", "ts"}) {
+    fs::copy(*dir_ / "run" / part, shorter / part, fs::copy_options::recursive);
+  }
+  TrainOptions options = tiny_options(shorter);
+  options.config.train.fusion.epochs = best_epoch;
+  options.config.train.fusion.keep = "last";
+  ASSERT_TRUE(train(options).model.has_value());
+  const auto a = bundle::load_model_bundle(*dir_ / "run" / "model").state_dict();
+  const auto b = bundle::load_model_bundle(shorter / "model").state_dict();
+  EXPECT_TRUE(same_weights(a, b));
 }
 
 TEST_F(TrainedRun, ResumesAfterKillMinusNineToTheSameWeights) {

@@ -63,6 +63,8 @@ class TrainingData {
   const std::vector<SampleRef>& split(data::Split split) const;
   // The dataset's row of the recording a window came from (-1 in the authors' layout).
   int recording_of(const SampleRef& ref) const { return reader_.recording_of(ref.cls, ref.index); }
+  // When a window ends (s, its recording's clock; NaN in the authors' layout).
+  double stamp_of(const SampleRef& ref) const { return reader_.stamp_of(ref.cls, ref.index); }
   // Per-channel normalisation (the dataset's, or computed on the training split if absent).
   const std::vector<float>& mean() const { return mean_; }
   const std::vector<float>& std() const { return std_; }
