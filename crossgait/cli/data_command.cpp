@@ -29,6 +29,13 @@ class ImportProgressBar {
  public:
   ImportProgressBar() : tty_(::isatty(STDERR_FILENO) != 0), start_(std::chrono::steady_clock::now()) {}
 
+  // The file with its folder (terrain folders often hold files of the same names).
+  static std::string shown_name(const std::string& file) {
+    const std::filesystem::path f(file);
+    const auto folder = f.parent_path().filename();
+    return folder.empty() ? f.filename().string() : (folder / f.filename()).string();
+  }
+
   void operator()(const data::ImportProgress& p) {
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
@@ -41,7 +48,7 @@ class ImportProgressBar {
     std::fprintf(stderr, "%s[%s%s] recording %zu/%zu  %s  windows %llu  total %llu  %.0f windows/s%s",
                  tty_ ? "\r\033[K" : "", std::string(static_cast<size_t>(filled), '#').c_str(),
                  std::string(static_cast<size_t>(width - filled), '.').c_str(), shown, p.recordings,
-                 std::filesystem::path(p.file).filename().c_str(),
+                 shown_name(p.file).c_str(),
                  static_cast<unsigned long long>(p.windows),
                  static_cast<unsigned long long>(p.total_windows), rate, tty_ ? "" : "\n");
     if (recording_done && p.recording == p.recordings && tty_) std::fprintf(stderr, "\n");

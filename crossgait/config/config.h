@@ -280,6 +280,9 @@ struct TrainConfig {
   StageConfig fusion{"adamw", 5e-5, 1024, 100, 0.01, 0, "best_val"};
   StageConfig regressor{"adamw", 1e-4, 1024, 5, 0.01, 0, "best_val"};
   int seed = 0;
+  // Weight of a supervised contrastive term (terrain labels, fusion.temperature) on Z_ts beside
+  // the CNN's triplet loss; 0: the paper's label-free CNN.
+  double ts_terrain_weight = 0;
   std::string device = "cpu";  // "cpu" or "cuda"
   int threads = 2;             // intra-op threads
   double distributed_timeout_s = 300;  // data-parallel ranks: the longest wait for the others
@@ -291,6 +294,9 @@ struct TrainConfig {
     v("fusion", fusion);
     v("regressor", regressor);
     v("seed", seed, "random seed", Range{0, 2147483647});
+    v("ts_terrain_weight", ts_terrain_weight,
+      "weight of a supervised contrastive term on the CNN's output (terrain labels) beside its triplet loss; 0: none",
+      Range{0, 100});
     v("device", device, "compute device", std::vector<std::string>{"cpu", "cuda"});
     v("threads", threads, "intra-op threads", Range{1, 256});
     v("distributed_timeout_s", distributed_timeout_s,

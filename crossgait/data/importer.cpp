@@ -2,6 +2,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -169,6 +170,7 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
     }
     track.finish();
     rec.sync = track.report();
+    if (entry.csv) rec.sync.joint_message_name = "proprioception rows (" + entry.csv->proprio.file.filename().string() + ")";
     if (track.report().imu_messages == 0 || track.report().joint_messages == 0) {
       throw RecordingError(where + ": no " + (track.report().imu_messages == 0 ? "IMU" : "joint-state") +
                            " messages on '" +
@@ -310,6 +312,21 @@ ImportReport import_dataset(const Manifest& manifest, const std::filesystem::pat
     report.warnings.push_back(manifest.source.string() +
                               ": no recording has a gait (all 'gait: none'): the dataset has no gait labels, so the "
                               "encoders, the fusion and Table I train on it, the regressor not");
+  }
+  std::vector<std::string> without_val;
+  for (const auto& terrain : manifest.terrains()) {
+    if (std::none_of(rows.begin(), rows.end(),
+                     [&](const RecordingRow& r) { return r.terrain == terrain && r.split == Split::kVal; })) {
+      without_val.push_back(terrain);
+    }
+  }
+  if (!without_val.empty()) {
+    std::string list;
+    for (const auto& t : without_val) list += (list.empty() ? "" : ", ") + t;
+    report.warnings.push_back(manifest.source.string() + ": no validation recording of " + list +
+                              ": training has no validation loss there to keep its best epoch by, and Table I no "
+                              "selection figure; give such recordings 'split: val' (import assigns one to each "
+                              "terrain with 3 or more recordings when split is left unset)");
   }
   writer->finish(rows, mean, std, report.labels);
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();

@@ -119,7 +119,7 @@ class ManifestParser {
     CsvStream s;
     if (!node["file"]) fail(node, "'" + kind + "' needs 'file' (a CSV file, relative to the manifest)");
     s.file = node["file"].as<std::string>();
-    if (s.file.is_relative()) s.file = folder / s.file;
+    if (s.file.is_relative()) s.file = (folder / s.file).lexically_normal();
     std::error_code ec;
     if (!std::filesystem::exists(s.file, ec)) fail(node["file"], "file does not exist: " + s.file.string());
     if (const auto t = get("time")) s.time = t->as<std::string>();
@@ -209,7 +209,7 @@ class ManifestParser {
         if (!node["file"]) fail(node, "missing 'file' (a bag), or 'imu' and 'proprio' (CSV files)");
         r.file = node["file"].as<std::string>();
         context_ = "recording " + std::to_string(i) + " (" + r.file.string() + "): ";
-        if (r.file.is_relative()) r.file = folder / r.file;
+        if (r.file.is_relative()) r.file = (folder / r.file).lexically_normal();
         std::error_code ec;  // a name too long or unreadable is "not there" too, not an exception
         if (!std::filesystem::exists(r.file, ec)) {
           fail(node["file"], "file does not exist: " + r.file.string() + (ec ? " (" + ec.message() + ")" : ""));

@@ -9,7 +9,7 @@ namespace crossgait::data {
 
 std::string SyncReport::summary() const {
   std::ostringstream out;
-  out << imu_messages << " IMU, " << joint_messages << " joint-state messages";
+  out << imu_messages << " IMU, " << joint_messages << " " << joint_message_name;
   auto note = [&](uint64_t n, const char* what) {
     if (n) out << "; " << n << " " << what;
   };

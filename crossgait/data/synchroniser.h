@@ -27,6 +27,8 @@ struct SyncReport {
   uint64_t imu_out_of_order = 0, joint_out_of_order = 0;
   uint64_t joint_missing_effort = 0;  // messages with no (or too few) effort values
   uint64_t gaps = 0;                  // silences longer than max_gap_s, either stream
+  // What a proprioceptive sample is in the source: a ROS joint-state message, or a CSV row.
+  std::string joint_message_name = "joint-state messages";
   std::string summary() const;
 };
 

@@ -169,6 +169,18 @@ fs::path resolve_model_dir(const fs::path& model) {
   const auto m = without_trailing_slash(model);
   if (fs::exists(m / "bundle.yaml")) return m;
   if (fs::exists(m / "model" / "bundle.yaml")) return m / "model";
+  // RUN/model of a run that trained only variants (e.g. `--variant no_vision` on logs without a
+  // camera): name the variants' bundles.
+  const fs::path run = m.filename() == "model" ? m.parent_path() : m;
+  std::string trained;
+  for (const auto& method : learned_methods()) {
+    const auto dir = train::model_dir(run, method.key);
+    if (method.key != kCrossGait && fs::exists(dir / "bundle.yaml")) trained += (trained.empty() ? "" : ", ") + dir.string();
+  }
+  if (!trained.empty()) {
+    throw EvalError(model.string() + ": no CROSS-GAiT bundle here, this run trained only variants: pass one of " +
+                    trained + " (the run's other variants are found beside it)");
+  }
   throw EvalError(model.string() + (fs::exists(m) ? ": not a model bundle (no bundle.yaml in it or in model/)"
                                                    : ": no such model folder") +
                   ": pass RUN/model of a run that `crossgait train` completed");
@@ -310,7 +322,15 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
     variants.push_back(std::move(v));
   }
 
-  const auto wanted = [&](bool masked) { return masked ? o.masked : o.unmasked; };
+  // Masking changes only what the vision encoder sees: without a variant that reads images the
+  // unmasked rows would be the masked ones again.
+  const bool any_images = std::any_of(variants.begin(), variants.end(), [](const Variant& v) { return v.images; });
+  bool unmasked = o.unmasked;
+  if (unmasked && o.masked && !any_images) {
+    message("unmasked: left out, no model here reads images (masking changes nothing for them)");
+    unmasked = false;
+  }
+  const auto wanted = [&](bool masked) { return masked ? o.masked : unmasked; };
   std::vector<MethodRun> results;  // per variant and masking, in the report's order
   for (const auto& v : variants) {
     for (bool masked : {true, false}) {
@@ -384,7 +404,7 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
     }
     for (int s = 1; s <= o.seeds; ++s) {
       score("features", first_masking, static_cast<uint64_t>(s), f_train, f_val, f_test, embed_s);
-      if (o.masked && o.unmasked) result_of("features", false).seeds.push_back(result_of("features", true).seeds.back());
+      if (o.masked && unmasked) result_of("features", false).seeds.push_back(result_of("features", true).seeds.back());
     }
   }
 

@@ -437,7 +437,7 @@ TEST(EvalEmbeddingsWithoutCamera, CsvLogsOfAWheeledRobotGiveTheWithoutVisionRow)
   r = testing::run_command(cli + " train" + config + " --variant no_vision --data " + (dir / "logs.h5").string() +
                            " --out " + (dir / "run").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("ts.input_channels follows the dataset: 10 channels (the config says 18)"),
+  EXPECT_NE(r.output.find("ts.input_channels: 10, the dataset's channels (the 18 of the config"),
             std::string::npos) << r.output;
   EXPECT_NE(r.output.find("stage mae: skipped"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("stage regressor: skipped"), std::string::npos) << r.output;
@@ -445,10 +445,18 @@ TEST(EvalEmbeddingsWithoutCamera, CsvLogsOfAWheeledRobotGiveTheWithoutVisionRow)
   ASSERT_TRUE(fs::exists(model / "bundle.yaml")) << r.output;
   EXPECT_FALSE(fs::exists(dir / "run" / "mae" / "checkpoint.pt"));
 
+  // RUN/model, as the docs write it, names the variant this run trained instead.
+  r = testing::run_command(cli + " eval embeddings --model " + (dir / "run" / "model").string() + " --data " +
+                           (dir / "logs.h5").string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("this run trained only variants: pass one of " + model.string()), std::string::npos) << r.output;
+
+  // Without images the unmasked rows would repeat the masked ones: left out, saying so.
   r = testing::run_command(cli + " eval embeddings --model " + model.string() + " --data " +
-                           (dir / "logs.h5").string() + " --seeds 1 --masking paper --out " + (dir / "table").string());
+                           (dir / "logs.h5").string() + " --seeds 1 --out " + (dir / "table").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("cross_gait: not trained in this run"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("unmasked: left out, no model here reads images"), std::string::npos) << r.output;
   const auto results = read_csv(dir / "table" / "results.csv");
   // header, w/o vision, the hand-made features
   ASSERT_EQ(results.size(), 3u) << testing::read_text(dir / "table" / "results.csv");

@@ -6,6 +6,7 @@
 #include <dds/dds.h>
 #include <spdlog/spdlog.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -34,31 +35,100 @@ inline double wall_now() {
 }
 
 // Discovery is where ROS 2 set-ups go wrong, so every match and unmatch of an endpoint is logged
-// under its ROS name. Holds the labels the listeners point at: it must outlive the entities.
+// under its ROS name, and so is a peer that DDS will not match for an incompatible QoS policy
+// (which policy, both sides, the fix), once per peer endpoint. Holds the labels the listeners
+// point at: it must outlive the entities.
 class MatchLog {
  public:
   using Listener = std::unique_ptr<dds_listener_t, void (*)(dds_listener_t*)>;
 
-  // A listener for an endpoint labelled `label`; DDS copies it when the endpoint is created.
-  Listener listener(std::string label) {
-    void* arg = const_cast<char*>(labels_.emplace_back(std::move(label)).c_str());
-    dds_listener_t* l = dds_create_listener(arg);
+  // A listener for an endpoint labelled `label` (its ROS name) whose QoS `ours` describes (e.g.
+  // "best-effort, volatile, keep-last 1000, shared ownership"); DDS copies it when the endpoint
+  // is created.
+  Listener listener(std::string label, std::string ours = "") {
+    auto& entry = entries_.emplace_back(Entry{std::move(label), std::move(ours), 0});
+    dds_listener_t* l = dds_create_listener(&entry);
     dds_lset_publication_matched(l, on_publication_matched);
     dds_lset_subscription_matched(l, on_subscription_matched);
+    dds_lset_requested_incompatible_qos(l, on_requested_incompatible_qos);
+    dds_lset_offered_incompatible_qos(l, on_offered_incompatible_qos);
     return {l, dds_delete_listener};
   }
 
+  // One line per endpoint that saw incompatible peers, for the node's last words ("" if none).
+  std::string incompatible_summary() const {
+    std::string out;
+    for (const auto& e : entries_) {
+      const uint32_t n = e.incompatible.load();
+      if (n) out += (out.empty() ? "" : "; ") + e.label + ": " + std::to_string(n) + " peer endpoint(s) never matched (incompatible QoS)";
+    }
+    return out;
+  }
+
+  // What each policy means for a ROS 2 peer of this node, and what to change on it.
+  static std::string policy_advice(uint32_t policy, bool our_reader) {
+    switch (policy) {
+      case DDS_DURABILITY_QOS_POLICY_ID:
+        return our_reader ? "durability: the publisher offers less than this reader asks"
+                          : "durability: the subscriber asks for transient-local (or stronger), this node's writer "
+                            "offers volatile, the ROS 2 default: subscribe with durability volatile";
+      case DDS_RELIABILITY_QOS_POLICY_ID:
+        return our_reader ? "reliability: this reader asks for more than the publisher offers"
+                          : "reliability: the subscriber asks for more than this node's reliable writer offers";
+      case DDS_OWNERSHIP_QOS_POLICY_ID:
+        return std::string("ownership: the ") + (our_reader ? "publisher" : "subscriber") +
+               " uses exclusive ownership, this node's endpoint shared (the ROS 2 default): use shared ownership";
+      case DDS_DEADLINE_QOS_POLICY_ID:
+        return "deadline: the peer's deadline is incompatible with this node's (none): leave the deadline unset";
+      case DDS_LIVELINESS_QOS_POLICY_ID:
+        return "liveliness: the peer's liveliness kind or lease is incompatible: use automatic liveliness";
+      case DDS_DATA_REPRESENTATION_QOS_POLICY_ID:
+        return std::string("data representation: ") +
+               (our_reader ? "the publisher writes a representation this reader does not take (it takes XCDR1 and XCDR2)"
+                           : "the subscriber does not accept XCDR1, which this node (as ROS 2's middlewares) writes");
+      case DDS_PRESENTATION_QOS_POLICY_ID:
+        return "presentation: the peer asks for a coherent or ordered access scope: use the default (instance)";
+      case DDS_LATENCYBUDGET_QOS_POLICY_ID:
+        return "latency budget: the peer's is incompatible: leave it at 0";
+      case DDS_DESTINATIONORDER_QOS_POLICY_ID:
+        return "destination order: the peer asks for source timestamp ordering: use reception timestamp";
+      default:
+        return "policy " + std::to_string(policy);
+    }
+  }
+
  private:
+  struct Entry {
+    std::string label, ours;
+    std::atomic<uint32_t> incompatible{0};
+    Entry(std::string l, std::string o, uint32_t n) : label(std::move(l)), ours(std::move(o)), incompatible(n) {}
+  };
+
   static void on_publication_matched(dds_entity_t, const dds_publication_matched_status_t status, void* arg) {
-    spdlog::info("{}: a subscriber {} ({} now)", static_cast<const char*>(arg),
+    spdlog::info("{}: a subscriber {} ({} now)", static_cast<const Entry*>(arg)->label,
                  status.current_count_change >= 0 ? "matched" : "left", status.current_count);
   }
   static void on_subscription_matched(dds_entity_t, const dds_subscription_matched_status_t status, void* arg) {
-    spdlog::info("{}: a publisher {} ({} now)", static_cast<const char*>(arg),
+    spdlog::info("{}: a publisher {} ({} now)", static_cast<const Entry*>(arg)->label,
                  status.current_count_change >= 0 ? "matched" : "left", status.current_count);
   }
+  static void incompatible(Entry& e, int32_t change, uint32_t policy, bool our_reader) {
+    if (change <= 0) return;
+    e.incompatible += static_cast<uint32_t>(change);
+    spdlog::error("{}: a {} was found but cannot match, incompatible QoS: {}; this node's {}: {}{}", e.label,
+                  our_reader ? "publisher" : "subscriber", policy_advice(policy, our_reader),
+                  our_reader ? "reader" : "writer", e.ours.empty() ? "the ROS 2 defaults" : e.ours,
+                  our_reader ? " (no sample reaches the node until the publisher changes)"
+                             : " (the subscriber gets nothing until it changes)");
+  }
+  static void on_requested_incompatible_qos(dds_entity_t, const dds_requested_incompatible_qos_status_t status, void* arg) {
+    incompatible(*static_cast<Entry*>(arg), status.total_count_change, status.last_policy_id, true);
+  }
+  static void on_offered_incompatible_qos(dds_entity_t, const dds_offered_incompatible_qos_status_t status, void* arg) {
+    incompatible(*static_cast<Entry*>(arg), status.total_count_change, status.last_policy_id, false);
+  }
 
-  std::deque<std::string> labels_;  // a deque: growing it moves no label
+  std::deque<Entry> entries_;  // a deque: growing it moves no entry
 };
 
 // A DDS call that returned an error code: the message names what failed.

@@ -272,20 +272,29 @@ Ros2Node::Ros2Node(bundle::ModelBundle bundle, Ros2NodeOptions options) : impl_(
   };
   const auto deep = detail::make_qos(false, 1000, false), shallow = detail::make_qos(false, 2, false),
              clock_qos = detail::make_qos(false, 10, false), out = detail::make_qos(true, 10, true);
-  const auto reader = [&](const dds_topic_descriptor_t* type, const std::string& name, const detail::Qos& qos,
+  // What an incompatible peer is told this node's side is (make_qos's profiles).
+  const auto described = [](int depth, bool writer) {
+    return std::string(writer ? "reliable" : "best-effort") + ", volatile, keep-last " + std::to_string(depth) +
+           ", shared ownership, " + (writer ? "XCDR1" : "XCDR1 or XCDR2");
+  };
+  const auto reader = [&](const dds_topic_descriptor_t* type, const std::string& name, const detail::Qos& qos, int depth,
                           const std::string& label) {
-    return check(dds_create_reader(d.participant, topic(type, name), qos.get(), d.match_log.listener(label).get()), name);
+    return check(dds_create_reader(d.participant, topic(type, name), qos.get(),
+                                   d.match_log.listener(label, described(depth, false)).get()),
+                 name);
   };
   const auto writer = [&](const dds_topic_descriptor_t* type, const std::string& name, const std::string& label) {
-    return check(dds_create_writer(d.participant, topic(type, name), out.get(), d.match_log.listener(label).get()), name);
+    return check(dds_create_writer(d.participant, topic(type, name), out.get(),
+                                   d.match_log.listener(label, described(10, true)).get()),
+                 name);
   };
-  d.imu_reader = reader(&sensor_msgs_msg_dds__Imu__desc, imu, deep, r.imu_topic);
-  d.joints_reader = reader(&sensor_msgs_msg_dds__JointState__desc, joints, deep, r.joint_states_topic);
+  d.imu_reader = reader(&sensor_msgs_msg_dds__Imu__desc, imu, deep, 1000, r.imu_topic);
+  d.joints_reader = reader(&sensor_msgs_msg_dds__JointState__desc, joints, deep, 1000, r.joint_states_topic);
   // The camera topic in both types: a reader matches only the publisher of its own type.
-  d.raw_reader = reader(&sensor_msgs_msg_dds__Image__desc, camera, shallow, r.camera_topic + " (Image)");
+  d.raw_reader = reader(&sensor_msgs_msg_dds__Image__desc, camera, shallow, 2, r.camera_topic + " (Image)");
   d.compressed_reader =
-      reader(&sensor_msgs_msg_dds__CompressedImage__desc, camera, shallow, r.camera_topic + " (CompressedImage)");
-  if (d.options.use_sim_time) d.clock_reader = reader(&rosgraph_msgs_msg_dds__Clock__desc, "rt/clock", clock_qos, "/clock");
+      reader(&sensor_msgs_msg_dds__CompressedImage__desc, camera, shallow, 2, r.camera_topic + " (CompressedImage)");
+  if (d.options.use_sim_time) d.clock_reader = reader(&rosgraph_msgs_msg_dds__Clock__desc, "rt/clock", clock_qos, 10, "/clock");
   d.gait_writer = writer(&geometry_msgs_msg_dds__Vector3Stamped__desc, gait, r.gait_topic);
   d.health_writer = writer(&std_msgs_msg_dds__String__desc, health, r.health_topic);
   d.diagnostics_writer = writer(&diagnostic_msgs_msg_dds__DiagnosticArray__desc, diagnostics, r.diagnostics_topic);
@@ -338,6 +347,9 @@ void Ros2Node::spin(const std::atomic<bool>& stop) {
   // A clean stop delivers what was published: reliable subscribers get the last ticks too.
   for (dds_entity_t w : {d.gait_writer, d.health_writer, d.diagnostics_writer}) dds_wait_for_acks(w, DDS_MSECS(500));
   if (const auto error = d.log->close(); !error.empty()) spdlog::error("{}", error);
+  if (const auto qos = d.match_log.incompatible_summary(); !qos.empty()) {
+    spdlog::error("at stop, peers that never matched for incompatible QoS (see the first error of each above): {}", qos);
+  }
 }
 
 NodeCounters Ros2Node::counters() const { return impl_->snapshot(); }

@@ -23,6 +23,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstring>
 #include <fstream>
 #include <functional>
@@ -238,6 +239,45 @@ TEST(Ros2Node, AFastDdsPeerGetsTheOfflineEnginesOutputAtTheConfiguredRate) {
   bool warned_while_starting = false;
   for (const auto& a : diagnostics) warned_while_starting |= a.value("health") == "starting" && a.status[0].level == 1;
   EXPECT_TRUE(warned_while_starting);
+  ::unsetenv("ROS_DOMAIN_ID");
+}
+
+// A peer DDS will not match for its QoS is said on stderr (which topic, which policy, this node's
+// side and the fix), not left to a missing "matched" line, and again at stop: a Fast DDS writer of
+// /imu with exclusive ownership, and a /gait_parameters reader asking for transient-local data.
+TEST(Ros2Node, AnIncompatibleQosIsSaidNamingThePolicyAndTheFix) {
+  const auto dir = testing::make_temp_dir("ros2_node_qos");
+  const auto model = testing::save_tiny_engine_bundle(dir, joint_names());
+  const int domain = 100 + static_cast<int>((::getpid() + 37) % 100);
+  ::setenv("ROS_DOMAIN_ID", std::to_string(domain).c_str(), 1);
+  ::setenv("CYCLONEDDS_URI", kCycloneLoopback, 1);
+  const RosConfig names;
+  Peer peer(domain);
+  auto* imu_writer = peer.writer(peer.topic<ImuMsg>(dds_topic_name(names.imu_topic)), false, false, false, true);
+  auto* gait_reader = peer.reader(peer.topic<GaitMsg>(dds_topic_name(names.gait_topic)), true);
+  testing::ChildProcess node({testing::cli_path().string(), "node", "--ros2", "--model", model.string()}, dir / "node.log");
+  const std::string imu_error = names.imu_topic + ": a publisher was found but cannot match, incompatible QoS: ownership: "
+                                "the publisher uses exclusive ownership";
+  const std::string gait_error = names.gait_topic + ": a subscriber was found but cannot match, incompatible QoS: "
+                                 "durability: the subscriber asks for transient-local";
+  const bool said = testing::wait_until(30, [&] {
+    const auto log = node.log();
+    return log.find(imu_error) != std::string::npos && log.find(gait_error) != std::string::npos;
+  });
+  EXPECT_TRUE(said) << node.log();
+  EXPECT_EQ(matched(imu_writer), 0);
+  EXPECT_EQ(matched(gait_reader), 0);
+  const auto log = node.log();
+  EXPECT_NE(log.find("this node's reader: best-effort, volatile, keep-last 1000, shared ownership"), std::string::npos) << log;
+  EXPECT_NE(log.find("subscribe with durability volatile"), std::string::npos) << log;
+  // Once per peer endpoint, not once per discovery message.
+  size_t times = 0;
+  for (size_t at = log.find(imu_error); at != std::string::npos; at = log.find(imu_error, at + 1)) ++times;
+  EXPECT_EQ(times, 1u) << log;
+  node.stop(SIGINT, 10);
+  const auto last = node.log();
+  EXPECT_NE(last.find("at stop, peers that never matched for incompatible QoS"), std::string::npos) << last;
+  EXPECT_NE(last.find(names.imu_topic + ": 1 peer endpoint(s) never matched"), std::string::npos) << last;
   ::unsetenv("ROS_DOMAIN_ID");
 }
 

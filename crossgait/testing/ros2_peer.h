@@ -291,8 +291,10 @@ class Peer {
     throw std::runtime_error("Fast DDS: cannot register " + type_name);
   }
 
-  dds::DataWriter* writer(dds::Topic* t, bool reliable, bool transient_local = false, bool xcdr2 = false) {
+  dds::DataWriter* writer(dds::Topic* t, bool reliable, bool transient_local = false, bool xcdr2 = false,
+                          bool exclusive = false) {
     dds::DataWriterQos q = dds::DATAWRITER_QOS_DEFAULT;
+    if (exclusive) q.ownership().kind = dds::EXCLUSIVE_OWNERSHIP_QOS;
     q.reliability().kind = reliable ? dds::RELIABLE_RELIABILITY_QOS : dds::BEST_EFFORT_RELIABILITY_QOS;
     q.durability().kind = transient_local ? dds::TRANSIENT_LOCAL_DURABILITY_QOS : dds::VOLATILE_DURABILITY_QOS;
     q.history().kind = dds::KEEP_LAST_HISTORY_QOS;
@@ -303,9 +305,10 @@ class Peer {
     return w;
   }
 
-  dds::DataReader* reader(dds::Topic* t) {
+  dds::DataReader* reader(dds::Topic* t, bool transient_local = false) {
     dds::DataReaderQos q = dds::DATAREADER_QOS_DEFAULT;
     q.reliability().kind = dds::RELIABLE_RELIABILITY_QOS;
+    if (transient_local) q.durability().kind = dds::TRANSIENT_LOCAL_DURABILITY_QOS;
     q.history().kind = dds::KEEP_ALL_HISTORY_QOS;
     auto* r = subscriber_->create_datareader(t, q);
     if (!r) throw std::runtime_error("Fast DDS: no reader on " + t->get_name());

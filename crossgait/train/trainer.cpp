@@ -154,8 +154,10 @@ class Trainer {
               " (Gloo): every global batch is split " + std::to_string(group_->world_size()) + " ways");
     }
     if (config_.ts.input_channels != options_.config.ts.input_channels) {
-      message("ts.input_channels follows the dataset: " + std::to_string(config_.ts.input_channels) +
-              " channels (the config says " + std::to_string(options_.config.ts.input_channels) + ")");
+      message("ts.input_channels: " + std::to_string(config_.ts.input_channels) + ", the dataset's channels (the " +
+              std::to_string(options_.config.ts.input_channels) +
+              " of the config are the paper's 6 IMU + 12 joint efforts; the encoder reads what the data holds, "
+              "as it will at run time)");
     }
     check_modalities();
     check_batches_split_over_ranks();
@@ -653,10 +655,20 @@ class Trainer {
         const int64_t n = series.size(0), mine = b.series.size(0), first = (group_ ? group_->rank() : 0) * mine;
         const auto sample = models::draw_triplet_sample(n, n, T, config_.ts.triplet_negatives, rng);
         auto loss = models::triplet_loss(encoder, b.series, series, group_ ? anchors_of(sample, first, first + mine) : sample);
+        double logged = loss.item<double>();
+        if (config_.train.ts_terrain_weight > 0) {
+          const auto labels = group_ ? group_->all_gather_rows(b.labels.to(torch::kFloat)).to(torch::kInt64) : b.labels;
+          const auto terrain = config_.train.ts_terrain_weight *
+                               models::supcon_loss(whole_batch(encoder->forward(b.series)), labels.to(device_),
+                                                   config_.fusion.temperature, config_.fusion.base_temperature);
+          logged += terrain.item<double>();
+          // The whole batch's term on every rank, reaching its own rows: scaled as the fusion's.
+          loss = loss + (group_ ? terrain * world() : terrain);
+        }
         optimizer->zero_grad();
         backward(loss, averager.get());
         optimizer->step();
-        end(loss.item<double>(), n);
+        end(logged, n);
       }
     };
     spec.validate = [&]() -> double {
