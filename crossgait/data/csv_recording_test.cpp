@@ -85,9 +85,14 @@ TEST(CsvRecording, TwoRatesResampleToTheExactLinearSignalsWithoutCameraOrGait) {
   ASSERT_EQ(report.recordings.size(), 2u);
   EXPECT_FALSE(report.recordings[0].camera);
   EXPECT_TRUE(report.labels.rows.empty());  // no recording has a gait
-  ASSERT_EQ(report.warnings.size(), 1u);
+  // No gait, and no validation recording of either terrain: both said.
+  ASSERT_EQ(report.warnings.size(), 2u);
   EXPECT_NE(report.warnings[0].find("no gait labels"), std::string::npos) << report.warnings[0];
+  EXPECT_NE(report.warnings[1].find("no validation recording of"), std::string::npos) << report.warnings[1];
+  EXPECT_NE(report.warnings[1].find("asphalt"), std::string::npos) << report.warnings[1];
   EXPECT_TRUE(report.recordings[0].warnings.empty()) << report.recordings[0].warnings[0];
+  EXPECT_NE(report.recordings[0].summary().find("proprioception rows"), std::string::npos)
+      << report.recordings[0].summary();
   // Both streams cover [0, 10] s: window ends at 3.96 s + 0.5 s k up to 10 s: 13 of them.
   EXPECT_EQ(report.recordings[0].windows, 13u) << report.recordings[0].summary();
 

@@ -325,6 +325,7 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
   // Masking changes only what the vision encoder sees: without a variant that reads images the
   // unmasked rows would be the masked ones again.
   const bool any_images = std::any_of(variants.begin(), variants.end(), [](const Variant& v) { return v.images; });
+  e.images = any_images;
   bool unmasked = o.unmasked;
   if (unmasked && o.masked && !any_images) {
     message("unmasked: left out, no model here reads images (masking changes nothing for them)");

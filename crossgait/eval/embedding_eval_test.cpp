@@ -193,11 +193,12 @@ TEST_F(EvalEmbeddings, VariantsSharingTheMaeEncodeEachImageOncePerMaskingAndSeed
     with_images += b.fusion->uses_image();
   }
   ASSERT_GE(with_images, 2) << "the test needs two variants with images";
-  // Masked: 2 seeds x 2 splits; unmasked: 1 x 2 (the embeddings do not depend on the seed).
-  EXPECT_EQ(shared.image_passes, 6);
-  EXPECT_EQ(separate.image_passes, 6 * with_images);
+  // Masked: 2 seeds x 3 splits (train, val, test); unmasked: 1 x 3 (the embeddings do not
+  // depend on the seed).
+  EXPECT_EQ(shared.image_passes, 9);
+  EXPECT_EQ(separate.image_passes, 9 * with_images);
   EXPECT_NE(std::find(messages.begin(), messages.end(),
-                      "vision encoder: 6 passes over a split's images for " + std::to_string(with_images) +
+                      "vision encoder: 9 passes over a split's images for " + std::to_string(with_images) +
                           " variants with images (1 distinct encoder)"),
             messages.end());
   ASSERT_EQ(shared.runs.size(), separate.runs.size());

@@ -167,7 +167,9 @@ std::string format_report(const EmbeddingEvaluation& e) {
   for (bool masked : {true, false}) {
     const auto table = format_table(e, masked);
     if (table.empty()) continue;
-    if (masked) {
+    if (masked && !e.images) {
+      out << "## No model here reads images (masking does not apply)\n\n";
+    } else if (masked) {
       out << "## Masked at inference (the paper: " << std::lround(100 * e.mask_ratio)
           << " % of the image patches, seeded)\n\n";
     } else {

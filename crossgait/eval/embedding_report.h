@@ -48,6 +48,7 @@ struct EmbeddingEvaluation {
   std::filesystem::path model, data;
   std::vector<std::string> classes;
   double mask_ratio = 0.75;
+  bool images = true;  // some model reads images (else masking does not apply)
   std::string vision_precision = "fp32";
   int64_t train_windows = 0, val_windows = 0;
   std::vector<WindowRef> test;            // the scored windows, in order
@@ -57,7 +58,7 @@ struct EmbeddingEvaluation {
   std::vector<MethodRun> runs;            // every method found, masked then unmasked
   std::vector<std::string> missing;       // methods not trained in this run (with their path)
   // Passes of a vision encoder over a split's images: the variants that share the MAE share
-  // them, so at most (masked: seeds, unmasked: 1) x 2 splits per distinct encoder.
+  // them, so at most (masked: seeds, unmasked: 1) x 3 splits per distinct encoder.
   int64_t image_passes = 0;
 };
 

@@ -46,7 +46,7 @@ class MatchLog {
   // "best-effort, volatile, keep-last 1000, shared ownership"); DDS copies it when the endpoint
   // is created.
   Listener listener(std::string label, std::string ours = "") {
-    auto& entry = entries_.emplace_back(Entry{std::move(label), std::move(ours), 0});
+    auto& entry = entries_.emplace_back(std::move(label), std::move(ours), 0u);
     dds_listener_t* l = dds_create_listener(&entry);
     dds_lset_publication_matched(l, on_publication_matched);
     dds_lset_subscription_matched(l, on_subscription_matched);
