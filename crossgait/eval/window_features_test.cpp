@@ -64,7 +64,9 @@ TEST(WindowFeatures, MatchNumpyStatisticsAndFftBandPowers) {
   // The tone of channel 2 (4.9 Hz) lies in the 3-6 Hz band: that band holds most of its power.
   const double* f = ours.data() + 2 * kFeaturesPerChannel;
   for (int b = 0; b < kFeatureBands; ++b) {
-    if (b != 2) EXPECT_LT(f[5 + b], f[5 + 2]) << "band " << b;
+    if (b != 2) {
+      EXPECT_LT(f[5 + b], f[5 + 2]) << "band " << b;
+    }
   }
 }
 
