@@ -379,7 +379,9 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
   };
 
   // The classical row: hand-made features of the normalised windows, the same for every masking
-  // (fitted once per seed, shown in each table).
+  // and seed (only the CV folds would change with the seed): fitted once, with the first seed,
+  // and shown in each table. Its SVC is the slowest of the table (its features are the least
+  // separable), so once is what a run can afford.
   if (o.features) {
     const auto t0 = std::chrono::steady_clock::now();
     const auto features_of = [&](const std::vector<train::SampleRef>& refs, const char* split) {
@@ -403,10 +405,8 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
     for (bool masked : {true, false}) {
       if (wanted(masked)) results.push_back({"features", masked, f_train.cols, {}});
     }
-    for (int s = 1; s <= o.seeds; ++s) {
-      score("features", first_masking, static_cast<uint64_t>(s), f_train, f_val, f_test, embed_s);
-      if (o.masked && unmasked) result_of("features", false).seeds.push_back(result_of("features", true).seeds.back());
-    }
+    score("features", first_masking, 1, f_train, f_val, f_test, embed_s);
+    if (o.masked && unmasked) result_of("features", false).seeds.push_back(result_of("features", true).seeds.back());
   }
 
   struct Embedded {

@@ -107,10 +107,10 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
   }
   EXPECT_EQ(table.find("Not trained"), std::string::npos);
 
-  // results.csv: 6 methods (the hand-made features too) x 2 maskings x 2 seeds, CROSS-GAiT far
-  // above chance (1/3), each scored on the validation recordings too.
+  // results.csv: 5 models x 2 maskings x 2 seeds and the hand-made features (fitted once, in
+  // both tables), CROSS-GAiT far above chance (1/3), each scored on the validation recordings too.
   const auto results = read_csv(out / "results.csv");
-  ASSERT_EQ(results.size(), 1u + 6 * 2 * 2);
+  ASSERT_EQ(results.size(), 1u + 5 * 2 * 2 + 2);
   ASSERT_EQ(results[0][18], "val_accuracy");
   ASSERT_EQ(results[0][12], "accuracy");
   ASSERT_EQ(results[0][16], "cv_by_recording");
@@ -148,7 +148,7 @@ TEST_F(EvalEmbeddings, WritesTableIForEveryMethodWithMetricsSklearnRecomputes) {
   int groups = 0;
   double worst = 1;
   recomputed >> groups >> worst;
-  EXPECT_EQ(groups, 24);
+  EXPECT_EQ(groups, 22);
   EXPECT_LT(worst, 1e-9);
 
   // A confusion-matrix picture per method: blue cells, text, a sensible size.
