@@ -386,14 +386,14 @@ EmbeddingEvaluation evaluate_embeddings(const EmbeddingEvalOptions& o) {
     const auto t0 = std::chrono::steady_clock::now();
     const auto features_of = [&](const std::vector<train::SampleRef>& refs, const char* split) {
       Matrix m{static_cast<int64_t>(refs.size()), 0, {}};
-      for (size_t at = 0; at < refs.size(); at += 256) {
-        const std::vector<train::SampleRef> batch(refs.begin() + static_cast<std::ptrdiff_t>(at),
-                                                  refs.begin() + static_cast<std::ptrdiff_t>(std::min(refs.size(), at + 256)));
+      int64_t done = 0;
+      for (const auto& batch : train::in_order_batches(refs, train::kEncodeBatch)) {
         const auto series = data->load(batch, {false, true}).series.contiguous();
         const auto f = window_features(series.data_ptr<float>(), series.size(0), static_cast<int>(series.size(1)),
                                        static_cast<int>(series.size(2)), data->info().sample_rate_hz);
         m.data.insert(m.data.end(), f.begin(), f.end());
-        if (o.on_progress) o.on_progress({"features", true, 1, split, static_cast<int64_t>(at + batch.size()), m.rows});
+        done += static_cast<int64_t>(batch.size());
+        if (o.on_progress) o.on_progress({"features", true, 1, split, done, m.rows});
       }
       m.cols = m.rows ? static_cast<int64_t>(m.data.size()) / m.rows : 0;
       return m;
